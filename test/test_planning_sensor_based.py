@@ -201,41 +201,45 @@ def test_checker_catches_a_broken_plan(tri):
     assert not res.ok and any("lands during the hold" in v for v in res.violations)
 
 
-def test_rectangle_half_turn_needs_two_catches_and_the_convergent_turn_delivers_it():
-    """The rectangle's two long edges are parallel: from one to the other is 180 degrees, beyond any single
-    catch (the catch would need 125 deg of rotation). Two catches are needed: either two turns (pushing the
-    short edge in between) or one convergent turn (caught on the short edge at 0, then on the fence at about
-    -67 deg, where it converges onto the opposite long edge; the short edge is never pushed). With a grippier
-    fence (mu 0.5) and faster pushes the convergent turn is feasible; the planner returns the faster route."""
-    cell = cell_from_dict({"belt": {"speed": 0.05, "x_min": -0.1, "x_max": 0.4},
-                           "fence": {"length": 0.3, "push_speed": 1.0, "max_speed": 1.0, "max_acceleration": 20.0},
-                           "friction": {"fence": 0.5}})
-    ctx = P.FeedContext(load_part("config/parts/rectangle.yaml"), cell)
-    bottom, top, short = edge_with_normal(ctx, 270), edge_with_normal(ctx, 90), edge_with_normal(ctx, 180)
-    start = ctx.pose(bottom, 0.25, 0.0)
-    st = S.start_state(ctx, start)
+def test_part_with_two_parallel_stable_edges_needs_and_gets_a_convergent_turn():
+    """config/parts/pointed_bar.yaml has two stable edges, 180 deg apart. A turn from one to the other would need
+    a catch rotation of 92 + 4 deg: a stable push to at most ~50-70 deg plus a catch far steeper than the
+    friction angle, from which no stable push back exists. Both edges are blocking; with the goal on the other
+    edge the plan flips the part with a convergent turn (steep catch, converging push back) and passes the
+    checker. Without a goal the goal is the blocking start edge (no rotation needed)."""
+    ctx = P.FeedContext(load_part("config/parts/pointed_bar.yaml"), CELL)
+    bottom, top = edge_with_normal(ctx, 270), edge_with_normal(ctx, 90)
+    assert S.blocking_edges(ctx) == [0, 1]
+    st = S.start_state(ctx, ctx.pose(bottom, 0.15, 0.0))
     jogs = S._JogCost(ctx)
-    single = [s for s in S.step_options(ctx, bottom, top, []) if s.kind == "turn"]
-    assert all(S.optimise_sequence(ctx, st, (s,), None, jogs) is None for s in single)
-    conv = [s for s in S.step_options(ctx, bottom, top, [short]) if s.kind == "convergent_turn"]
-    assert conv and conv[0].edges == (bottom, short, top)
-    cand = S.optimise_sequence(ctx, st, (conv[0],), None, jogs)
-    assert cand is not None
-    preds = S.realise(ctx, st, cand, None, jogs)
-    from onejoc_ros.planning.plan import Plan, timed
-    conv_plan = Plan("sensor_based", "rectangle", timed([P.to_primitive(ctx, p) for p in preds], cell),
-                     goal_edge=ctx.edges[top].normal, goal_radius=preds[-1].after.radius)
-    types = [p.type for p in conv_plan.primitives]
-    assert types[-1] == "convergent_turn"
-    ct = conv_plan.primitives[-1]
-    assert ct.parameters["theta_minus_2"] < -math.atan(0.5) <= ct.parameters["theta_minus_1"] <= 0
-    assert ct.parameters["edge_middle"] == pytest.approx(math.pi)
-    assert ct.edge_after == pytest.approx(math.pi / 2)
-    check(conv_plan, ctx, start, goal_edge=top)
-    plan = S.plan_with_context(ctx, start, goal_edge=top, goal_radius=conv_plan.goal_radius, check=False)
-    check(plan, ctx, start, goal_edge=top, goal_radius=conv_plan.goal_radius)
-    assert plan.duration <= 1.01 * conv_plan.duration     # the optimiser within 1% of the convergent route
-    assert sum(p.type in ("turn", "convergent_turn") for p in plan.primitives) >= 1
+    # needs: no turn parameters from any radius the beam tries
+    assert S.optimise_sequence(ctx, st, (S.Step("turn", (bottom, top), 0.0),), None, jogs) is None
+    (step,) = S.step_options(ctx, bottom, top, S.blocking_edges(ctx))
+    assert step.kind == "convergent_turn"
+    # gets
+    start = ctx.pose(bottom, 0.15, 0.0)
+    plan = S.plan_with_context(ctx, start, goal_edge=top)
+    types = [p.type for p in plan.primitives]
+    assert types.count("convergent_turn") == 1 and "turn" not in types
+    ct = plan.primitives[types.index("convergent_turn")]
+    assert ct.edge_before == pytest.approx(ctx.edges[bottom].normal) and ct.edge_after == pytest.approx(math.pi / 2)
+    assert ct.parameters["theta_minus"] < -math.atan(0.3) and 0 < ct.parameters["theta_plus"] <= CELL.fence.angle_max
+    check(plan, ctx, start, goal_edge=top, goal_radius=plan.goal_radius)
+    own = S.plan_with_context(ctx, start)
+    assert own.goal_edge == pytest.approx(ctx.edges[bottom].normal)
+    assert {p.type for p in own.primitives} <= {"jog_in", "jog_out"}
+
+
+def test_rectangle_half_turn_is_two_turns():
+    """The rectangle's long edges are parallel too, but its short edges are stable: the half turn is two turns
+    (no edge is blocking, so no convergent turn is offered)."""
+    ctx = P.FeedContext(load_part("config/parts/rectangle.yaml"), CELL)
+    bottom, top = edge_with_normal(ctx, 270), edge_with_normal(ctx, 90)
+    assert S.blocking_edges(ctx) == []
+    start = ctx.pose(bottom, 0.2, 0.0)
+    plan = S.plan_with_context(ctx, start, goal_edge=top)
+    assert [p.type for p in plan.primitives if p.type.endswith("turn")] == ["turn", "turn"]
+    check(plan, ctx, start, goal_edge=top, goal_radius=plan.goal_radius)
 
 
 @pytest.mark.parametrize("change, words", [

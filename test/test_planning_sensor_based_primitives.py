@@ -207,30 +207,62 @@ def test_intermediate_edges_must_not_hold():
     assert "catch at theta_minus: catch away from a basin boundary" in p.margins
 
 
-def test_convergent_turn_two_catches():
-    from onejoc_ros.cell import cell_from_dict
-    cell = cell_from_dict({"belt": {"speed": 0.05, "x_min": -0.1, "x_max": 0.4},
-                           "fence": {"length": 0.3, "push_speed": 1.0, "max_speed": 1.0, "max_acceleration": 20.0},
-                           "friction": {"fence": 0.5}})
-    ctx = P.FeedContext(load_part("config/parts/rectangle.yaml"), cell)
-    e = long_edge(ctx)
-    short = min(range(ctx.k), key=lambda i: abs(ctx.edges[i].normal - math.pi))
-    top = min(range(ctx.k), key=lambda i: abs(ctx.edges[i].normal - math.pi / 2))
-    p = P.convergent_turn(ctx, P.RestState(e, 0.248, 0.0), math.radians(66), 0.0, math.radians(-67),
-                          middle_edge=short, expected_edge=top)
-    c1, c2 = p.catches
-    assert c1.edge_after == short and c2.edge_after == top and p.after.edge == top
-    # second catch from rest at 0 onto the fence at -67 deg: effective rotation 67 - atan 0.5 = 40.4 deg
-    psi2 = c2.contact_direction - c2.shift
-    assert math.degrees(psi2) == pytest.approx(180 - 67 + math.degrees(math.atan(0.5))
-                                               + math.degrees(c2.liftoff_rotation) / 2, abs=1e-6)
-    assert p.parameters["edge_middle"] == pytest.approx(math.pi)
+@pytest.fixture(scope="module")
+def bar():
+    """config/parts/pointed_bar.yaml: two stable edges, parallel (normals 90 and 270 deg)."""
+    return P.FeedContext(load_part("config/parts/pointed_bar.yaml"), CELL)
+
+
+def test_convergent_turn_flips_a_part_with_two_parallel_stable_edges(bar):
+    """Pointed bar on its bottom edge (270 deg) at r = 0.21 m, theta_plus 60, theta_minus -60 deg. The basin of
+    the top edge (90 deg) starts below 177.95 deg (the left tip). Catch on the steep fence: phi_c = 270 - (60 -
+    delta/2) - 60 = 150 deg + delta/2, psi = phi_c + atan 0.3 = 166.7 deg + delta/2: 11.3 deg inside the top edge's
+    basin; the landing direction phi_c (where the fence ends, sigma = 0) too. The same angles as a turn fail only
+    on the stable push back from -60 deg (no stable radius there): the convergent turn replaces it by a converging
+    push."""
+    bottom = min(range(bar.k), key=lambda i: abs(bar.edges[i].normal - 1.5 * math.pi))
+    top = 1 - bottom
+    st = P.RestState(bottom, 0.21, 0.0)
+    p = P.convergent_turn(bar, st, math.radians(60), math.radians(-60), expected_edge=top)
     assert p.feasible, p.violations()
-    # settles: the first catch rolls from 204 + delta1/2 to 180 deg, the second from 113 + delta2/2 to 90 deg
-    roll1 = math.radians(24) + c1.liftoff_rotation / 2
-    roll2 = math.radians(23) + c2.liftoff_rotation / 2
-    rate = math.radians(50)
-    assert p.duration == pytest.approx(sum(x for x in [
-        move_time(math.radians(66), 1.0, 20.0), c1.drop_time, c1.landing_time, cell.timing.settle_time + roll1 / rate,
-        c2.drop_time, c2.landing_time, cell.timing.settle_time + roll2 / rate, p.parameters["hold"],
-        move_time(math.radians(67), 1.0, 20.0)]))
+    assert p.type == "convergent_turn" and p.after.edge == top and p.after.fence_angle == 0.0
+    (c,) = p.catches
+    assert c.shift == pytest.approx(-MU_ANGLE)
+    assert math.degrees(c.contact_direction) == pytest.approx(150 + math.degrees(c.liftoff_rotation) / 2, abs=1e-9)
+    psi = c.contact_direction - c.shift
+    assert math.degrees(psi) == pytest.approx(150 + math.degrees(MU_ANGLE + c.liftoff_rotation / 2), abs=1e-9)
+    # the top edge's basin is (-1.95, 177.95) deg: the landing direction phi_c (150 deg) is 28 deg inside its upper end
+    lo, hi = bar.pf.basin(top)
+    lo -= 2 * math.pi * math.floor((lo - c.contact_direction) / (2 * math.pi) + 1)
+    hi = lo + (bar.pf.basin(top)[1] - bar.pf.basin(top)[0])
+    assert math.degrees(hi) == pytest.approx(177.95, abs=0.01)
+    assert p.margins["converging push: the part stays in the caught edge's basin"] == pytest.approx(
+        min(c.contact_direction - lo, hi - c.contact_direction) - c.liftoff_rotation / 2 - P.CATCH_ANGLE_MARGIN)
+    # the motions: push up, drop, hold, converging push back (not carrying the part)
+    kinds = [(m.kind, m.carrying) for m in p.motions]
+    assert kinds == [("move", True), ("move", False), ("hold", False), ("move", False)]
+    assert p.after.radius == pytest.approx(c.radius_after + p.parameters["slide"])
+    assert p.parameters["slide"] > 0      # pushed back from -60 deg, the part slides outward on the way
+    as_turn = P.turn(bar, st, math.radians(60), math.radians(-60), expected_edge=top)
+    assert not as_turn.feasible
+    assert {k.split(":")[0] for k in as_turn.violations()} == {"push back to 0"}
+    # a catch within the friction angle is a turn's, not a convergent turn's
+    with pytest.raises(P.PrimitiveInfeasible, match="steeper than the friction angle"):
+        P.convergent_turn(bar, st, math.radians(60), -0.2, expected_edge=top)
+
+
+def test_converging_push_slides_only_beyond_the_friction_angle(bar):
+    """Within the friction angle the part does not slide (slide 0). From -60 deg at the push speed it slides at
+    v sin|q| - mu (v cos q + qdot s) while that is positive: at most the slide on a stationary fence over the same
+    angles, (v / w) [cos q - mu sin q] between atan mu and 60 deg = 28.4 mm plus the ramps' share."""
+    e = 0
+    flat = P.converging_push(bar, P.RestState(e, 0.15, -0.25))
+    assert flat.after.radius == 0.15 and flat.parameters["slide"] == 0.0
+    assert flat.duration == pytest.approx(move_time(0.25, W_PUSH, ACC))
+    steep = P.converging_push(bar, P.RestState(e, 0.15, math.radians(-60)))
+    still = (V / W_PUSH) * ((math.cos(MU_ANGLE) - math.cos(math.radians(60)))
+                            - 0.3 * (math.sin(math.radians(60)) - math.sin(MU_ANGLE)))
+    assert 0.0 < steep.parameters["slide"] < still
+    assert steep.after.radius == pytest.approx(0.15 + steep.parameters["slide"])
+    with pytest.raises(P.PrimitiveInfeasible, match="counter-clockwise"):
+        P.converging_push(bar, P.RestState(e, 0.15, 0.1))

@@ -60,6 +60,21 @@ def plan_to_json(plan, goal_index: int) -> dict[str, Any]:
     }
 
 
+_LENGTHS = ("slide", "radius")   # m, printed in mm
+_DURATIONS = ("hold",)           # s
+
+
+def _param_text(name: str, value: float) -> str:
+    """A plan parameter for the table: angles in deg, lengths in mm, times in s (the JSON keeps SI)."""
+    if name.startswith(_LENGTHS):
+        return f"{name}={1000 * value:.1f} mm"
+    if name.startswith(_DURATIONS):
+        return f"{name}={value:.2f} s"
+    if name.startswith(("theta", "t", "from", "to")):
+        return f"{name}={math.degrees(value):.1f} deg"
+    return f"{name}={value:.4g}"
+
+
 def run(args: argparse.Namespace) -> int:
     from onejoc_ros.cell import default_cell, load_cell
     from onejoc_ros.mechanics.radius import stable_edges
@@ -90,9 +105,7 @@ def run(args: argparse.Namespace) -> int:
           f"{plan.duration:.2f} s")
     print(f"{'#':>3} {'type':<16} {'start s':>8} {'dur s':>7} {'edge':>9} {'radius mm':>17}  parameters")
     for i, p in enumerate(plan.primitives):
-        params = ", ".join(f"{k}={math.degrees(v):.1f} deg" if k.startswith(("theta", "t", "from", "to"))
-                           and not k.startswith("radius") else f"{k}={v:.4g}" for k, v in p.parameters.items()
-                           if not k.startswith("edge"))
+        params = ", ".join(_param_text(k, v) for k, v in p.parameters.items() if not k.startswith("edge"))
         print(f"{i:>3} {p.type:<16} {p.start_time:>8.2f} {p.duration:>7.2f} {ei(p.edge_before):>4}->{ei(p.edge_after):<4}"
               f" {1000 * p.radius_before:>7.1f}->{1000 * p.radius_after:<7.1f}  {params}")
     for n in plan.notes:

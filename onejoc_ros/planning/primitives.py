@@ -21,10 +21,11 @@ Primitives (all start and end with the part at rest on the fence):
 - turn(theta_plus, theta_minus): push 0 -> theta_plus, release/catch at theta_minus <= 0, push back to 0.
 - jog_in(t): push 0 -> t, release/catch at 0 (r -> (r - m0) cos t + m0 when the near endpoint lands first).
 - jog_out(t): release/catch 0 -> -t, push back to 0 (r -> (r - m0) / cos t + m0, plus any slide).
-- convergent_turn(theta_plus, theta_minus_1, theta_minus_2): push 0 -> theta_plus, release/catch at
-  theta_minus_1 onto an intermediate edge (which is never pushed), release/catch again at the steeper
-  theta_minus_2 onto the final edge, push back to 0: the rotation by two catches that a single turn cannot
-  make (e.g. 180 degrees between the two long edges of a rectangle).
+- convergent_turn(theta_plus, theta_minus): push 0 -> theta_plus, release/catch on a fence steeper than the
+  friction angle (theta_minus < -atan mu, which adds |theta_minus| - atan mu of rotation), then a *converging*
+  push back to 0: the fence turns toward the part, which is not held (it slides outward and finishes rolling
+  onto the caught edge on the way). The rotation of up to ~180 degrees that a turn (which needs a stable push
+  back) cannot make, e.g. between the two parallel stable edges of a part with no other stable edge.
 
 Every model returns a :class:`Prediction` with the predicted state, the duration (exactly the trajectory's,
 see ``trajectory.move_time``), the fence motions, and a dict of constraint *margins* (>= 0 means
@@ -623,24 +624,80 @@ def turn(ctx: FeedContext, state: RestState, theta_plus: float, theta_minus: flo
                   [up, catch, back])
 
 
-def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta_minus_1: float,
-                    theta_minus_2: float, middle_edge: int | None = None,
+SLIDE_STEPS = 120                        # integration steps of a converging push's slide
+
+
+def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0,
+                    label: str = "converging push back to 0") -> Prediction:
+    """The fence turns counter-clockwise at the push speed from a steep ``state.fence_angle`` < 0 to ``q_to``
+    toward a part that is not held by it (docs "Convergent turn").
+
+    While the fence is steeper than the friction angle the part slides away from the pivot; with the fence
+    point under it moving at omega s along the normal and the fence force on the edge of its friction cone
+    (translation), its speed along the fence is ``v sin|q| - mu (v cos q + omega s)`` (>= 0; the stationary
+    fence's slide for omega = 0). The orientation is not pushed: the part keeps rolling onto the edge the
+    catch predicted (the caller's convergence margin). Outcome: same edge, the slid radius, at ``q_to``."""
+    q_a = state.fence_angle
+    if not q_to > q_a:
+        raise PrimitiveInfeasible(f"{label}: the fence must turn counter-clockwise, {q_a:.4f} -> {q_to:.4f}")
+    e, w = state.edge, ctx.w_push
+    seg = Segment(0.0, move_time(q_to - q_a, w, ctx.acc), q_a, q_to, min(w, math.sqrt((q_to - q_a) * ctx.acc)),
+                  ctx.acc)
+    ts = np.linspace(0.0, seg.t1, SLIDE_STEPS + 1)
+    qs, ws = seg.sample(ts)
+    rs = np.empty_like(ts)
+    r = state.radius
+    rs[0] = r
+    for i in range(SLIDE_STEPS):
+        q, om = 0.5 * (qs[i] + qs[i + 1]), 0.5 * (ws[i] + ws[i + 1])
+        u = ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + om * r) if q < 0 else 0.0
+        r += max(u, 0.0) * (ts[i + 1] - ts[i])
+        rs[i + 1] = r
+    m0, m1 = ctx.margins_of(e)
+    b = ctx.cell.belt
+    xs = np.concatenate([ctx.world_hull(e, float(ri), float(qi))[:, 0] for ri, qi in zip(rs[::6], qs[::6])])
+    margins = {
+        **_angle_margins(ctx, q_to, f"{label} angle"),
+        f"{label}: edge clear of the pivot": state.radius - m0 - FENCE_END_MARGIN,
+        f"{label}: edge on the fence (length)": ctx.L - (float(rs[-1]) + m1) - FENCE_END_MARGIN,
+        f"{label}: on the belt": float(min(xs.min() - b.x_min, b.x_max - xs.max())) - BELT_MARGIN,
+    }
+    motions = (FenceMotion.move(q_to, w, label=label),)
+    return Prediction("converging_push", {"from_angle": q_a, "to_angle": q_to, "speed": w,
+                                          "slide": float(rs[-1] - state.radius)},
+                      state, RestState(e, float(rs[-1]), q_to), seg.t1, motions, margins)
+
+
+def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta_minus: float,
                     expected_edge: int | None = None) -> Prediction:
-    """Convergent turn: push 0 -> theta_plus, catch at theta_minus_1 on an intermediate edge, drop again and
-    catch at the steeper theta_minus_2 on the final edge, push back to 0 (docs "Convergent turn")."""
+    """Convergent turn: push 0 -> theta_plus, release, catch on the fence at theta_minus < -atan mu (steeper
+    than the friction angle: the catch rotates the part by theta_plus + |theta_minus| - atan mu), converging
+    push back to 0 (docs "Convergent turn").
+
+    Convergence: while the fence turns back the effective catch direction phi_c - sigma(q) moves from
+    phi_c + atan mu (at theta_minus) to phi_c (at 0); both ends, hence every direction between, must lie in
+    the caught edge's basin with the catch margin, so the part keeps rolling onto that edge whatever angle the
+    fence has reached."""
     if state.fence_angle != 0.0:
         raise PrimitiveInfeasible("a convergent turn starts with the fence at 0")
-    if not theta_minus_2 < theta_minus_1 <= 0:
-        raise PrimitiveInfeasible("a convergent turn needs theta_minus_2 < theta_minus_1 <= 0")
+    if not theta_minus < -ctx.friction_angle:
+        raise PrimitiveInfeasible(f"a convergent turn catches on a fence steeper than the friction angle "
+                                  f"({math.degrees(ctx.friction_angle):.1f} deg): theta_minus "
+                                  f"{math.degrees(theta_minus):.1f} deg (a turn catches there)")
     up = stable_push(ctx, state, theta_plus, label="push to theta_plus")
-    c1, i1 = release_and_catch(ctx, up.after, theta_minus_1, middle_edge, label="first catch")
-    c2, hold = _catch_with_slide(ctx, c1.after, theta_minus_2, expected_edge, "second catch")
-    back = stable_push(ctx, c2.after, 0.0, label="push back to 0")
-    return _chain("convergent_turn", {"theta_plus": theta_plus, "theta_minus_1": theta_minus_1,
-                                      "theta_minus_2": theta_minus_2,
-                                      "hold": hold, "edge_middle": ctx.edges[i1.edge_after].normal,
-                                      "radius_middle": i1.radius_after},
-                  state, [up, c1, c2, back])
+    catch, info = release_and_catch(ctx, up.after, theta_minus, expected_edge, label="catch at theta_minus")
+    back = converging_push(ctx, catch.after, 0.0)
+    _, normal, lo, hi = ctx.catch_outcome(info.contact_direction, 0.0)
+    _, normal_s, lo_s, hi_s = ctx.catch_outcome(info.contact_direction, info.shift)
+    same = abs(normal - normal_s) < 1e-9
+    phi = info.contact_direction
+    conv = min(phi - lo, hi - phi) - 0.5 * info.liftoff_rotation - ctx.catch_margin if same else \
+        -abs(wrap_to_pi(phi - (lo_s if phi < lo_s else hi_s))) - 1e-3
+    convergence = Prediction("convergence", {}, back.after, back.after, 0.0, (),
+                             {"converging push: the part stays in the caught edge's basin": conv})
+    return _chain("convergent_turn", {"theta_plus": theta_plus, "theta_minus": theta_minus,
+                                      "slide": float(back.parameters["slide"])},
+                  state, [up, catch, back, convergence])
 
 
 def jog_in(ctx: FeedContext, state: RestState, t: float) -> Prediction:
@@ -692,7 +749,7 @@ def to_primitive(ctx: FeedContext, pred: Prediction) -> Primitive:
 
 __all__ = [
     "BALANCE_MARGIN", "CATCH_ANGLE_MARGIN", "CatchInfo", "FeedContext", "Prediction", "PrimitiveInfeasible",
-    "ROLL_SETTLE_RATE", "RestState", "convergent_turn", "settle_hold", "slide_hold", "fence_gap", "jog_in", "jog_in_radius_approx", "jog_in_radius_exact",
+    "ROLL_SETTLE_RATE", "RestState", "convergent_turn", "converging_push", "settle_hold", "slide_hold", "fence_gap", "jog_in", "jog_in_radius_approx", "jog_in_radius_exact",
     "jog_out", "jog_out_radius_approx", "jog_out_radius_exact", "release_and_catch", "stable_push",
     "to_primitive", "turn",
 ]

@@ -8,8 +8,8 @@ theta), onto the goal edge at the goal contact radius with the fence back at 0.
 2. Goal (``select_goal``): an edge from which no counter-clockwise turn reaches another edge ("blocking");
    the first one counter-clockwise from the start, else the user's choice, else the start edge.
 3. Sequences (``edge_sequences``): every way of walking the stable edges counter-clockwise from the start
-   to the goal (at most 360 degrees of rotation) in steps that one turn or one convergent turn can make,
-   ordered by a lower bound on their time.
+   to the goal (at most 360 degrees of rotation) in steps that one turn can make (or, from an edge that no
+   turn can leave, one convergent turn), ordered by a lower bound on their time.
 4. Parameters: for each sequence, a beam search on a coarse grid of the turn angles seeds a nonlinear
    program (scipy SLSQP, all turn angles of the sequence at once, jog time approximated) that minimises
    the total time subject to every model margin (primitives.py) being >= 0.
@@ -92,7 +92,8 @@ def start_state(ctx: FeedContext, pose: Sequence[float], fence_angle: float = 0.
 
 @dataclass(frozen=True)
 class Step:
-    """One rotation step of a sequence: a turn (edges a -> b) or a convergent turn (a -> m -> b)."""
+    """One rotation step of a sequence (edges a -> b): a turn, or a convergent turn from an edge that no turn
+    can leave (blocking)."""
 
     kind: str                     # "turn" | "convergent_turn"
     edges: tuple[int, ...]
@@ -122,21 +123,15 @@ def _turn_lb(ctx: FeedContext, rot: float) -> float:
     return move_time(rot, ctx.w_push, ctx.acc) + move_time(rot, ctx.w_max, ctx.acc) + ctx.settle
 
 
-def step_options(ctx: FeedContext, a: int, b: int, mids: Sequence[int]) -> list[Step]:
-    """Turn and convergent-turn steps from a to b (mids: the edges between, in CCW order)."""
-    out: list[Step] = []
+def step_options(ctx: FeedContext, a: int, b: int, blocking: Sequence[int] = ()) -> list[Step]:
+    """The steps from edge a to edge b: a turn when the rotation is within the cell's reach, a convergent turn
+    instead when a is blocking (no turn leaves it: the catch must be steeper than the friction angle and the
+    push back to 0 cannot be stable, docs "Convergent turn")."""
     cap = _max_effective_rotation(ctx)
     need = _needed_rotation(ctx, a, b)
-    if need <= cap and _rotation(ctx, a, b) < math.pi + 1e-9 + cap:
-        out.append(Step("turn", (a, b), _turn_lb(ctx, need)))
-    for m in mids:
-        n1 = _needed_rotation(ctx, a, m)
-        n2 = _needed_rotation(ctx, m, b)
-        if n1 <= cap and n2 <= max(-ctx.q_min, 0.0):
-            lb = 2 * ctx.settle + move_time(n1, ctx.w_push, ctx.acc) + move_time(n1, ctx.w_max, ctx.acc) \
-                + move_time(n2, ctx.w_max, ctx.acc) + move_time(n2, ctx.w_push, ctx.acc)
-            out.append(Step("convergent_turn", (a, m, b), lb))
-    return out
+    if need > cap or _rotation(ctx, a, b) >= math.pi + 1e-9 + cap:
+        return []
+    return [Step("convergent_turn" if a in blocking else "turn", (a, b), _turn_lb(ctx, need))]
 
 
 def edge_sequences(ctx: FeedContext, start: int, goal: int, limit: int = MAX_SEQUENCES
@@ -155,6 +150,7 @@ def edge_sequences(ctx: FeedContext, start: int, goal: int, limit: int = MAX_SEQ
         chains.append([(start - i) % k for i in range(n + 1)])
     seqs: list[tuple[Step, ...]] = []
     cache: dict[tuple[int, int], list[Step]] = {}
+    blocking = blocking_edges(ctx)
     for chain in chains:
         if len(chain) == 1:
             seqs.append(())
@@ -163,8 +159,7 @@ def edge_sequences(ctx: FeedContext, start: int, goal: int, limit: int = MAX_SEQ
         def options(i: int, j: int) -> list[Step]:
             key = (i, j)
             if key not in cache:
-                cache[key] = step_options(ctx, chain[i], chain[j], chain[i + 1:j]) if chain[i] != chain[j] \
-                    else []
+                cache[key] = step_options(ctx, chain[i], chain[j], blocking) if chain[i] != chain[j] else []
             return cache[key]
 
         stack: list[tuple[int, tuple[Step, ...]]] = [(0, ())]
@@ -517,7 +512,14 @@ class Candidate:
 
 
 def _n_params(step: Step) -> int:
-    return 2 if step.kind == "turn" else 3
+    """Parameters of a step in the program: (theta_plus, theta_minus) for turns and convergent turns."""
+    return 2
+
+
+def step_prediction(ctx: FeedContext, state: RestState, st: Step, g: Sequence[float]) -> Prediction:
+    """The model of step ``st`` from ``state`` with angles ``g`` = (theta_plus, theta_minus)."""
+    model = turn if st.kind == "turn" else convergent_turn
+    return model(ctx, state, float(g[0]), float(g[1]), expected_edge=st.edges[-1])
 
 
 def _radius_bounds(ctx: FeedContext, edge: int) -> tuple[float, float]:
@@ -540,11 +542,7 @@ def _run(ctx: FeedContext, state: RestState, steps: Sequence[Step], jog_before: 
             jt += jogs.time(state.edge, state.radius, target)
             state = RestState(state.edge, target, 0.0)
             i += 1
-        if st.kind == "turn":
-            p = turn(ctx, state, float(x[i]), float(x[i + 1]), expected_edge=st.edges[-1])
-        else:
-            p = convergent_turn(ctx, state, float(x[i]), float(x[i + 1]), float(x[i + 2]),
-                                middle_edge=st.edges[1], expected_edge=st.edges[-1])
+        p = step_prediction(ctx, state, st, x[i:i + 2])
         i += _n_params(st)
         preds.append(p)
         state = p.after
@@ -555,40 +553,23 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]
     """Coarse parameter grid of one step around the angles its catches need."""
     mu = ctx.friction_angle
     out = []
-    if st.kind == "turn":
-        a, b = st.edges
-        need = _needed_rotation(ctx, a, b)
-        lo, hi = ctx.pf.basin(b)
-        width = max(hi - lo - 2 * ctx.catch_margin, 0.0)
-        # theta_minus within the friction angle (no extra rotation, radius control) and steeper (extra
-        # rotation |theta_minus| - atan mu, less push up)
-        minus = [0.0, -0.5 * mu, -mu] + [-mu - math.radians(d) for d in (8.0, 16.0, 28.0, 42.0)]
-        for extra in (0.03, 0.25, 0.55):
-            rot = need + extra * width
-            for tm in minus:
-                if tm < ctx.q_min:
-                    continue
-                tp = rot - max(0.0, -tm - mu)
-                if 0 < tp <= ctx.q_max:
-                    out.append(np.array([tp, tm]))
-    else:
-        a, m, b = st.edges
-        n1 = _needed_rotation(ctx, a, m)
-        lo1, hi1 = ctx.pf.basin(m)
-        w1 = max(hi1 - lo1 - 2 * ctx.catch_margin, 0.0)
-        n2 = _needed_rotation(ctx, m, b)
-        lo2, hi2 = ctx.pf.basin(b)
-        w2 = max(hi2 - lo2 - 2 * ctx.catch_margin, 0.0)
-        for e1 in (0.05, 0.3, 0.6):
-            tp = n1 + e1 * w1
-            for t1 in (0.0, -0.5 * mu):
-                for e2 in (0.05, 0.3, 0.6):
-                    d2 = n2 + e2 * w2
-                    # second catch from rest at t1 on the steeper t2 < -atan mu: effective rotation
-                    # t1 - t2 - atan mu (a catch inside the friction angle does not rotate the part)
-                    cand = t1 - mu - d2
-                    if cand >= ctx.q_min and tp <= ctx.q_max:
-                        out.append(np.array([tp, t1, cand]))
+    a, b = st.edges
+    need = _needed_rotation(ctx, a, b)
+    lo, hi = ctx.pf.basin(b)
+    width = max(hi - lo - 2 * ctx.catch_margin, 0.0)
+    # turns: theta_minus within the friction angle (no extra rotation, radius control) and steeper (extra
+    # rotation |theta_minus| - atan mu, less push up); convergent turns: only steeper
+    beyond = [-mu - math.radians(d) for d in (8.0, 16.0, 28.0, 42.0)]
+    minus = ([0.0, -0.5 * mu, -mu] + beyond) if st.kind == "turn" else \
+        [-mu - math.radians(d) for d in (4.0, 8.0, 16.0, 28.0, 42.0, 56.0)]
+    for extra in (0.03, 0.25, 0.55):
+        rot = need + extra * width
+        for tm in minus:
+            if tm < ctx.q_min:
+                continue
+            tp = rot - max(0.0, -tm - mu)
+            if 0 < tp <= ctx.q_max:
+                out.append(np.array([tp, tm]))
     return out
 
 
@@ -614,10 +595,7 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
             for s1, rt, jt in starts:
                 for g in _step_grid(ctx, s1, st):
                     try:
-                        p = (turn(ctx, s1, float(g[0]), float(g[1]), expected_edge=st.edges[-1])
-                             if st.kind == "turn" else
-                             convergent_turn(ctx, s1, float(g[0]), float(g[1]), float(g[2]),
-                                             middle_edge=st.edges[1], expected_edge=st.edges[-1]))
+                        p = step_prediction(ctx, s1, st, g)
                     except PrimitiveInfeasible:
                         continue
                     if not p.feasible:
@@ -654,9 +632,8 @@ def _bounds(ctx: FeedContext, state: RestState, cand: Candidate) -> list[tuple[f
         if jb:
             b.append(_radius_bounds(ctx, edge))
         b.append((1e-3, ctx.q_max))
-        b.append((ctx.q_min, 0.0))
-        if st.kind == "convergent_turn":
-            b.append((ctx.q_min, 0.0))
+        # a convergent turn catches beyond the friction angle (its model refuses anything flatter)
+        b.append((ctx.q_min, 0.0) if st.kind == "turn" else (ctx.q_min, -ctx.friction_angle - 1e-4))
         edge = st.edges[-1]
     return b
 
@@ -768,9 +745,7 @@ def realise(ctx: FeedContext, state: RestState, cand: Candidate, goal_radius: fl
         n = _n_params(st)
 
         def step_at(s0: RestState, g: np.ndarray) -> Prediction:
-            return (turn(ctx, s0, float(g[0]), float(g[1]), expected_edge=st.edges[-1]) if st.kind == "turn"
-                    else convergent_turn(ctx, s0, float(g[0]), float(g[1]), float(g[2]),
-                                         middle_edge=st.edges[1], expected_edge=st.edges[-1]))
+            return step_prediction(ctx, s0, st, g)
         if jb:
             g = x[i + 1:i + 1 + n]
             skip = False
@@ -821,14 +796,15 @@ def immobile_reason(ctx: FeedContext, state: RestState) -> str | None:
     clearance before it stops, and a push back from a steep fence (outward jog) needs a larger radius."""
     if any_jog(ctx, state, True) or any_jog(ctx, state, False):
         return None
-    cap = _max_effective_rotation(ctx)
+    blocking = blocking_edges(ctx)
     for j in range(1, ctx.k):
         b = (state.edge - j) % ctx.k
-        if _needed_rotation(ctx, state.edge, b) > cap:
+        steps = step_options(ctx, state.edge, b, blocking)
+        if not steps:
             break
-        for g in _step_grid(ctx, state, Step("turn", (state.edge, b), 0.0)):
+        for g in _step_grid(ctx, state, steps[0]):
             try:
-                if turn(ctx, state, float(g[0]), float(g[1]), expected_edge=b).feasible:
+                if step_prediction(ctx, state, steps[0], g).feasible:
                     return None
             except PrimitiveInfeasible:
                 continue
@@ -1021,5 +997,5 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
 
 __all__ = ["Candidate", "POSE_ANGLE_TOL", "POSE_HEIGHT_TOL", "PlanningError", "Step", "blocking_edges",
            "default_goal_edge", "immobile_reason", "default_goal_radius", "detail_jogs", "edge_sequences", "jog_feasible_range",
-           "max_jog_angle", "optimise_sequence", "plan_feed",
+           "max_jog_angle", "optimise_sequence", "plan_feed", "step_options", "step_prediction",
            "plan_with_context", "select_goal", "start_state"]
