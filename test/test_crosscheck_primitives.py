@@ -18,10 +18,11 @@ CELL = sensor_cell()
 ORIENTATION_TOL = math.radians(0.2)
 PUSH_RADIUS_TOL = 1e-3          # m: carried parts (measured 0.6 mm: the contact settling of the plant)
 JOG_OUT_TOL = 3e-3              # m
-JOG_IN_TOL = 8e-3               # m: the model's jog_in step is short by about d sin t (3.4-7.0 mm measured at
-                                # t <= 0.45, docs "Disagreements"); the executor corrects with further jogs
-CATCH_TOL = 30e-3               # m: after a turn's catch; the executor replans from the sensed pose, and the
-                                # next pushes only need r >= r_min (measured: up to +24 mm, docs "Disagreements")
+JOG_IN_TOL = 1.5e-3             # m: the landing model (quasi-static point push, slipping vertex): measured 0.3-0.4 mm
+CATCH_TOL = 3e-3                # m: after a turn's catch (measured within 1.6 mm; rolling without slip was off by
+                                # up to 25 mm, docs/crosscheck.md "Primitives")
+CONVERGENT_TOL = 10e-3          # m: after a convergent turn (measured 3-5 mm short: the part rolls and slides on the
+                                # steep fence, then is pushed back while still rolling)
 SETTLE_WAIT = 3.0               # s the fence holds still after a turn for the part to finish rolling
 
 _CTX: dict[str, prim.FeedContext] = {}
@@ -79,7 +80,9 @@ def test_outward_jog_moves_the_part_outward(name, edge, radius, t):
 # two turns of the planner's own plan for the rectangle from its long edge (onejoc-plan feed, r = 0.15)
 TURNS = [("rectangle", 0, 0.18, 1.1, 0.0), ("trapezoid", 1, 0.18, 1.0, 0.0), ("trapezoid", 2, 0.18, 1.0, -0.3),
          ("right_triangle", 1, 0.18, 1.0, -0.3), ("rectangle", 1, 0.2533, 1.1284, 0.0),
-         ("rectangle", 0, 0.0828, 0.6679, 0.0)]
+         ("rectangle", 0, 0.0828, 0.6679, 0.0),
+         # a catch beyond the friction angle with a slide hold (the hypotenuse, docs/sensor_based.md "Slide hold")
+         ("right_triangle", 0, 0.2, math.radians(55), math.radians(-45))]
 
 
 @pytest.mark.parametrize("name, edge, radius, theta_plus, theta_minus", TURNS)
@@ -91,3 +94,17 @@ def test_turn_reaches_the_next_edge(name, edge, radius, theta_plus, theta_minus)
           f"end of the turn: {math.degrees(at_end.orientation_error):.1f} deg from flat")
     assert final.edge != edge
     assert abs(err) < CATCH_TOL
+
+
+# (part, start edge, radius, theta_plus, theta_minus): the pointed bar's flip (the planner's own convergent turn
+# from r = 0.15 m after two outward jogs, onejoc-plan feed, and a rounder one)
+CONVERGENT = [("pointed_bar", 1, 0.2179, 1.0507, -1.0245), ("pointed_bar", 1, 0.21, math.radians(60), math.radians(-60))]
+
+
+@pytest.mark.parametrize("name, edge, radius, theta_plus, theta_minus", CONVERGENT)
+def test_convergent_turn_flips_the_part(name, edge, radius, theta_plus, theta_minus):
+    pred, final, holds, err = _run("convergent_turn", name, edge, radius, (theta_plus, theta_minus), wait=SETTLE_WAIT)
+    print(f"  end of the catch's hold: plant e{holds[0].edge} r={holds[0].radius:.4f} "
+          f"({math.degrees(holds[0].orientation_error):.1f} deg from the nearest edge)")
+    assert final.edge != edge
+    assert abs(err) < CONVERGENT_TOL

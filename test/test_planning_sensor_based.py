@@ -85,7 +85,9 @@ def test_steep_catch_with_a_slide_hold_leaves_the_hypotenuse(tri):
     n = tri.edges[c.edge_after].normal
     n += 2 * math.pi * round((c.contact_direction - n) / (2 * math.pi))
     settle = 0.5 + abs(n - c.contact_direction) / math.radians(50)
-    assert c.slide == pytest.approx(u * (settle + hold), rel=1e-9)
+    # flat on its edge after the quasi-static roll, it slides for the rest of the hold
+    assert 0 < c.roll_time < settle
+    assert c.slide == pytest.approx(u * (settle + hold - c.roll_time), rel=1e-9)
     need = tri.push_radius_needed(c.edge_after, math.radians(-45), 0.0)
     assert c.radius_after == pytest.approx(need + P.SLIDE_RADIUS_MARGIN, abs=1e-9)
 

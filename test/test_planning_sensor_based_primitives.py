@@ -102,14 +102,17 @@ def test_jog_in_hand_worked(rect):
     p = P.jog_in(rect, P.RestState(e, r, 0.0), t)
     tau, delta = liftoff(r - m0, t, None)
     # the part turned by delta/2 with the fence, its near endpoint drops straight down onto the flat fence
-    # and the part rolls back onto the same edge about it
+    # and the part rolls back onto the same edge about it; that endpoint slips toward the pivot meanwhile
+    # (test_landing_slips_between_the_rolling_and_the_frictionless_limits): the radius lies between rolling
+    # without slip, (r - m0) cos(t - delta/2) + m0 = 0.1426 m, and the frictionless limit, where the centre
+    # of mass keeps its abscissa, r cos(t - delta/2) - d sin(t - delta/2) = 0.1361 m (d = 15 mm)
     s_n = r - m0
-    r_exp = s_n * math.cos(t - delta / 2) + m0
+    tq = t - delta / 2
+    rolled, frictionless = s_n * math.cos(tq) + m0, r * math.cos(tq) - 0.015 * math.sin(tq)
+    assert (rolled, frictionless) == pytest.approx((0.14261, 0.13605), abs=1e-4)
     assert p.after.edge == e and p.after.fence_angle == 0.0
-    assert p.after.radius == pytest.approx(r_exp, abs=1e-9)
-    # (0.1176 + 0.025 = 0.1426 m; DESIGN.md's r cos t = 0.1410 m tracks the foot, not the landing endpoint)
-    assert r_exp == pytest.approx(0.14261, abs=1e-4)
-    assert abs(P.jog_in_radius_approx(r, t) - p.after.radius) > 1e-3
+    assert frictionless < p.after.radius < rolled
+    assert p.after.radius == pytest.approx(p.catches[0].radius_landed, abs=1e-12)   # flat fence: no slide
     # duration: push, drop, drift of the endpoint's remaining height, settle: settle_time plus the roll (the
     # edge lands at t - delta/2 to the fence and rolls flat) at 50 deg/s, 0.5 + 19.8 / 50 = 0.896 s
     t_drop = move_time(t, W_MAX, ACC)
@@ -132,13 +135,18 @@ def test_jog_out_hand_worked_with_slide(rect):
     # the edge lands 20 deg - delta/2 from the fence and rolls flat: held 0.5 s + roll / (50 deg/s); it slides
     # all that time (the push back from -20 deg is stable at this radius: no extra slide hold)
     settle = CELL.timing.settle_time + (t - delta / 2) / math.radians(50)
-    slide = V * (math.sin(t) - 0.3 * math.cos(t)) * settle
-    r_exp = x_near / math.cos(t) + m0 + slide
+    c = p.catches[0]
+    # the slide while the part rolls is in its landing radius; flat on its edge it slides for the rest of the hold
+    assert 0 < c.roll_time < settle
+    slide = V * (math.sin(t) - 0.3 * math.cos(t)) * (settle - c.roll_time)
     assert p.after.edge == e
     assert p.parameters["hold"] == 0.0
-    assert p.after.radius == pytest.approx(r_exp, abs=1e-9)
-    assert r_exp == pytest.approx(0.1607, abs=2e-4)   # vs DESIGN's r / cos t = 0.1596
-    assert p.catches[0].slide == pytest.approx(slide)
+    assert c.slide == pytest.approx(slide)
+    assert p.after.radius == pytest.approx(c.radius_landed + slide, abs=1e-12)
+    # rolling without slip about the near endpoint (x_near / cos t + m0) plus that slide: 0.1607 m, DESIGN's
+    # r / cos t = 0.1596 m; the landing model is within 2 mm of the first (the plant: 0.1 mm, docs/crosscheck.md)
+    assert x_near / math.cos(t) + m0 + V * (math.sin(t) - 0.3 * math.cos(t)) * settle == pytest.approx(0.1607, abs=2e-4)
+    assert c.radius_landed + slide == pytest.approx(x_near / math.cos(t) + m0 + slide, abs=2e-3)
 
 
 def test_exact_jog_maps_reduce_to_design_approximation_at_zero_margin():
@@ -184,8 +192,56 @@ def test_rolling_catch_moves_the_contact_by_the_rolled_hull_length(rect):
     q_lift = math.radians(66) - delta / 2
     x_near = 0.225 * math.cos(q_lift)
     assert c.landing_abscissa == pytest.approx(x_near, abs=1e-9)
-    assert c.radius_landed == pytest.approx(x_near - 0.015, abs=1e-9)
     assert rect.edges[short].foot_margins == pytest.approx((0.015, 0.015))
+    # on a fence that never lets the vertex slip the foot ends exactly there
+    sticky = P.FeedContext(rect.part, _with_fence_friction(100.0))
+    ps = P.turn(sticky, P.RestState(e, 0.25, 0.0), math.radians(66), 0.0)
+    assert ps.catches[0].landing_abscissa == pytest.approx(x_near, abs=1e-9)
+    assert ps.catches[0].radius_landed == pytest.approx(x_near - 0.015, abs=1e-9)
+
+
+def _with_fence_friction(mu):
+    from dataclasses import replace
+    return replace(CELL, friction=replace(CELL.friction, fence=mu))
+
+
+def _mean_distance_rectangle(a, b, n=400):
+    """Mean distance from the centre over an a x b rectangle (midpoint grid): the ellipsoidal limit surface's
+    characteristic length for a uniform pressure, computed here independently of mechanics.pressure."""
+    x = (np.arange(n) + 0.5) / n * a - a / 2
+    y = (np.arange(n) + 0.5) / n * b - b / 2
+    X, Y = np.meshgrid(x, y)
+    return float(np.mean(np.hypot(X, Y)))
+
+
+def test_landing_slips_between_the_rolling_and_the_frictionless_limits(rect):
+    """The rectangle lands on a flat fence on its long edge's near endpoint, tilted by 20 deg (as in an inward
+    jog) and rolls back onto that edge. Quasi-static point push with the ellipsoidal limit surface (docs
+    "Contact point"): with the vertex at r = (r_x, r_y) from the centre of mass, sticking needs a fence force
+    with F_x / F_y = r_x r_y / (c^2 + r_y^2). Here r = (-25 cos 20 + 15 sin 20, -25 sin 20 - 15 cos 20) mm =
+    (-18.36, -22.65) mm, c = 15.2 mm (uniform 50 x 30): F_x / F_y = 0.55 > mu = 0.3, so the vertex slips
+    (toward the pivot: the centre of mass would otherwise move outward). Limits: a fence that never slips
+    gives the rolled radius s_v + m0; a frictionless one keeps the centre of mass's abscissa, s_v - r_x."""
+    e = long_edge(rect)
+    c = _mean_distance_rectangle(0.05, 0.03)
+    assert rect.limit_length == pytest.approx(c, rel=1e-4)
+    t = math.radians(20)
+    rx, ry = -0.025 * math.cos(t) + 0.015 * math.sin(t), -0.025 * math.sin(t) - 0.015 * math.cos(t)
+    assert (rx, ry) == pytest.approx((-0.01836, -0.02265), abs=1e-5)
+    assert rx * ry / (c * c + ry * ry) == pytest.approx(0.55, abs=0.01)
+    slip, omega = P._landing_slip_rate(rect, np.array([rx, ry]), 0.0)
+    assert slip < 0 and omega < 0          # slips toward the pivot while the part turns back (clockwise)
+    phi_c = rect.edges[e].normal - t
+    h = rect.hull - rect.part.center_of_mass
+    j = int(np.argmax(h @ np.array([math.cos(phi_c), math.sin(phi_c)])))
+    s_v = 0.12
+    args = (j, s_v, phi_c, e, rect.edges[e].normal, 0.0)
+    r_mid, t_roll = P._landing_radius(rect, *args)
+    r_stick, t_stick = P._landing_radius(P.FeedContext(rect.part, _with_fence_friction(100.0)), *args)
+    r_free, _ = P._landing_radius(P.FeedContext(rect.part, _with_fence_friction(0.0)), *args)
+    assert r_stick == pytest.approx(s_v + 0.025, abs=1e-12)
+    assert r_free == pytest.approx(s_v - rx, abs=2e-5)      # the centre of mass keeps its abscissa
+    assert r_free < r_mid < r_stick and t_roll > 0 and t_stick > 0
 
 
 def test_release_needs_the_fence_to_outrun_the_belt_near_the_pivot(rect):
@@ -241,8 +297,11 @@ def test_convergent_turn_flips_a_part_with_two_parallel_stable_edges(bar):
     # the motions: push up, drop, hold, converging push back (not carrying the part)
     kinds = [(m.kind, m.carrying) for m in p.motions]
     assert kinds == [("move", True), ("move", False), ("hold", False), ("move", False)]
-    assert p.after.radius == pytest.approx(c.radius_after + p.parameters["slide"])
-    assert p.parameters["slide"] > 0      # pushed back from -60 deg, the part slides outward on the way
+    # on the steep fence the part slides as it turns: its quasi-static roll outlasts the hold (the plant shows
+    # it still on its tip then), and the converging push back finishes it
+    hold = p.motions[2].duration - c.landing_time
+    assert c.roll_time > hold
+    assert set(p.parameters) == {"theta_plus", "theta_minus"}
     as_turn = P.turn(bar, st, math.radians(60), math.radians(-60), expected_edge=top)
     assert not as_turn.feasible
     assert {k.split(":")[0] for k in as_turn.violations()} == {"push back to 0"}

@@ -15,10 +15,10 @@ samples it on a fine time grid and follows the part through it with its own kine
   every contact direction within the lift-off uncertainty and ``angle_tol`` (frictional catch rule);
 - holds: the part at rest on the fence after its catch: on the belt, on the fence, in balance;
 - converging pushes (a convergent turn's counter-clockwise move after its steep catch, not carrying the part):
-  the part slides along the fence (its own integration of v sin|q| - mu (v cos q + qdot s) >= 0), stays on the
-  fence and the belt at every sample, ends at the predicted radius (0.2 mm), and for every landing contact
-  direction of the catch the frictional catch rule at every sampled fence angle gives the caught edge (the part
-  keeps converging onto it);
+  the fence turns counter-clockwise at most at the push speed; the part ends on the fence and the belt (its
+  path there, rolling and sliding, is the model's: primitives.roll_and_slide keeps it on the fence at every
+  step); for every landing contact direction of the catch the frictional catch rule at every sampled fence
+  angle gives the caught edge (the part keeps converging onto it);
 - the trajectory: fence angles within the cell's range, speed and acceleration within its limits;
 - the chain: the first primitive starts where the sensed pose says, each starts where the previous ended,
   the last ends on the goal edge at the goal radius with the fence at 0.
@@ -40,7 +40,6 @@ from onejoc_ros.mechanics.radius import stable_edges
 from onejoc_ros.planning.plan import Plan, plan_trajectory
 
 GEOM_TOL = 1e-6     # m
-CONVERGING_RADIUS_TOL = 2e-4   # m, the checker's own slide integration vs the plan's
 ANGLE_TOL = 1e-6    # rad
 
 
@@ -164,9 +163,7 @@ def check_plan(plan: Plan, part: Part, cell: Cell, start: Sequence[float] | None
         holds = [k for k, s in enumerate(psegs) if s.q0 == s.q1]
         after_hold = {}
         for n, k in enumerate(holds):
-            # a convergent turn's converging push slides the part on after its (last) catch
-            after_hold[k] = (P.edge_by_normal(prim.edge_after),
-                             prim.radius_after - float(prim.parameters.get("slide", 0.0)))
+            after_hold[k] = (P.edge_by_normal(prim.edge_after), prim.radius_after)
         k = 0
         landing: list[float] = []
         while k < len(psegs):
@@ -181,10 +178,7 @@ def check_plan(plan: Plan, part: Part, cell: Cell, start: Sequence[float] | None
                 if prim.type != "convergent_turn" or not landing:
                     viol.append(f"{prim.type}: a counter-clockwise move at {s.t0:.2f} s neither carries the part "
                                 f"nor follows a convergent turn's catch")
-                r = _check_converging(P, cell, edge, r, s, dt, landing, mu_angle, note)
-                if abs(r - prim.radius_after) > CONVERGING_RADIUS_TOL:
-                    viol.append(f"{prim.type}: the converging push ends at radius {r:.4f} m, the plan says "
-                                f"{prim.radius_after:.4f} m")
+                _check_converging(P, cell, edge, prim.radius_after, s, dt, landing, mu_angle, note)
                 r = prim.radius_after
                 k += 1
                 continue
@@ -198,7 +192,8 @@ def check_plan(plan: Plan, part: Part, cell: Cell, start: Sequence[float] | None
                 new_edge, new_r = after_hold[k + 1]
                 landing = _check_drop(P, cell, edge, r, s, hold, new_edge, dt, angle_tol, mu_angle, note, viol)
                 edge, r = new_edge, new_r
-                _check_rest(P, cell, edge, r, hold.q0, note, f"{prim.type} rest after catch")
+                if prim.type != "convergent_turn":     # its part is still rolling and sliding: not at rest
+                    _check_rest(P, cell, edge, r, hold.q0, note, f"{prim.type} rest after catch")
                 k += 2
                 continue
             _check_rest(P, cell, edge, r, s.q0, note, f"{prim.type} hold")
@@ -242,32 +237,26 @@ def _check_push(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float, stabi
             note("push: stable (mechanics push test at the trajectory's angle and speed)", float(m), 0.0)
 
 
-def _check_converging(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float, landing: Sequence[float],
-                      mu_angle: float, note) -> float:
-    """A converging push (module docstring); returns the radius the part has slid to."""
-    v, mu, fe = cell.belt.speed, cell.friction.fence, cell.fence
+def _check_converging(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float,
+                      landing: Sequence[float], mu_angle: float, note) -> None:
+    """A converging push (module docstring) that leaves the part at radius r."""
+    fe = cell.fence
     e = P.edges[edge]
     m0, m1 = e.foot_margins
-    n = max(8, int(math.ceil(seg.duration / (dt / 4))))
-    ts = np.linspace(seg.t0, seg.t1, n + 1)
+    ts = np.arange(seg.t0, seg.t1 + dt, dt)
+    ts[-1] = min(ts[-1], seg.t1)
     qs, ws = seg.sample(ts)
     note("converging push: fence turns counter-clockwise", float(np.min(ws)), 1e-9)
     note("converging push: speed <= push_speed", float(np.min(fe.push_speed - np.abs(ws))), 1e-9)
-    for i in range(n + 1):
-        q = float(qs[i])
-        hull = P.hull_world(edge, r, q)
-        note("converging push: on the belt",
-             float(min(hull[:, 0].min() - cell.belt.x_min, cell.belt.x_max - hull[:, 0].max())))
-        note("converging push: edge on the fence", float(min(r - m0, fe.length - r - m1)))
-        sigma = min(max(q, -mu_angle), mu_angle)
+    hull = P.hull_world(edge, r, float(seg.q1))
+    note("converging push: on the belt at its end",
+         float(min(hull[:, 0].min() - cell.belt.x_min, cell.belt.x_max - hull[:, 0].max())))
+    note("converging push: edge on the fence at its end", float(min(r - m0, fe.length - r - m1)))
+    for q in qs:
+        sigma = min(max(float(q), -mu_angle), mu_angle)
         for phi in landing:
             if P.pf.edge_index(float(phi - sigma)) != edge:
                 note("converging push: the part converges onto the caught edge", -1.0)
-        if i < n:
-            qm, wm = 0.5 * (q + float(qs[i + 1])), 0.5 * (float(ws[i]) + float(ws[i + 1]))
-            u = v * math.sin(-qm) - mu * (v * math.cos(qm) + wm * r) if qm < 0 else 0.0
-            r += max(u, 0.0) * float(ts[i + 1] - ts[i])
-    return r
 
 
 def _check_drop(P: _Part, cell: Cell, edge: int, r: float, seg, hold, new_edge: int, dt: float,

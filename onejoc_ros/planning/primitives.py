@@ -98,6 +98,7 @@ class CatchInfo:
     slide: float                  # m, signed change of the radius while settling on a steep fence
     min_gap: float                # m, smallest part-fence gap during the drop after lift-off
     final_gap: float              # m, gap when the fence stops
+    roll_time: float = 0.0        # s, quasi-static duration of the roll onto the new edge (its slide included)
 
 
 @dataclass(frozen=True)
@@ -166,6 +167,11 @@ class FeedContext:
         if len(_RMIN_TABLES) > 64:   # bounded: drop the oldest part/cell
             _RMIN_TABLES.pop(next(iter(_RMIN_TABLES)))
         self.m = m
+        # the support friction's limit surface as an ellipsoid (Lynch): c = m_max / f_max, the pressure-weighted
+        # mean distance from the centre of mass (docs "Contact point")
+        from onejoc_ros.mechanics.pressure import support_pressure
+        pts, w = support_pressure(part)
+        self.limit_length = float(np.sum(w * np.hypot(*(pts - c).T)) / np.sum(w))
 
     # -- geometry -------------------------------------------------------------------------------------
     def edge(self, i: int) -> Edge:
@@ -399,7 +405,8 @@ def fence_gap(ctx: FeedContext, hull: np.ndarray, q) -> tuple[np.ndarray, np.nda
 
 
 def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_edge: int | None = None,
-                      label: str = "catch", hold: float | str = 0.0) -> tuple[Prediction, CatchInfo]:
+                      label: str = "catch", hold: float | str = 0.0, rests: bool = True
+                      ) -> tuple[Prediction, CatchInfo]:
     """The fence drops at full speed from ``state.fence_angle`` to ``q2``; the part drifts and is caught.
 
     Model (docs/sensor_based.md "Release and catch"):
@@ -414,6 +421,9 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
        theorem with the fence's friction cone), rolling without slip about the first-contact vertex;
     5. settle: the fence holds for settle_hold (settle_time + roll / ROLL_SETTLE_RATE) plus ``hold`` seconds;
        on a fence steeper than atan mu the part slides down it at v (sin|q2| - mu cos q2) all that time.
+    ``rests=False`` (a convergent turn's catch): the part need not come to rest on its edge during the hold
+    (it may still be rolling when the fence moves on), so the margins of the part at rest at q2 are left to
+    the caller.
     """
     auto_hold = hold == "auto"     # as long as the slide needs for the push back to 0 (slide_hold)
     if not auto_hold and not (isinstance(hold, (int, float)) and hold >= 0 and math.isfinite(hold)):
@@ -492,25 +502,29 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     sense = 1.0 if new_normal > phi_c else -1.0
     margins[f"{label}: first-contact vertex turns the part toward the caught edge"] = \
         sense * (psi - beta) - 0.5 * delta - ctx.catch_margin
-    radius_landed = _rolled_radius(ctx, j, s_land, phi_c, new_edge, new_normal)
+    radius_landed, roll_time = _landing_radius(ctx, j, s_land, phi_c, new_edge, new_normal, q2)
     # intermediate hull edges landed during the rotation must not hold the part
     margins.update(_intermediate_margins(ctx, phi_c, new_normal, q2, label))
-    margins[f"{label}: balance on the new edge"] = ctx.balance_margin(new_edge, q2) - BALANCE_MARGIN
+    if rests:
+        margins[f"{label}: balance on the new edge"] = ctx.balance_margin(new_edge, q2) - BALANCE_MARGIN
     roll = abs(new_normal - phi_c)
     settle = settle_hold(ctx, roll)
     if auto_hold:
-        hold = slide_hold(ctx, RestState(new_edge, radius_landed + ctx.slide_speed(q2) * settle, q2), 0.0)
+        hold = slide_hold(ctx, RestState(new_edge, radius_landed + ctx.slide_speed(q2) * max(settle - roll_time, 0.0),
+                                         q2), 0.0)
     settle += float(hold)
-    slide = ctx.slide_speed(q2) * settle
+    # the slide during the roll is in the landing radius; the rest of the hold the part slides flat on its edge
+    slide = ctx.slide_speed(q2) * max(settle - roll_time, 0.0)
     radius_after = radius_landed + slide
     new_state = RestState(new_edge, radius_after, q2)
-    margins.update(_rest_margins(ctx, new_edge, radius_landed, q2, f"{label} landed"))
-    margins.update(_rest_margins(ctx, new_edge, radius_after, q2, f"{label} settled"))
+    if rests:
+        margins.update(_rest_margins(ctx, new_edge, radius_landed, q2, f"{label} landed"))
+        margins.update(_rest_margins(ctx, new_edge, radius_after, q2, f"{label} settled"))
     duration = seg.t1 + landing_time + settle
     motions = (FenceMotion.move(q2, ctx.w_max, label=f"{label}: drop"),
                FenceMotion.hold(landing_time + settle, label=f"{label}: drift and settle"))
     info = CatchInfo(q1, q2, e, new_edge, radius_landed, radius_after, phi_c, sigma, tau, delta, seg.t1,
-                     landing_time, j, s_land, slide, min_gap, final_gap)
+                     landing_time, j, s_land, slide, min_gap, final_gap, roll_time)
     pred = Prediction("catch", {"from_angle": q1, "to_angle": q2, "hold": float(hold)}, state, new_state,
                       duration, motions,
                       margins, (info,))
@@ -521,6 +535,137 @@ def settle_hold(ctx: FeedContext, roll: float) -> float:
     """How long (s) the fence holds still after a landing for the part to roll by ``roll`` (rad) onto its edge
     and come to rest: the cell's settle_time plus roll / ROLL_SETTLE_RATE (docs "Settle")."""
     return ctx.settle + abs(roll) / ROLL_SETTLE_RATE
+
+
+LANDING_STEPS = 8                        # integration steps per hull edge rolled onto the fence
+
+
+def _landing_slip_rate(ctx: FeedContext, r: np.ndarray, q: float, fence_speed: float = 0.0) -> tuple[float, float]:
+    """Quasi-static point push of the part on the belt by the fence at a hull vertex (docs "Contact point").
+
+    Fence frame (x along the fence, y its normal toward the part); ``r``: contact vertex minus centre of mass.
+    The fence moves relative to the belt at u0 = v (sin q, cos q). The support friction's limit surface is the
+    ellipsoid of characteristic length c: twist (V, omega) = k (F, M / c^2), so the vertex velocity relative to
+    the belt is k A F with A = I + w w^T / c^2, w = (-r_y, r_x). Sticking: F ~ A^-1 u0, if inside the fence's
+    friction cone; else F on the cone edge opposing the slip, scaled so the vertex keeps the fence's normal
+    velocity. ``fence_speed``: the fence's own normal speed at the contact (qdot s, a fence turning toward the
+    part). Returns (slip speed of the vertex along the fence, m/s; part angular velocity, rad/s)."""
+    v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
+    w = np.array([-r[1], r[0]])
+    A = np.eye(2) + np.outer(w, w) / c2
+    u0 = np.array([v * math.sin(q), v * math.cos(q) + fence_speed])
+    F = np.linalg.solve(A, u0)
+    if F[1] > 0 and abs(F[0]) <= mu * F[1]:
+        return 0.0, float(w @ F) / c2
+    ca, sa = 1.0 / math.sqrt(1 + mu * mu), mu / math.sqrt(1 + mu * mu)
+    best = None
+    for sgn in (1.0, -1.0):
+        d = np.array([sgn * sa, ca])
+        Ad = A @ d
+        if Ad[1] <= 1e-15:
+            continue
+        kf = u0[1] / Ad[1]
+        slip = kf * Ad[0] - u0[0]
+        if slip * sgn <= 1e-15:      # friction (along sgn x) opposes the slip
+            cand = (slip, kf * float(w @ d) / c2)
+            if best is None or abs(cand[0]) < abs(best[0]):
+                best = cand
+    if best is None:                 # degenerate (slip ~ 0 on both edges): sticking is the limit
+        return 0.0, float(w @ F) / c2
+    return best
+
+
+def _landing_stage(ctx: FeedContext, k: int, phi: float, up: bool, new_edge: int, new_normal: float
+                   ) -> tuple[int, float]:
+    """The hull edge that lands next while the part rolls about hull vertex k from contact direction phi (edges
+    k, k+1, ... when the contact direction increases, k-1, k-2, ... else) and the contact direction at which it
+    lies flat (the final edge's normal for ``new_edge``)."""
+    m = ctx.m
+    edge_k = k if up else (k - 1) % m
+    if edge_k == ctx.edges[new_edge].hull_index:
+        return edge_k, new_normal
+    target = float(ctx.rs.normals[edge_k])
+    return edge_k, target + TWO_PI * (math.floor((phi - target) / TWO_PI) + (1 if up else 0))
+
+
+def _fence_vector(h: np.ndarray, phi: float) -> np.ndarray:
+    """A part-frame vector in the fence frame of a part whose contact direction phi points along -y."""
+    rho = -0.5 * math.pi - phi
+    return np.array([math.cos(rho) * h[0] - math.sin(rho) * h[1], math.sin(rho) * h[0] + math.cos(rho) * h[1]])
+
+
+def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge: int, new_normal: float,
+                    q: float) -> tuple[float, float]:
+    """Foot radius after the part lands on the fence at angle q on hull vertex j (fence abscissa s_v) with
+    contact direction phi_c and rolls onto ``new_edge`` (normal unwrapped next to phi_c): hull edge by hull
+    edge, about each contact vertex in turn, the vertex slipping along the fence as the quasi-static point
+    push says (``_landing_slip_rate``). With a fence that always sticks this is ``_rolled_radius``; with a
+    frictionless flat fence the centre of mass keeps its abscissa (docs "Contact point"). Returns (radius,
+    quasi-static duration of the roll in s)."""
+    h = ctx.hull - ctx.part.center_of_mass
+    ed = ctx.edges[new_edge]
+    up = new_normal >= phi_c
+    s, phi, k, t_roll = s_v, phi_c, j, 0.0
+    for _ in range(ctx.m + 1):
+        edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
+        grid = np.linspace(phi, target, LANDING_STEPS + 1)
+        for phi_a, phi_b in zip(grid[:-1], grid[1:]):
+            slip, omega = _landing_slip_rate(ctx, _fence_vector(h[k], 0.5 * (phi_a + phi_b)), q)
+            dphi = phi_b - phi_a
+            # d phi / dt = -omega; a model turning the other way than the catch rule says: no slip (roll)
+            if -omega * dphi > 1e-12:
+                s += slip * dphi / (-omega)
+                t_roll += dphi / (-omega)
+        phi = target
+        if edge_k == ed.hull_index:
+            return (s + ed.foot_margins[0] if up else s - ed.foot_margins[1]), t_roll
+        s += ctx.hull_edge_lengths[edge_k] if up else -ctx.hull_edge_lengths[edge_k]
+        k = (k + 1) % ctx.m if up else (k - 1) % ctx.m
+    raise PrimitiveInfeasible("catch: the rolling part does not reach its predicted edge")
+
+
+def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: np.ndarray, qs: np.ndarray,
+                   ws: np.ndarray) -> tuple[float, bool, np.ndarray]:
+    """The caught part in time after its landing (``info``) while the fence follows (ts, qs, ws): rolling about
+    its contact vertex by the quasi-static point push (the fence turning toward it at ws adds ws s to the
+    contact's normal speed), then, once flat on its edge, sliding at v sin|q| - mu (v cos q + qdot s) >= 0.
+    Returns (the foot radius at the end, or where the rest of the roll takes it on the fence at rest at its
+    last angle; whether it lay flat before the end; the radius-like abscissa at every time)."""
+    h = ctx.hull - ctx.part.center_of_mass
+    new_edge = info.edge_after
+    ed = ctx.edges[new_edge]
+    up = new_normal >= info.contact_direction
+    k, phi, s = info.first_contact_vertex, info.contact_direction, info.landing_abscissa
+    flat, r_flat = False, math.nan
+    trace = np.empty(len(ts))
+    edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
+    for i in range(len(ts)):
+        trace[i] = r_flat if flat else s
+        if i == len(ts) - 1:
+            break
+        dt = float(ts[i + 1] - ts[i])
+        q, wf = 0.5 * float(qs[i] + qs[i + 1]), 0.5 * float(ws[i] + ws[i + 1])
+        if flat:
+            u = ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + wf * r_flat) if q < 0 else 0.0
+            r_flat += max(u, 0.0) * dt
+            continue
+        slip, omega = _landing_slip_rate(ctx, _fence_vector(h[k], phi), q, wf * s)
+        s += slip * dt
+        dphi = -omega * dt
+        if dphi * (target - phi) <= 0:
+            continue
+        phi += dphi
+        while (target - phi) * (1 if up else -1) <= 0:
+            phi = target
+            if edge_k == ed.hull_index:
+                flat, r_flat = True, (s + ed.foot_margins[0] if up else s - ed.foot_margins[1])
+                break
+            s += ctx.hull_edge_lengths[edge_k] if up else -ctx.hull_edge_lengths[edge_k]
+            k = (k + 1) % ctx.m if up else (k - 1) % ctx.m
+            edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
+    if flat:
+        return r_flat, True, trace
+    return _landing_radius(ctx, k, s, phi, new_edge, new_normal, float(qs[-1]))[0], False, trace
 
 
 def _rolled_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge: int, new_normal: float) -> float:
@@ -624,48 +769,59 @@ def turn(ctx: FeedContext, state: RestState, theta_plus: float, theta_minus: flo
                   [up, catch, back])
 
 
-SLIDE_STEPS = 120                        # integration steps of a converging push's slide
+ROLL_TIME_STEP = 0.01                    # s, time step of a caught part's roll (roll_and_slide)
 
 
-def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0,
-                    label: str = "converging push back to 0") -> Prediction:
+def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caught: "CatchInfo | None" = None,
+                    hold: float = 0.0, label: str = "converging push back to 0") -> Prediction:
     """The fence turns counter-clockwise at the push speed from a steep ``state.fence_angle`` < 0 to ``q_to``
-    toward a part that is not held by it (docs "Convergent turn").
+    toward a part that it does not hold (docs "Convergent turn").
 
-    While the fence is steeper than the friction angle the part slides away from the pivot; with the fence
-    point under it moving at omega s along the normal and the fence force on the edge of its friction cone
-    (translation), its speed along the fence is ``v sin|q| - mu (v cos q + omega s)`` (>= 0; the stationary
-    fence's slide for omega = 0). The orientation is not pushed: the part keeps rolling onto the edge the
-    catch predicted (the caller's convergence margin). Outcome: same edge, the slid radius, at ``q_to``."""
+    ``caught``: the catch just before, whose part may still be rolling: it is followed in time from its
+    landing through the ``hold`` s after it and through this push (``roll_and_slide``). Without it the part
+    is taken as flat on ``state``'s edge, sliding away from the pivot at v sin|q| - mu (v cos q + qdot s) while
+    that is positive (the fence point under it moving at qdot s along the normal, the fence force on its
+    friction-cone edge). The orientation is not pushed: the part keeps rolling onto the edge the catch
+    predicted (the caller's convergence margin). Outcome: same edge, the slid radius, at ``q_to``."""
     q_a = state.fence_angle
     if not q_to > q_a:
         raise PrimitiveInfeasible(f"{label}: the fence must turn counter-clockwise, {q_a:.4f} -> {q_to:.4f}")
     e, w = state.edge, ctx.w_push
     seg = Segment(0.0, move_time(q_to - q_a, w, ctx.acc), q_a, q_to, min(w, math.sqrt((q_to - q_a) * ctx.acc)),
                   ctx.acc)
-    ts = np.linspace(0.0, seg.t1, SLIDE_STEPS + 1)
-    qs, ws = seg.sample(ts)
-    rs = np.empty_like(ts)
-    r = state.radius
-    rs[0] = r
-    for i in range(SLIDE_STEPS):
-        q, om = 0.5 * (qs[i] + qs[i + 1]), 0.5 * (ws[i] + ws[i + 1])
-        u = ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + om * r) if q < 0 else 0.0
-        r += max(u, 0.0) * (ts[i + 1] - ts[i])
-        rs[i + 1] = r
+    n_hold = int(math.ceil(hold / ROLL_TIME_STEP)) if caught is not None else 0
+    n_push = max(int(math.ceil(seg.t1 / ROLL_TIME_STEP)), 8)
+    t_push = np.linspace(0.0, seg.t1, n_push + 1)
+    q_push, w_push = seg.sample(t_push)
+    ts = np.concatenate([np.linspace(-hold, 0.0, n_hold + 1)[:-1], t_push]) if n_hold else t_push
+    qs = np.concatenate([np.full(n_hold, q_a), q_push])
+    ws = np.concatenate([np.zeros(n_hold), w_push])
+    if caught is not None:
+        radius, _, trace = roll_and_slide(ctx, caught, ctx.edges[e].normal + TWO_PI * round(
+            (caught.contact_direction - ctx.edges[e].normal) / TWO_PI), ts, qs, ws)
+    else:
+        trace = np.empty(len(ts))
+        r = trace[0] = state.radius
+        for i in range(len(ts) - 1):
+            q, om = 0.5 * (qs[i] + qs[i + 1]), 0.5 * (ws[i] + ws[i + 1])
+            u = ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + om * r) if q < 0 else 0.0
+            r += max(u, 0.0) * (ts[i + 1] - ts[i])
+            trace[i + 1] = r
+        radius = r
     m0, m1 = ctx.margins_of(e)
     b = ctx.cell.belt
-    xs = np.concatenate([ctx.world_hull(e, float(ri), float(qi))[:, 0] for ri, qi in zip(rs[::6], qs[::6])])
+    xs = ctx.world_hull(e, radius, q_to)[:, 0]
     margins = {
         **_angle_margins(ctx, q_to, f"{label} angle"),
-        f"{label}: edge clear of the pivot": state.radius - m0 - FENCE_END_MARGIN,
-        f"{label}: edge on the fence (length)": ctx.L - (float(rs[-1]) + m1) - FENCE_END_MARGIN,
+        f"{label}: part on the fence": float(min(np.min(trace), ctx.L - np.max(trace))) - FENCE_END_MARGIN,
+        f"{label}: edge clear of the pivot": radius - m0 - FENCE_END_MARGIN,
+        f"{label}: edge on the fence (length)": ctx.L - (radius + m1) - FENCE_END_MARGIN,
         f"{label}: on the belt": float(min(xs.min() - b.x_min, b.x_max - xs.max())) - BELT_MARGIN,
     }
     motions = (FenceMotion.move(q_to, w, label=label),)
     return Prediction("converging_push", {"from_angle": q_a, "to_angle": q_to, "speed": w,
-                                          "slide": float(rs[-1] - state.radius)},
-                      state, RestState(e, float(rs[-1]), q_to), seg.t1, motions, margins)
+                                          "slide": float(radius - state.radius)},
+                      state, RestState(e, float(radius), q_to), seg.t1, motions, margins)
 
 
 def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta_minus: float,
@@ -685,8 +841,12 @@ def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta
                                   f"({math.degrees(ctx.friction_angle):.1f} deg): theta_minus "
                                   f"{math.degrees(theta_minus):.1f} deg (a turn catches there)")
     up = stable_push(ctx, state, theta_plus, label="push to theta_plus")
-    catch, info = release_and_catch(ctx, up.after, theta_minus, expected_edge, label="catch at theta_minus")
-    back = converging_push(ctx, catch.after, 0.0)
+    catch, info = release_and_catch(ctx, up.after, theta_minus, expected_edge, label="catch at theta_minus",
+                                    rests=False)
+    # the part may still be rolling (on a fence this steep it slides as it turns): followed in time from its
+    # landing through the settle hold and the push back
+    back = converging_push(ctx, catch.after, 0.0, caught=info,
+                           hold=catch.duration - info.drop_time - info.landing_time)
     _, normal, lo, hi = ctx.catch_outcome(info.contact_direction, 0.0)
     _, normal_s, lo_s, hi_s = ctx.catch_outcome(info.contact_direction, info.shift)
     same = abs(normal - normal_s) < 1e-9
@@ -695,9 +855,8 @@ def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta
         -abs(wrap_to_pi(phi - (lo_s if phi < lo_s else hi_s))) - 1e-3
     convergence = Prediction("convergence", {}, back.after, back.after, 0.0, (),
                              {"converging push: the part stays in the caught edge's basin": conv})
-    return _chain("convergent_turn", {"theta_plus": theta_plus, "theta_minus": theta_minus,
-                                      "slide": float(back.parameters["slide"])},
-                  state, [up, catch, back, convergence])
+    return _chain("convergent_turn", {"theta_plus": theta_plus, "theta_minus": theta_minus}, state,
+                  [up, catch, back, convergence])
 
 
 def jog_in(ctx: FeedContext, state: RestState, t: float) -> Prediction:
