@@ -551,27 +551,29 @@ def _landing_slip_rate(ctx: FeedContext, r: np.ndarray, q: float, fence_speed: f
     velocity. ``fence_speed``: the fence's own normal speed at the contact (qdot s, a fence turning toward the
     part). Returns (slip speed of the vertex along the fence, m/s; part angular velocity, rad/s)."""
     v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
-    w = np.array([-r[1], r[0]])
-    A = np.eye(2) + np.outer(w, w) / c2
-    u0 = np.array([v * math.sin(q), v * math.cos(q) + fence_speed])
-    F = np.linalg.solve(A, u0)
-    if F[1] > 0 and abs(F[0]) <= mu * F[1]:
-        return 0.0, float(w @ F) / c2
+    wx, wy = -float(r[1]), float(r[0])
+    ux, uy = v * math.sin(q), v * math.cos(q) + fence_speed
+    # A^-1 = I - w w^T / (c^2 + |w|^2) (Sherman-Morrison); scalar arithmetic: this runs for every landing step
+    wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
+    fx, fy = ux - wu * wx, uy - wu * wy
+    if fy > 0 and abs(fx) <= mu * fy:
+        return 0.0, (wx * fx + wy * fy) / c2
     ca, sa = 1.0 / math.sqrt(1 + mu * mu), mu / math.sqrt(1 + mu * mu)
     best = None
     for sgn in (1.0, -1.0):
-        d = np.array([sgn * sa, ca])
-        Ad = A @ d
-        if Ad[1] <= 1e-15:
+        dx, dy = sgn * sa, ca
+        wd = (wx * dx + wy * dy) / c2
+        adx, ady = dx + wd * wx, dy + wd * wy          # A d
+        if ady <= 1e-15:
             continue
-        kf = u0[1] / Ad[1]
-        slip = kf * Ad[0] - u0[0]
+        kf = uy / ady
+        slip = kf * adx - ux
         if slip * sgn <= 1e-15:      # friction (along sgn x) opposes the slip
-            cand = (slip, kf * float(w @ d) / c2)
+            cand = (slip, kf * wd)
             if best is None or abs(cand[0]) < abs(best[0]):
                 best = cand
     if best is None:                 # degenerate (slip ~ 0 on both edges): sticking is the limit
-        return 0.0, float(w @ F) / c2
+        return 0.0, (wx * fx + wy * fy) / c2
     return best
 
 
