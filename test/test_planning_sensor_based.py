@@ -317,3 +317,52 @@ def test_a_part_left_near_the_fence_end_is_brought_inward(rect):
         over = P.RestState(e, rect.L - m1 + 0.5e-3, 0.0)
         why = S.immobile_reason(rect, over)
         assert why is not None and "fence's end" in why and "pivot" not in why, why
+
+
+def test_plan_from_a_pose_sensed_on_an_inclined_fence_pushes_back_first(tri):
+    """Replanning after a catch: the part was sensed at rest on the fence at -0.2 rad. The plan starts with the
+    stable push back to 0 and passes the checker from that fence angle; a start fence angle above 0 or below
+    the cell's range is refused."""
+    e = edge_with_normal(tri, 270)
+    q0 = -0.2
+    start = tri.pose(e, 0.16, q0)
+    plan = S.plan_with_context(tri, start, start_fence_angle=q0)
+    first = plan.primitives[0]
+    assert first.type == "stable_push" and first.fence_angles == (0.0,)
+    assert first.parameters["from_angle"] == pytest.approx(q0)
+    assert first.radius_before == pytest.approx(0.16, abs=1e-9)
+    res = check_plan(plan, tri.part, CELL, start, start_fence_angle=q0, goal_edge=edge_with_normal(
+        tri, math.degrees(plan.goal_edge) % 360), goal_radius=plan.goal_radius)
+    assert res.ok, res.violations
+    assert plan_trajectory(plan, CELL, q0).sample(0.0)[0] == pytest.approx(q0)
+    for bad in (0.1, CELL.fence.angle_min - 0.1):
+        with pytest.raises(S.PlanningError, match="start fence angle"):
+            S.plan_with_context(tri, tri.pose(e, 0.16, bad), start_fence_angle=bad)
+
+
+def test_a_faster_plan_with_more_than_three_turns_is_reported(rect, monkeypatch):
+    """The rule: a sequence of at most three turns is always optimised, and when the fastest plan has more turns
+    the plan says so with both times. Start on the goal edge: the plans are the jogs alone (no turn) and the
+    full loop (four turns). The real optimiser is used; only the jogs-alone candidate is made to look slower,
+    so that the loop wins."""
+    goal = S.select_goal(rect, 0, None)[0]
+    radius = S.default_goal_radius(rect, goal)
+    start = rect.pose(goal, radius - 0.03, 0.0)
+    real = S.optimise_sequence
+
+    def slow_short(ctx, state, steps, goal_radius, jogs, *args, **kwargs):
+        cand = real(ctx, state, steps, goal_radius, jogs, *args, **kwargs)
+        if cand is not None and not steps:
+            cand.time += 1000.0
+        return cand
+    monkeypatch.setattr(S, "optimise_sequence", slow_short)
+    plan = S.plan_with_context(rect, start)
+    turns = [p for p in plan.primitives if p.type == "turn"]
+    assert len(turns) == 4
+    (note,) = [n for n in plan.notes if "at most three turns" in n]
+    assert "4 turns" in note
+    check(plan, rect, start, goal_edge=goal, goal_radius=radius)
+    monkeypatch.setattr(S, "optimise_sequence", real)
+    plain = S.plan_with_context(rect, start)
+    assert not any("at most three turns" in n for n in plain.notes)
+    assert not any(p.type == "turn" for p in plain.primitives)
