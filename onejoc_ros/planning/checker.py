@@ -215,16 +215,22 @@ def _check_rest(P: _Part, cell: Cell, edge: int, r: float, q: float, note, name:
     note(f"{name}: in balance", float(min(u + m0, m1 - u)))
 
 
+def _sample_ccw_move(cell: Cell, seg, dt: float, name: str, note) -> tuple[np.ndarray, np.ndarray]:
+    """Angles and speeds of a counter-clockwise move every dt; notes its direction and the push-speed limit."""
+    ts = np.arange(seg.t0, seg.t1 + dt, dt)
+    ts[-1] = min(ts[-1], seg.t1)
+    qs, ws = seg.sample(ts)
+    note(f"{name}: fence turns counter-clockwise", float(np.min(ws)), 1e-9)
+    note(f"{name}: speed <= push_speed", float(np.min(cell.fence.push_speed - np.abs(ws))), 1e-9)
+    return qs, ws
+
+
 def _check_push(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float, stability_step: float, note,
                 viol: list[str]) -> None:
     fe = cell.fence
     e = P.edges[edge]
     m0, m1 = e.foot_margins
-    ts = np.arange(seg.t0, seg.t1 + dt, dt)
-    ts[-1] = min(ts[-1], seg.t1)
-    qs, ws = seg.sample(ts)
-    note("push: fence turns counter-clockwise", float(np.min(ws)), 1e-9)
-    note("push: speed <= push_speed", float(np.min(fe.push_speed - np.abs(ws))), 1e-9)
+    qs, ws = _sample_ccw_move(cell, seg, dt, "push", note)
     note("push: edge on the fence", float(min(r - m0, fe.length - r - m1)))
     for qq in qs:
         hull = P.hull_world(edge, r, float(qq))
@@ -243,11 +249,7 @@ def _check_converging(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float,
     fe = cell.fence
     e = P.edges[edge]
     m0, m1 = e.foot_margins
-    ts = np.arange(seg.t0, seg.t1 + dt, dt)
-    ts[-1] = min(ts[-1], seg.t1)
-    qs, ws = seg.sample(ts)
-    note("converging push: fence turns counter-clockwise", float(np.min(ws)), 1e-9)
-    note("converging push: speed <= push_speed", float(np.min(fe.push_speed - np.abs(ws))), 1e-9)
+    qs, _ = _sample_ccw_move(cell, seg, dt, "converging push", note)
     hull = P.hull_world(edge, r, float(seg.q1))
     note("converging push: on the belt at its end",
          float(min(hull[:, 0].min() - cell.belt.x_min, cell.belt.x_max - hull[:, 0].max())))
