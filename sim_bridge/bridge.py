@@ -69,6 +69,7 @@ from sim_bridge.world import SimWorldError, World
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 FENCE_JOINT = "fence"
+DIRECT_STALE = 0.05       # s: fence_follow direct without a setpoint for this long stops the fence where it is
 
 
 def _stamp(t: float) -> Time:
@@ -127,7 +128,13 @@ class SimBridge(Node):
                               "rate-limited tracker: never past a stop, about one command period behind)")
         if self.fence_follow not in ("direct", "track"):
             raise ValueError(f"parameter fence_follow must be direct or track, got {self.fence_follow!r}")
+        self.direct_delay = p("direct_delay", 0.02, "fence_follow direct: the fence runs through the driver's "
+                              "setpoints by their stamps, this much behind them (linear between setpoints, so "
+                              "its position never jumps), s. 0: each setpoint applied when it arrives (the fence "
+                              "then steps back and forth by the arrival jitter: -0.6..1.4 rad/s on a 0.5 rad/s "
+                              "push, which shook parts loose on a steep fence)", float_range=(0.0, 0.2))
         self._direct_stale = False
+        self._setpoints: list[tuple[float, float, float]] = []     # (stamp, position, velocity), fence_follow direct
         self.servo_id = p("servo_id", 1, "Dynamixel id of the emulated servo", int_range=(0, 252))
         self.servo_zero = p("servo_zero", math.pi, "shaft angle at fence angle 0, rad", float_range=(-10.0, 10.0))
         self.servo_direction = p("servo_direction", 1, "+1: fence angle = shaft angle - zero; -1: reversed",
@@ -283,12 +290,57 @@ class SimBridge(Node):
         self.goals_received += 1
         try:
             if self.fence_follow == "direct":
-                self.world.set_fence_state(float(msg.position), float(msg.velocity))
+                self._add_setpoint(msg)
                 self._direct_stale = False
             else:
                 self.world.set_fence_target(float(msg.position), float(msg.velocity))
         except SimWorldError as exc:
             self.get_logger().warning(f"fence goal ignored: {exc}")
+
+    def _add_setpoint(self, msg: FenceCommand) -> None:
+        position, velocity = float(msg.position), float(msg.velocity)
+        if not (math.isfinite(position) and math.isfinite(velocity)):
+            raise SimWorldError(f"fence setpoint must be finite, got {position}, {velocity}")
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if stamp <= 0.0 or self.direct_delay <= 0.0:
+            # unstamped (or no delay): the fence is at the setpoint now and moves on at its velocity
+            self._setpoints.clear()
+            self.world.set_fence_state(position, velocity)
+            return
+        if self._setpoints and stamp <= self._setpoints[-1][0]:
+            if stamp < self._setpoints[-1][0] - 1.0:      # a new timeline (a restarted driver): start again
+                self._setpoints.clear()
+            else:                                        # late or repeated: the newer ones already say more
+                return
+        self._setpoints.append((stamp, position, velocity))
+        horizon = self.world.time - self.direct_delay - 0.1
+        while len(self._setpoints) > 2 and self._setpoints[1][0] < horizon:
+            self._setpoints.pop(0)
+
+    def _setpoint_at(self, t: float) -> float | None:
+        """The driver's setpoint timeline at time ``t``: linear between the setpoints around it (the limiter
+        integrates p[k+1] = p[k] + v[k+1] dt, so that slope is its own limited velocity), after the last one
+        moving on at its velocity (at most DIRECT_STALE), before the first one at it."""
+        sp = self._setpoints
+        if not sp:
+            return None
+        if t >= sp[-1][0]:
+            stamp, p, v = sp[-1]
+            return p + v * min(t - stamp, DIRECT_STALE)
+        if t <= sp[0][0]:
+            return sp[0][1]
+        for (t0, p0, _), (t1, p1, _) in zip(reversed(sp[:-1]), reversed(sp[1:])):
+            if t0 <= t:
+                return p0 + (p1 - p0) * (t - t0) / (t1 - t0)
+        return sp[0][1]
+
+    def _follow_setpoints(self) -> None:
+        """fence_follow direct: over the next step the fence moves from where it is to the setpoint timeline
+        ``direct_delay`` behind the step's end (continuous: it never jumps)."""
+        w = self.world
+        target = self._setpoint_at(w.time + self.clock_period - self.direct_delay)
+        if target is not None:
+            w.set_fence_state(w.fence_angle, (target - w.fence_angle) / self.clock_period)
 
     def _shape(self, name: str) -> PartShape:
         if not name or name == self.part_shape.name:
@@ -357,6 +409,9 @@ class SimBridge(Node):
             # no setpoint for 50 ms: stop where it is rather than moving on at the last velocity
             w.set_fence_state(w.fence_angle, 0.0)
             self._direct_stale = True
+            self._setpoints.clear()
+        elif self.emulator is None and self.fence_follow == "direct" and not self._direct_stale and self._setpoints:
+            self._follow_setpoints()
         if self.emulator is None:
             w.step(self.clock_period)
         else:

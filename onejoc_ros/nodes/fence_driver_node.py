@@ -46,7 +46,8 @@ from onejoc_ros.fence.controller import DriverStatus, FenceController
 from onejoc_ros.fence.limits import MotionLimits
 from onejoc_ros.fence.sim_backend import SimBackend
 from onejoc_ros.fence.supervisor import SupervisorState
-from onejoc_ros.nodes.conversions import FENCE_JOINT, fence_command_msg, fence_from_joint_state, seconds_to_time
+from onejoc_ros.nodes.conversions import (FENCE_JOINT, fence_command_msg, fence_from_joint_state, seconds_to_time,
+                                          time_to_seconds)
 from onejoc_ros.nodes.parameters import declare, run_node
 from onejoc_ros.stack.description import resolve_config_path
 
@@ -92,6 +93,13 @@ class FenceDriverNode(Node):
                                         "at once", int_range=(1, 1000))
         self.sim_state_timeout = d("sim_state_timeout", 0.5, "sim: a plant state older than this (s) is a lost "
                                    "link; 0: off", float_range=(0.0, 60.0))
+        self.command_sampling = d("command_sampling", 0.02, "s: each control cycle follows the latest fence/command "
+                                  "moved along its own velocity to the cycle's time, for at most this long after "
+                                  "its stamp (0: the latest command as it is). Without it, a 100 Hz command "
+                                  "stream sampled by the unsynchronised 100 Hz cycle is followed one or two "
+                                  "commands late in turn: in simulated time the fence's speed jittered by -130 to "
+                                  "+180 % on a 0.5 rad/s push and shook parts loose on a steep fence "
+                                  "(docs/stack.md)", float_range=(0.0, 0.1))
         self.joint_name = d("joint_name", FENCE_JOINT, "joint name in joint_states")
         self.connect_retry_period = d("connect_retry_period", 1.0, "s between connection attempts",
                                       float_range=(0.05, 60.0))
@@ -112,6 +120,7 @@ class FenceDriverNode(Node):
 
         self._sim_state: FenceState | None = None
         self._cycle_t: float | None = None
+        self._latest_command: tuple[float, float, float, float] | None = None   # (received, stamp, position, velocity)
         self._port_from_topic: str | None = None
         if self.backend_name == "sim":
             self.goal_pub = self.create_publisher(FenceCommand, "sim/fence/goal", reliable)
@@ -225,6 +234,7 @@ class FenceDriverNode(Node):
             if self.controller is None:
                 self._publish_diagnostics(t, None, force=False)
                 return
+        self._sample_command(t)
         status = self.controller.update(t)
         self._last_status = status
         if status.comm_error is not None and status.state is not SupervisorState.FAULT:
@@ -249,13 +259,36 @@ class FenceDriverNode(Node):
         if not (math.isfinite(msg.position) and math.isfinite(msg.velocity)):
             self.get_logger().warning(f"ignored a non-finite fence command ({msg.position}, {msg.velocity})")
             return
-        self.controller.command(self._now(), msg.position, msg.velocity)
+        now = self._now()
+        stamp = time_to_seconds(msg.header.stamp)
+        if not (stamp > 0.0 and abs(now - stamp) <= 1.0):      # unstamped, or another clock: as received
+            stamp = now
+        if self.controller.command(now, msg.position, msg.velocity):
+            self._latest_command = (now, stamp, float(msg.position), float(msg.velocity))
+        else:
+            self._latest_command = None
+
+    def _sample_command(self, t: float) -> None:
+        """Give the controller the latest command sampled at the cycle time ``t``: its position moved along its
+        feed-forward velocity by its age (the time since its stamp, at most ``command_sampling``), while it is
+        at most ``command_sampling`` old. The command stream is a sampled trajectory (position and velocity at
+        the stamp), so this is where the stream is at ``t``; a stream that stops sending is followed at most
+        ``command_sampling`` on (v x 20 ms), and the watchdog counts from then."""
+        latest = self._latest_command
+        if latest is None or self.command_sampling <= 0.0 or self.controller is None:
+            return
+        received, stamp, position, velocity = latest
+        if t - received > self.command_sampling or t <= stamp:
+            return
+        age = min(t - stamp, self.command_sampling)
+        self.controller.command(t, position + velocity * age, velocity)
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         t = self._now()
         if self.controller is None:
             response.success, response.message = False, f"fence backend not connected: {self._connect_error}"
             return response
+        self._latest_command = None
         tr = self.controller.estop(t, "e-stop service")
         response.success = True
         response.message = str(tr) if tr is not None else f"already {self.controller.state.value}"
