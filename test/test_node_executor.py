@@ -320,6 +320,35 @@ def test_sections_stop_after_every_catch():
     assert [m for s in sections for m in range(s.first, s.last + 1)] == list(range(len(plan.motions)))
 
 
+def test_a_symmetric_part_is_planned_from_the_reading_nearest_the_goal_edge():
+    from onejoc_ros.nodes.executor_node import equivalent_start
+
+    rect = load_part(resolve_config_path("parts/rectangle.yaml"))       # edges at 0, 90, 180, 270 deg; order 2
+    normals = [e.normal for e in stable_edges(rect)]
+    # vision reads a rectangle on a long edge as theta = 0 (the 270 deg edge), on a short one as theta = -90 deg
+    for theta, goal, want in ((0.0, 1, math.pi), (0.0, 3, 0.0), (0.0, 0, math.pi), (0.0, 2, 0.0),
+                              (-math.pi / 2, 1, math.pi / 2), (-math.pi / 2, 0, -math.pi / 2)):
+        sensed = Pose2D(0.2, 0.0151, theta, symmetry=math.pi)
+        start = equivalent_start(rect, sensed, normals[goal])
+        assert math.cos(start.theta - want) == pytest.approx(1.0), (theta, goal)
+        # the same physical pose: centre of mass and contact radius unchanged, the resting edge the chosen one
+        assert fence_contact(rect, start, 0.0)[1] == pytest.approx(fence_contact(rect, sensed, 0.0)[1], abs=1e-12)
+        phi = fence_contact(rect, start, 0.0)[0]
+        assert min(abs(phi - n) % (2 * math.pi) for n in normals) < 1e-9
+        # turns lower the contact direction: the chosen edge is the goal or the fewest steps above it
+        steps = [(fence_contact(rect, replace_theta(sensed, theta + k * math.pi), 0.0)[0] - normals[goal] + 1e-9)
+                 % (2 * math.pi) for k in range(2)]
+        assert (phi - normals[goal] + 1e-9) % (2 * math.pi) == pytest.approx(min(steps))
+    # a part without rotational symmetry keeps vision's one reading
+    pose = Pose2D(0.2, 0.02, 0.3)
+    assert equivalent_start(PART, pose, EDGES[1].normal) is pose
+
+
+def replace_theta(pose: Pose2D, theta: float) -> Pose2D:
+    from dataclasses import replace
+    return replace(pose, theta=theta)
+
+
 def test_planner_abort_reason_is_passed_on(rig):
     _proc, harness, client = rig()
     harness.plans.append("infeasible: belt too narrow for any stable push")

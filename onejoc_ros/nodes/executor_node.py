@@ -76,6 +76,40 @@ def fence_contact(part: Part, pose: Pose2D, fence_angle: float) -> tuple[float, 
     return phi, radius
 
 
+def equivalent_start(part: Part, pose: Pose2D, goal_normal: float, fence_angle: float = 0.0) -> Pose2D:
+    """The reading of a sensed pose, among those its symmetry allows, that is fewest turns from the goal edge.
+
+    Vision knows theta only modulo ``pose.symmetry`` (a rectangle: pi, reported in [-pi/2, pi/2): always the same
+    one of its two long edges). When the part's centre of mass is its outline's symmetry centre, the readings
+    theta + k symmetry are one physical pose, and so are its edges e and e + n/k (the rectangle on its 90 deg
+    edge at radius r covers what it covers on its 270 deg edge at r). Taken literally, the reported reading made
+    every plan to the rectangle's goal edge 1 a loop of turns from edge 3, also for a part already on the goal
+    edge. Turns lower the contact direction, so the reading whose resting edge is the smallest counter-clockwise
+    step above the goal (0: on it) is chosen; the pose is unchanged for parts without that symmetry."""
+    sym = pose.symmetry
+    if not (math.isfinite(goal_normal) and 0.0 < sym < 2 * math.pi - 1e-6):
+        return pose
+    centroid = np.asarray(part.centroid if part.centroid is not None else part.center_of_mass, dtype=float)
+    if float(np.hypot(*(centroid - np.asarray(part.center_of_mass, dtype=float)))) > 1e-4:
+        return pose         # the readings are different physical poses: vision cannot tell, keep its own
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    world = (pose.x + c * centroid[0] - s * centroid[1], pose.y + s * centroid[0] + c * centroid[1])
+    tol = math.radians(3.0)
+    best, best_step = pose.theta, math.inf
+    for k in range(int(round(2 * math.pi / sym))):
+        theta = pose.theta + k * sym
+        phi = float(wrap_to_2pi(fence_angle - math.pi / 2 - theta))
+        step = (phi - goal_normal + tol) % (2 * math.pi)       # on the goal edge (within tol): ~0
+        if step < best_step:
+            best, best_step = theta, step
+    theta = float(wrap_to_pi(best))
+    if theta == pose.theta:
+        return pose
+    c, s = math.cos(theta), math.sin(theta)
+    return replace(pose, x=float(world[0] - (c * centroid[0] - s * centroid[1])),
+                   y=float(world[1] - (s * centroid[0] + c * centroid[1])), theta=theta)
+
+
 @dataclass(frozen=True)
 class Section:
     """A piece of a plan streamed in one go: motions ``first..last`` (indices into ``plan.motions``) ending at a
@@ -522,6 +556,13 @@ class ExecutorNode(Node):
         """A plan from ``pose`` to ``goal`` (edge index, radius; None: the planner's choice), by default the
         feed's goal."""
         edge, radius = self.feed_goal if goal is None else goal
+        if edge is not None:
+            start = equivalent_start(self.part, pose, self._edges[edge].normal)
+            if start is not pose:
+                self.get_logger().info(f"start pose read as ({start.x:.4f}, {start.y:.4f}, "
+                                       f"{math.degrees(start.theta):.1f} deg): the same pose up to the part's "
+                                       f"symmetry, fewer turns from the goal edge {edge}")
+            pose = start
         request = PlanFeed.Goal()
         request.start = pose_to_msg(pose)
         request.goal_edge = -1 if edge is None else int(edge)
@@ -617,8 +658,14 @@ class ExecutorNode(Node):
                                        resting_at=self.home_angle)
         self.get_logger().info(f"part {index}: settled at ({pose.x:.4f}, {pose.y:.4f}, "
                                f"{math.degrees(pose.theta):.1f} deg)")
+        goal_known = self.feed_goal[0] is not None
         plan, part = self._request_feed_plan(pose, goal_handle)
         self._latch_goal(plan)
+        edge, _ = self.feed_goal
+        if (not goal_known and edge is not None
+                and equivalent_start(self.part, pose, self._edges[edge].normal) is not pose):
+            # the planner chose the goal from the reading vision gave; another reading of the same pose is closer
+            plan, part = self._request_feed_plan(pose, goal_handle)
         replans = 0
         while True:
             self._current_plan = self._with_feed_goal(plan)

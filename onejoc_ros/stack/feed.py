@@ -109,6 +109,18 @@ def true_contact(part: Part, pose: Sequence[float], cell: Cell, q: float) -> dic
             "fence_lo": lo, "fence_hi": hi}
 
 
+def edge_period(part: Part) -> float:
+    """The period (rad) of the part's resting edges as a pose: 2 pi / the order of its outline's rotational
+    symmetry when its centre of mass is the symmetry centre (a rectangle on its 90 deg edge at radius r is where
+    it is on its 270 deg edge at r, and vision cannot tell them apart), else 2 pi."""
+    from onejoc_ros.vision.outline import symmetry_order
+
+    centroid = part.centroid if part.centroid is not None else part.center_of_mass
+    if float(np.hypot(*(np.asarray(centroid) - np.asarray(part.center_of_mass)))) > 1e-4:
+        return 2 * math.pi
+    return 2 * math.pi / symmetry_order(np.asarray(part.vertices, dtype=float))
+
+
 def angle_off(a: float, b: float, period: float) -> float:
     d = (a - b) % period
     return min(d, period - d)
@@ -128,7 +140,7 @@ def judge(record: FeedRecord, part: Part, cell: Cell, mode: str, stop_side: floa
         if not math.isfinite(record.goal_edge):
             problems.append("no goal edge (no plan)")
         else:
-            record.edge_error = angle_off(tc["edge"], record.goal_edge, 2 * math.pi)
+            record.edge_error = angle_off(tc["edge"], record.goal_edge, edge_period(part))
             if record.edge_error > EDGE_TOL:
                 problems.append(f"on edge {math.degrees(tc['edge']):.1f} deg, goal {math.degrees(record.goal_edge):.1f}")
         if math.isfinite(record.goal_radius):
@@ -489,6 +501,8 @@ class FeedJob:
             d = asdict(r)
             d.pop("trace")
             data["parts"].append(d)
+            # the plant's ground truth and the measured fence over the feed (for diagnosis: where the part went)
+            (self.out / f"trace_{r.index + 1}.json").write_text(json.dumps(_jsonable(r.trace)))
         (self.out / "summary.json").write_text(json.dumps(_jsonable(data), indent=2))
         try:
             from onejoc_ros.stack import plots
