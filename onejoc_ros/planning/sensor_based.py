@@ -479,7 +479,7 @@ class _JogCost:
         key = (edge, round(r_from, 3), inward)
         ok = self._start.get(key)
         if ok is None:
-            ok = any_jog(self.ctx, RestState(edge, r_from, 0.0), inward, cap=math.radians(35))
+            ok = any_jog(self.ctx, RestState(edge, r_from, 0.0), inward)   # the cap detail_jogs uses
             self._start[key] = ok
         return ok
 
