@@ -325,3 +325,22 @@ def test_converging_push_slides_only_beyond_the_friction_angle(bar):
     assert steep.after.radius == pytest.approx(0.15 + steep.parameters["slide"])
     with pytest.raises(P.PrimitiveInfeasible, match="counter-clockwise"):
         P.converging_push(bar, P.RestState(e, 0.15, 0.1))
+
+
+def test_convergent_turn_may_pass_an_edge_that_holds_only_on_the_steep_fence():
+    """A sheared parallelogram (60 mm bottom, 20 mm high, top shifted 40 mm): stable edges only top and bottom.
+    Flipping it from the bottom, the part rolls over its slanted end edge, whose balance point lies outside it
+    on a flat fence but just inside it (0.4 mm) on the steep fence where the sliding force leans by atan mu. A
+    turn's catch must come to rest, so there that edge would hold the part; the convergent turn pushes the
+    fence back to 0, where the edge cannot hold it: checked there."""
+    para = P.FeedContext(part_from_vertices([[0, 0], [0.06, 0], [0.10, 0.02], [0.04, 0.02]]), CELL)
+    assert para.k == 2
+    bottom = min(range(para.k), key=lambda i: abs(para.edges[i].normal - 1.5 * math.pi))
+    st = P.RestState(bottom, 0.2, 0.0)
+    tp, tm = math.radians(52.4), math.radians(-53.4)
+    ct = P.convergent_turn(para, st, tp, tm, expected_edge=1 - bottom)
+    assert ct.feasible, ct.violations()
+    name = "catch at theta_minus: no intermediate edge holds the part"
+    assert ct.margins[name] > 0
+    steep, _ = P.release_and_catch(para, P.RestState(bottom, 0.2, tp), tm, 1 - bottom, label="catch at theta_minus")
+    assert -1e-3 < steep.margins[name] < 0

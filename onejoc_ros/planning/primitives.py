@@ -503,8 +503,9 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     margins[f"{label}: first-contact vertex turns the part toward the caught edge"] = \
         sense * (psi - beta) - 0.5 * delta - ctx.catch_margin
     radius_landed, roll_time = _landing_radius(ctx, j, s_land, phi_c, new_edge, new_normal, q2)
-    # intermediate hull edges landed during the rotation must not hold the part
-    margins.update(_intermediate_margins(ctx, phi_c, new_normal, q2, label))
+    # intermediate hull edges landed during the rotation must not hold the part (a convergent turn's part may
+    # pause on one while the fence is steep: the push back to 0 must release it, so there it is checked at 0)
+    margins.update(_intermediate_margins(ctx, phi_c, new_normal, q2 if rests else 0.0, label))
     if rests:
         margins[f"{label}: balance on the new edge"] = ctx.balance_margin(new_edge, q2) - BALANCE_MARGIN
     roll = abs(new_normal - phi_c)
