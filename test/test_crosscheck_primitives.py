@@ -21,7 +21,7 @@ JOG_OUT_TOL = 3e-3              # m
 JOG_IN_TOL = 1.5e-3             # m: the landing model (quasi-static point push, slipping vertex): measured 0.3-0.4 mm
 CATCH_TOL = 3e-3                # m: after a turn's catch (measured within 1.6 mm; rolling without slip was off by
                                 # up to 25 mm, docs/crosscheck.md "Primitives")
-CONVERGENT_TOL = 10e-3          # m: after a convergent turn (measured 3-5 mm short: the part rolls and slides on the
+CONVERGENT_TOL = 10e-3          # m: after a convergent turn (measured within 2.7-4.4 mm: the part rolls and slides on the
                                 # steep fence, then is pushed back while still rolling)
 SETTLE_WAIT = 3.0               # s the fence holds still after a turn for the part to finish rolling
 
@@ -98,7 +98,8 @@ def test_turn_reaches_the_next_edge(name, edge, radius, theta_plus, theta_minus)
 
 # (part, start edge, radius, theta_plus, theta_minus): the pointed bar's flip (the planner's own convergent turn
 # from r = 0.15 m after two outward jogs, onejoc-plan feed, and a rounder one)
-CONVERGENT = [("pointed_bar", 1, 0.2179, 1.0507, -1.0245), ("pointed_bar", 1, 0.21, math.radians(60), math.radians(-60))]
+CONVERGENT = [("pointed_bar", 1, 0.2179, 1.0507, -1.0245), ("pointed_bar", 1, 0.21, math.radians(60), math.radians(-60)),
+              ("sheared_parallelogram", 1, 0.2, math.radians(52.4), math.radians(-53.4))]
 
 
 @pytest.mark.parametrize("name, edge, radius, theta_plus, theta_minus", CONVERGENT)
