@@ -29,8 +29,9 @@ from onejoc_ros.cell import Cell
 from onejoc_ros.mechanics.angles import TWO_PI, wrap_to_pi
 from onejoc_ros.mechanics.part import Part
 from onejoc_ros.planning.plan import Plan, timed
-from onejoc_ros.planning.primitives import (FENCE_END_MARGIN, FeedContext, Prediction, PrimitiveInfeasible,
-                                            RestState, convergent_turn, jog_in, jog_out, stable_push, to_primitive, turn)
+from onejoc_ros.planning.primitives import (BALANCE_MARGIN, FENCE_END_MARGIN, FeedContext, Prediction,
+                                            PrimitiveInfeasible, RestState, convergent_turn, jog_in, jog_out,
+                                            stable_push, to_primitive, turn)
 from onejoc_ros.planning.trajectory import move_time
 
 POSE_ANGLE_TOL = math.radians(3.0)   # rad, sensed orientation vs the nearest stable edge
@@ -209,7 +210,7 @@ def _leaves(ctx: FeedContext, e: int) -> bool:
             st = RestState(e, lo + f * (hi - lo), 0.0)
             for g in _step_grid(ctx, st, step):
                 try:
-                    if turn(ctx, st, float(g[0]), float(g[1]), expected_edge=b).feasible:
+                    if step_prediction(ctx, st, step, g).feasible:
                         return True
                 except PrimitiveInfeasible:
                     continue
@@ -318,19 +319,60 @@ def default_goal_radius(ctx: FeedContext, edge: int) -> float:
     return r
 
 
+# ------------------------------------------------------------------------------------------------ memo
+
+MEMO_MAX = 6000                      # model predictions kept per context (a plan needs ~500-3000)
+
+
+def _memoised(ctx: FeedContext, key: tuple, model: Callable[[], Prediction]) -> Prediction:
+    """``model()``, memoised per context on its exact arguments (``key``): the models are deterministic, so
+    a repeated evaluation (beam states sharing jog targets, finite-difference steps that leave earlier
+    steps unchanged, detailed jogs repeating the search's angles, the free-radius retry) returns the same
+    prediction, or raises the same PrimitiveInfeasible. Bounded: cleared when full."""
+    memo = ctx.__dict__.get("_sb_memo")
+    if memo is None or len(memo) >= MEMO_MAX:
+        memo = ctx.__dict__["_sb_memo"] = {}
+    hit = memo.get(key)
+    if hit is None:
+        try:
+            hit = (model(), None)
+        except PrimitiveInfeasible as exc:
+            hit = (None, str(exc))
+        memo[key] = hit
+    if hit[1] is not None:
+        raise PrimitiveInfeasible(hit[1])
+    return hit[0]
+
+
+def _zkey(x: float) -> tuple[float, float]:
+    """A float as a memo key that tells -0.0 from 0.0."""
+    return x, math.copysign(1.0, x)
+
+
 # ------------------------------------------------------------------------------------------------ jogs
 
 def _jog(ctx: FeedContext, state: RestState, t: float, inward: bool) -> Prediction:
-    return jog_in(ctx, state, t) if inward else jog_out(ctx, state, t)
+    t = float(t)
+    return _memoised(ctx, ("jog", state, _zkey(t), inward),
+                     lambda: jog_in(ctx, state, t) if inward else jog_out(ctx, state, t))
+
+
+def _jog_feasible(ctx: FeedContext, state: RestState, t: float, inward: bool) -> bool:
+    """Whether the jog is feasible. An outward jog's catch at -t must balance on the jogged edge (else it
+    lands elsewhere, also infeasible): that margin of the catch model depends on the edge and the fence
+    angle only (ctx.balance_margin), so it is tested first, without the drop."""
+    if not inward and ctx.balance_margin(state.edge, -t) - BALANCE_MARGIN < 0:
+        return False
+    try:
+        return _jog(ctx, state, t, inward).feasible
+    except PrimitiveInfeasible:
+        return False
 
 
 def max_jog_angle(ctx: FeedContext, state: RestState, inward: bool, cap: float = math.radians(45)) -> float:
     """Largest feasible jog angle (rad, 0.2 deg resolution) at ``state``; 0 when none."""
     def ok(t: float) -> bool:
-        try:
-            return _jog(ctx, state, t, inward).feasible
-        except PrimitiveInfeasible:
-            return False
+        return _jog_feasible(ctx, state, t, inward)
     ts = np.arange(math.radians(1.0), cap + 1e-9, math.radians(2.0))   # the same grid for every cap
     # the largest feasible grid angle: scan from the top, stop at the first
     lo = next((float(t) for t in ts[::-1] if ok(float(t))), None)
@@ -347,13 +389,18 @@ def max_jog_angle(ctx: FeedContext, state: RestState, inward: bool, cap: float =
 
 
 def any_jog(ctx: FeedContext, state: RestState, inward: bool, cap: float = math.radians(45)) -> bool:
-    """Whether some jog angle of max_jog_angle's grid is feasible (stops at the first)."""
-    for t in np.arange(math.radians(1.0), cap + 1e-9, math.radians(2.0))[::-1]:
-        try:
-            if _jog(ctx, state, float(t), inward).feasible:
-                return True
-        except PrimitiveInfeasible:
-            continue
+    """Whether some jog angle of max_jog_angle's grid is feasible (stops at the first; the angle that was
+    feasible last on this edge and direction is tried first, the others from the top)."""
+    ts = [float(t) for t in np.arange(math.radians(1.0), cap + 1e-9, math.radians(2.0))[::-1]]
+    hints = ctx.__dict__.setdefault("_sb_jog_hint", {})
+    hint = hints.get((state.edge, inward))
+    if hint in ts:
+        ts.remove(hint)
+        ts.insert(0, hint)
+    for t in ts:
+        if _jog_feasible(ctx, state, t, inward):
+            hints[(state.edge, inward)] = t
+            return True
     return False
 
 
@@ -390,10 +437,7 @@ def detail_jogs(ctx: FeedContext, state: RestState, target: float, tol: float = 
                 lo_b, hi_b = t, tmax
                 while hi_b - lo_b > math.radians(0.1):
                     mid = 0.5 * (lo_b + hi_b)
-                    try:
-                        ok = _jog(ctx, cur, mid, inward).feasible
-                    except PrimitiveInfeasible:
-                        ok = False
+                    ok = _jog_feasible(ctx, cur, mid, inward)
                     if ok:
                         hi_b = mid
                     else:
@@ -519,7 +563,9 @@ def _n_params(step: Step) -> int:
 def step_prediction(ctx: FeedContext, state: RestState, st: Step, g: Sequence[float]) -> Prediction:
     """The model of step ``st`` from ``state`` with angles ``g`` = (theta_plus, theta_minus)."""
     model = turn if st.kind == "turn" else convergent_turn
-    return model(ctx, state, float(g[0]), float(g[1]), expected_edge=st.edges[-1])
+    tp, tm, b = float(g[0]), float(g[1]), st.edges[-1]
+    return _memoised(ctx, (st.kind, state, _zkey(tp), _zkey(tm), b),
+                     lambda: model(ctx, state, tp, tm, expected_edge=b))
 
 
 def _radius_bounds(ctx: FeedContext, edge: int) -> tuple[float, float]:
@@ -603,8 +649,6 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
                     xx = np.concatenate([x0, [rt] if rt is not None else [], g])
                     nxt.append((t0 + jt + p.duration, xx, jb0 + (rt is not None,), preds0 + [p], p.after))
         if goal_radius is not None and st is steps[-1]:
-            # the end jogs must be able to start from where the last step leaves the part
-            nxt = [b for b in nxt if jogs.can_start(b[4].edge, b[4].radius, goal_radius)]
             nxt = [(b[0] + jogs.time(b[4].edge, b[4].radius, goal_radius),) + tuple(b[1:]) for b in nxt]
         if not nxt:
             return []
@@ -614,7 +658,10 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
         last = st is steps[-1]
         for b in nxt:
             if all(abs(b[4].radius - c[4].radius) > 0.01 for c in chosen):
-                if last and goal_radius is not None and not jogs.reaches(b[4], goal_radius):
+                # the end jogs must be able to start from where the last step leaves the part, and reach the
+                # goal (tested only for the states that would be kept: the same beam as filtering all first)
+                if last and goal_radius is not None and not (jogs.can_start(b[4].edge, b[4].radius, goal_radius)
+                                                             and jogs.reaches(b[4], goal_radius)):
                     continue
                 chosen.append(b)
             if len(chosen) >= width:
