@@ -52,6 +52,7 @@ from onejoc_ros.stack.description import resolve_config_path
 
 MODES = ("sensor_based", "sensorless")
 CATCH_TYPES = ("turn", "convergent_turn", "jog_in", "jog_out")   # primitives after which the part is re-sensed
+CATCH_UNSEEN_TIMEOUT = 0.5   # s after a catch's hold without any pose: the part is out of view, do not wait for it
 
 
 # -- pure helpers (no ROS state) -------------------------------------------------------------------------
@@ -455,7 +456,8 @@ class ExecutorNode(Node):
             time.sleep(0.005)
 
     def _wait_settled_pose(self, since: float, goal_handle: Any, deadline: float, what: str,
-                           resting_at: float | None = None, give_up: float = math.inf) -> Pose2D | None:
+                           resting_at: float | None = None, give_up: float = math.inf,
+                           give_up_unseen: float = math.inf) -> Pose2D | None:
         """The mean of the last ``settle_frames`` poses stamped after ``since`` once they agree (and, with
         ``resting_at`` = the fence angle, once the part rests on one of its stable edges on the fence: a part
         that turns slowly off an unstable balance at the start of a catch can look still for a few frames)."""
@@ -467,7 +469,7 @@ class ExecutorNode(Node):
             settled = self._settled(poses) if len(poses) == n else None
             if settled is not None and (resting_at is None or self.resting_edge(settled, resting_at) is not None):
                 return settled
-            if self.now() > give_up:
+            if self.now() > give_up or (not poses and self.now() > give_up_unseen):
                 return None
             if self.now() > next_report:   # say why it takes long
                 next_report = self.now() + 10.0
@@ -478,6 +480,10 @@ class ExecutorNode(Node):
                        if last else "") + (", settled but not resting on an edge" if settled is not None else ""))
             self._check(goal_handle, deadline, what)
             time.sleep(0.005)
+
+    def _seen_since(self, since: float) -> bool:
+        with self._lock:
+            return bool(self._poses) and self._poses[-1].stamp >= since
 
     def resting_edge(self, pose: Pose2D, fence_angle: float) -> int | None:
         """The index of the stable edge the part rests on at ``fence_angle`` (None: not resting on one)."""
@@ -633,9 +639,16 @@ class ExecutorNode(Node):
         now = self.now()
         since = now - max(0.0, min(hold.duration, 0.5))
         pose = self._wait_settled_pose(since, goal_handle, deadline, f"waiting for the part caught at {q:.3f} rad",
-                                       resting_at=q, give_up=now + self.catch_settle_timeout)
+                                       resting_at=q, give_up=now + self.catch_settle_timeout,
+                                       give_up_unseen=now + CATCH_UNSEEN_TIMEOUT)
         waited = self.now() - now
         prim = plan.primitives[section.primitive]
+        if pose is None and not self._seen_since(since):
+            # caught out of the camera's view (a part far out on a fence below 0 is beyond the image's lower
+            # edge): nothing to wait for; the check after the primitive, at 0, sees it again
+            self.get_logger().info(f"part {index}: not in view after the catch of primitive {section.primitive} "
+                                   f"({prim.type}) at {q:.3f} rad; going on with the plan")
+            return
         if pose is None:
             self.get_logger().warning(f"part {index}: not at rest {waited:.2f} s after the catch of primitive "
                                       f"{section.primitive} ({prim.type}) at {q:.3f} rad; going on with the plan")
