@@ -8,19 +8,20 @@ the stack's processes are stopped by the job (the runner kills whatever is left)
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
 
-from onejoc_ros.stack.feed import EDGE_TOL, RADIUS_TOL, FeedJob
+from onejoc_ros.stack.feed import EDGE_TOL, RADIUS_TOL, FeedJob, edge_period
 
 CASES = [
+    # sensor-based: the right triangle and two more parts (the seeds these cases always had), and the trapezoid
+    # (its centre of mass off the centroid). The rectangle's seed 3 is the hard one: a long turn with a steep
+    # catch that the stack's once jerky fence made slide 30 mm too far (docs/stack.md); the rectangle is
+    # symmetric, so its goal edge is judged up to that symmetry (feed.edge_period)
+    ("sensor_based", "parts/right_triangle.yaml", 2, 1),
+    ("sensor_based", "parts/rectangle.yaml", 1, 3),
+    ("sensor_based", "parts/l_bracket.yaml", 1, 1),
     ("sensor_based", "parts/trapezoid.yaml", 1, 2),
-    # the sensor-based right triangle, rectangle and L bracket do not feed reliably yet (the triangle failed one
-    # fresh-clone run of four: 11.4 mm short of its goal radius after six replans): in the stack the rectangle's turns land
-    # 30-40 mm farther out than the planner predicts (about 6 mm in the plant driven directly) and jog_in moves
-    # parts farther in than its model (by about d sin t), so replans may not converge on the goal radius; open
-    # in issue 7 with the diagnosis (docs/sensor_based.md, docs/stack.md)
     ("sensorless", "parts/right_triangle.yaml", 1, 1),
     ("sensorless", "parts/rectangle.yaml", 1, 2),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
@@ -43,10 +44,11 @@ def test_every_part_ends_at_the_goal(tmp_path, mode, part, count, seed):
     assert not failures, "\n".join(failures)
     # the same goal for every part of the feed (sensor-based: edge and radius; sensorless: the final orientations)
     assert data["summary"]["goal"]["same_for_every_part"]
+    period = edge_period(job.part)       # 2 pi, or pi for the rectangle (one pose on either long edge)
     for p in data["parts"]:
         assert p["outcome"] == "succeeded"
         if mode == "sensor_based":
             assert abs(p["contact_radius"] - p["goal_radius"]) <= RADIUS_TOL
-            assert min(abs(p["edge_normal"] - p["goal_edge"]) % (2 * math.pi),
-                       2 * math.pi - abs(p["edge_normal"] - p["goal_edge"]) % (2 * math.pi)) <= EDGE_TOL
+            assert min(abs(p["edge_normal"] - p["goal_edge"]) % period,
+                       period - abs(p["edge_normal"] - p["goal_edge"]) % period) <= EDGE_TOL
     assert summary["succeeded"] == count

@@ -10,13 +10,15 @@ the next part is put on the belt upstream (``sim/spawn_next``: a seeded random p
 true pose (``sim/ground_truth``, which nothing in the stack uses) decides success:
 
 - sensor-based: the part rests on the fence (within ``CONTACT_TOL``) on the plan's goal edge (within
-  ``EDGE_TOL``) at the plan's goal contact radius (within ``RADIUS_TOL``);
+  ``EDGE_TOL``, up to the part's symmetry: :func:`edge_period`) at the plan's goal contact radius (within
+  ``RADIUS_TOL``);
 - sensorless: the part rests on the fence on one of the plan's final orientations (up to the push function's
   period), against the stop of the plan's final tilt (within ``STOP_TOL``).
 
 It prints one line per part and a summary, and writes into ``--out``: ``summary.json`` (machine-readable),
 ``feed_<i>.png`` (the part and the fence over time for one feed), ``plan_<i>.png`` (the plan's stages and the
-fence angle against time), and ``logs/<node>.log``. Runs in simulated time (``use_sim_time``), faster than
+fence angle against time), ``trace_<i>.json`` (the true pose and the measured fence over one feed), and
+``logs/<node>.log``. Runs in simulated time (``use_sim_time``), faster than
 real time by the plant's real-time factor. Exit code: 0 when every part succeeded, 1 otherwise, 2 for bad
 arguments.
 """
