@@ -704,6 +704,11 @@ class ExecutorNode(Node):
                                                f"waiting for a settled pose after primitive {section.primitive}",
                                                resting_at=q)
                 off_plan = self._off_plan(part, pose, q, predicted.edge_after, predicted.radius_after)
+                phi, r = fence_contact(part, pose, q)
+                self.get_logger().info(f"part {index}: after primitive {section.primitive} ({predicted.type}): "
+                                       f"edge {math.degrees(phi):.1f} deg, radius {r * 1e3:.1f} mm (plan "
+                                       f"{math.degrees(predicted.edge_after):.1f} deg, "
+                                       f"{predicted.radius_after * 1e3:.1f} mm)")
                 if off_plan:
                     self.get_logger().warning(f"part {index}: off the plan after primitive {section.primitive} "
                                               f"({predicted.type}): {off_plan}")
