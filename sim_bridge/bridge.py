@@ -64,6 +64,7 @@ from std_srvs.srv import Trigger
 
 from onejoc_ros.cell import CellError, load_cell
 from sim_bridge.config import SimConfigError, load_sim_config, replace
+from sim_bridge.fence import SetpointTimeline
 from sim_bridge.parts import PartShape, SimPartError, load_part
 from sim_bridge.world import SimWorldError, World
 
@@ -134,7 +135,7 @@ class SimBridge(Node):
                               "then steps back and forth by the arrival jitter: -0.6..1.4 rad/s on a 0.5 rad/s "
                               "push, which shook parts loose on a steep fence)", float_range=(0.0, 0.2))
         self._direct_stale = False
-        self._setpoints: list[tuple[float, float, float]] = []     # (stamp, position, velocity), fence_follow direct
+        self._setpoints = SetpointTimeline(hold_after=DIRECT_STALE)   # fence_follow direct
         self.servo_id = p("servo_id", 1, "Dynamixel id of the emulated servo", int_range=(0, 252))
         self.servo_zero = p("servo_zero", math.pi, "shaft angle at fence angle 0, rad", float_range=(-10.0, 10.0))
         self.servo_direction = p("servo_direction", 1, "+1: fence angle = shaft angle - zero; -1: reversed",
@@ -307,38 +308,13 @@ class SimBridge(Node):
             self._setpoints.clear()
             self.world.set_fence_state(position, velocity)
             return
-        if self._setpoints and stamp <= self._setpoints[-1][0]:
-            if stamp < self._setpoints[-1][0] - 1.0:      # a new timeline (a restarted driver): start again
-                self._setpoints.clear()
-            else:                                        # late or repeated: the newer ones already say more
-                return
-        self._setpoints.append((stamp, position, velocity))
-        horizon = self.world.time - self.direct_delay - 0.1
-        while len(self._setpoints) > 2 and self._setpoints[1][0] < horizon:
-            self._setpoints.pop(0)
-
-    def _setpoint_at(self, t: float) -> float | None:
-        """The driver's setpoint timeline at time ``t``: linear between the setpoints around it (the limiter
-        integrates p[k+1] = p[k] + v[k+1] dt, so that slope is its own limited velocity), after the last one
-        moving on at its velocity (at most DIRECT_STALE), before the first one at it."""
-        sp = self._setpoints
-        if not sp:
-            return None
-        if t >= sp[-1][0]:
-            stamp, p, v = sp[-1]
-            return p + v * min(t - stamp, DIRECT_STALE)
-        if t <= sp[0][0]:
-            return sp[0][1]
-        for (t0, p0, _), (t1, p1, _) in zip(reversed(sp[:-1]), reversed(sp[1:])):
-            if t0 <= t:
-                return p0 + (p1 - p0) * (t - t0) / (t1 - t0)
-        return sp[0][1]
+        self._setpoints.add(stamp, position, velocity, now=self.world.time - self.direct_delay)
 
     def _follow_setpoints(self) -> None:
         """fence_follow direct: over the next step the fence moves from where it is to the setpoint timeline
         ``direct_delay`` behind the step's end (continuous: it never jumps)."""
         w = self.world
-        target = self._setpoint_at(w.time + self.clock_period - self.direct_delay)
+        target = self._setpoints.at(w.time + self.clock_period - self.direct_delay)
         if target is not None:
             w.set_fence_state(w.fence_angle, (target - w.fence_angle) / self.clock_period)
 

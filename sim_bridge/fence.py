@@ -108,3 +108,54 @@ class JointTracker:
         # rounding must not carry a joint that was inside the range out of it
         self.angle = min(max(new, min(self.angle_min, p)), max(self.angle_max, p))
         self.velocity = new_v
+
+
+class SetpointTimeline:
+    """The fence setpoints of an external driver as a timeline: (stamp, position, velocity) in stamp order.
+
+    A driver's limiter integrates ``p[k+1] = p[k] + v[k+1] dt``, so between two setpoints the fence moves
+    linearly at the later one's (limited) velocity; after the last one it moves on at that velocity, for at most
+    ``hold_after`` (then it stays); before the first one it is at it. The plant reads it a fixed delay behind
+    the setpoints' stamps, which the messages then always cover: the fence never jumps, whatever the messages'
+    arrival jitter (applied on arrival, a 0.5 rad/s stream moved the fence at -0.6..1.4 rad/s).
+    """
+
+    def __init__(self, hold_after: float = 0.05, keep: float = 0.1) -> None:
+        self.hold_after = hold_after
+        self.keep = keep
+        self._points: list[tuple[float, float, float]] = []
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def clear(self) -> None:
+        self._points.clear()
+
+    def add(self, stamp: float, position: float, velocity: float, now: float | None = None) -> bool:
+        """A setpoint; False (ignored) when it is not newer than the last one. A stamp more than 1 s older than
+        the last one starts a new timeline (a restarted driver). ``now``: drop points older than ``keep``."""
+        pts = self._points
+        if pts and stamp <= pts[-1][0]:
+            if stamp >= pts[-1][0] - 1.0:
+                return False
+            pts.clear()
+        pts.append((float(stamp), float(position), float(velocity)))
+        if now is not None:
+            while len(pts) > 2 and pts[1][0] < now - self.keep:
+                pts.pop(0)
+        return True
+
+    def at(self, t: float) -> float | None:
+        """The fence angle of the timeline at ``t`` (None: no setpoint yet)."""
+        pts = self._points
+        if not pts:
+            return None
+        if t >= pts[-1][0]:
+            stamp, p, v = pts[-1]
+            return p + v * min(t - stamp, self.hold_after)
+        if t <= pts[0][0]:
+            return pts[0][1]
+        for (t0, p0, _), (t1, p1, _) in zip(reversed(pts[:-1]), reversed(pts[1:])):
+            if t0 <= t:
+                return p0 + (p1 - p0) * (t - t0) / (t1 - t0)
+        return pts[0][1]

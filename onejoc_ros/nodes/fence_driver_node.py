@@ -27,7 +27,8 @@ Times are the node clock's (``use_sim_time`` works).
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections import deque
+from typing import Any, Sequence
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -55,6 +56,23 @@ BACKENDS = ("sim", "dynamixel")
 _LEVELS = {SupervisorState.ACTIVE: DiagnosticStatus.OK, SupervisorState.WAITING: DiagnosticStatus.OK,
            SupervisorState.TIMED_OUT: DiagnosticStatus.WARN, SupervisorState.ESTOPPED: DiagnosticStatus.WARN,
            SupervisorState.FAULT: DiagnosticStatus.ERROR}
+
+
+def command_at(commands: Sequence[tuple[float, float, float]], t: float) -> tuple[float, float] | None:
+    """The command stream ``(stamp, position, velocity)`` (in stamp order) at time ``t``: linear between the two
+    commands around ``t``, the newest one after it, the oldest one before it (never extrapolated: the stream's
+    samples bound where it goes). None without commands."""
+    if not commands:
+        return None
+    if t >= commands[-1][0]:
+        return commands[-1][1], commands[-1][2]
+    if t <= commands[0][0]:
+        return commands[0][1], commands[0][2]
+    for (t0, p0, v0), (t1, p1, v1) in zip(reversed(commands[:-1]), reversed(commands[1:])):
+        if t0 <= t:
+            f = (t - t0) / (t1 - t0)
+            return p0 + f * (p1 - p0), v0 + f * (v1 - v0)
+    return commands[0][1], commands[0][2]
 
 
 class FenceDriverNode(Node):
@@ -93,13 +111,12 @@ class FenceDriverNode(Node):
                                         "at once", int_range=(1, 1000))
         self.sim_state_timeout = d("sim_state_timeout", 0.5, "sim: a plant state older than this (s) is a lost "
                                    "link; 0: off", float_range=(0.0, 60.0))
-        self.command_sampling = d("command_sampling", 0.02, "s: each control cycle follows the latest fence/command "
-                                  "moved along its own velocity to the cycle's time, for at most this long after "
-                                  "its stamp (0: the latest command as it is). Without it, a 100 Hz command "
-                                  "stream sampled by the unsynchronised 100 Hz cycle is followed one or two "
-                                  "commands late in turn: in simulated time the fence's speed jittered by -130 to "
-                                  "+180 % on a 0.5 rad/s push and shook parts loose on a steep fence "
-                                  "(docs/stack.md)", float_range=(0.0, 0.1))
+        self.command_delay = d("command_delay", 0.015, "s: each control cycle follows the fence/command stream "
+                               "this far behind the cycle's time, linearly between the commands around it (the "
+                               "newest one once the stream is that late; 0: the newest command as it is). The "
+                               "latest command as it is was, in simulated time, one or two 100 Hz commands late "
+                               "in turn: the fence's speed jittered by -130..+180 % on a 0.5 rad/s push and shook "
+                               "parts loose on a steep fence (docs/stack.md)", float_range=(0.0, 0.1))
         self.joint_name = d("joint_name", FENCE_JOINT, "joint name in joint_states")
         self.connect_retry_period = d("connect_retry_period", 1.0, "s between connection attempts",
                                       float_range=(0.05, 60.0))
@@ -120,7 +137,8 @@ class FenceDriverNode(Node):
 
         self._sim_state: FenceState | None = None
         self._cycle_t: float | None = None
-        self._latest_command: tuple[float, float, float, float] | None = None   # (received, stamp, position, velocity)
+        self._commands: deque[tuple[float, float, float]] = deque(maxlen=16)   # (stamp, position, velocity)
+        self._command_received = -math.inf                                     # when the newest one came
         self._port_from_topic: str | None = None
         if self.backend_name == "sim":
             self.goal_pub = self.create_publisher(FenceCommand, "sim/fence/goal", reliable)
@@ -264,31 +282,31 @@ class FenceDriverNode(Node):
         if not (stamp > 0.0 and abs(now - stamp) <= 1.0):      # unstamped, or another clock: as received
             stamp = now
         if self.controller.command(now, msg.position, msg.velocity):
-            self._latest_command = (now, stamp, float(msg.position), float(msg.velocity))
+            if self._commands and stamp <= self._commands[-1][0]:
+                self._commands.clear()           # out of order or a new stream: start the timeline again
+            self._commands.append((stamp, float(msg.position), float(msg.velocity)))
+            self._command_received = now
         else:
-            self._latest_command = None
+            self._commands.clear()
 
     def _sample_command(self, t: float) -> None:
-        """Give the controller the latest command sampled at the cycle time ``t``: its position moved along its
-        feed-forward velocity by its age (the time since its stamp, at most ``command_sampling``), while it is
-        at most ``command_sampling`` old. The command stream is a sampled trajectory (position and velocity at
-        the stamp), so this is where the stream is at ``t``; a stream that stops sending is followed at most
-        ``command_sampling`` on (v x 20 ms), and the watchdog counts from then."""
-        latest = self._latest_command
-        if latest is None or self.command_sampling <= 0.0 or self.controller is None:
+        """Give the controller the command stream at ``t - command_delay`` (:func:`command_at`), while its newest
+        command is at most ``command_delay`` + 50 ms old (then the newest command stays, and the watchdog counts
+        from that cycle on: it fires at most that much later)."""
+        if self.controller is None or self.command_delay <= 0.0 or not self._commands:
             return
-        received, stamp, position, velocity = latest
-        if t - received > self.command_sampling or t <= stamp:
+        if t - self._command_received > self.command_delay + 0.05:
             return
-        age = min(t - stamp, self.command_sampling)
-        self.controller.command(t, position + velocity * age, velocity)
+        sampled = command_at(list(self._commands), t - self.command_delay)
+        if sampled is not None:
+            self.controller.command(t, *sampled)
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         t = self._now()
         if self.controller is None:
             response.success, response.message = False, f"fence backend not connected: {self._connect_error}"
             return response
-        self._latest_command = None
+        self._commands.clear()
         tr = self.controller.estop(t, "e-stop service")
         response.success = True
         response.message = str(tr) if tr is not None else f"already {self.controller.state.value}"
