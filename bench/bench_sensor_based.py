@@ -1,15 +1,22 @@
 """Benchmark of the sensor-based planner (docs/sensor_based.md "Benchmark").
 
 For parts with 3 to 10 stable edges (the config parts and perturbed regular polygons of 60 mm diameter) in
-the default sensor-based cell:
-- planning time of ``plan_feed`` from a start pose to the planner's goal (cold: the part's stable-push
-  radius tables computed; warm: tables cached, as when the executor replans);
-- the optimised plan duration (the program's objective: turns exact, jog blocks approximated) against a
-  brute-force grid search over the same parameters of the same edge sequence: every turn's angles on a
-  ``GRID_DEG`` grid, jog targets on a ``GRID_R`` grid, dynamic programming over the steps keeping the best
-  time per 1 mm radius bin.
+the default sensor-based cell, from starts one and two edges before the goal (the first blocking edge, else
+edge 0), to the fixed default goal radius (``default_goal_radius``, what ``plan_feed`` uses when no radius
+is given):
+- planning time of ``plan_feed`` (first: the first plan of the part after ``blocking_edges`` has filled
+  part of its stable-push radius tables; warm: the median of ``WARM_RUNS`` more, tables cached, as when
+  the executor replans), wall clock and CPU time of the process (the machine is shared: CPU time is the
+  less load-dependent one);
+- the optimiser's result against a brute-force grid search over the same parameters of the same step
+  sequence, with the same objective (the program's: turns exact, jog blocks by the approximate jog time,
+  the end jogs to the goal radius included, their start and reach required as in the program): every
+  step's (theta_plus, theta_minus) on a ``GRID_DEG`` grid over the cell's angle range, jog-block targets
+  on a ``GRID_R`` grid over the edge's radius range, dynamic programming over the steps keeping the
+  fastest ``LAYER_STATES`` 1 mm radius bins. ``nlp_vs_grid`` = optimum / grid - 1 (< 0: the optimiser is
+  better); ``grid_resolution_time_s``: what one grid step of one angle costs (push and drop of 3 deg).
 
-    /tmp/devvenv/bin/python bench/bench_sensor_based.py      # prints the table, writes bench/results/sensor_based.json
+    ./run python bench/bench_sensor_based.py      # prints the table, writes bench/results/sensor_based.json
 """
 from __future__ import annotations
 
@@ -33,7 +40,10 @@ from onejoc_ros.planning import sensor_based as S  # noqa: E402
 GRID_DEG = 3.0
 GRID_R = 0.02
 LAYER_STATES = 12
+WARM_RUNS = 3
+NLP_SEQUENCES = 6          # the optimiser's best over the first sequences by lower bound (plan_feed's loop)
 RESULTS = ROOT / "bench" / "results" / "sensor_based.json"
+UNREACHABLE = "default goal radius is not reachable"
 
 
 def polygon(n: int, seed: int):
@@ -50,40 +60,43 @@ def parts():
     return out
 
 
+def _model(ctx, state, step, tp, tm):
+    """The raw model of one step (not the planner's memo: the grid's evaluations are all different)."""
+    m = P.turn if step.kind == "turn" else P.convergent_turn
+    return m(ctx, state, tp, tm, expected_edge=step.edges[-1])
+
+
 def grid_search(ctx, state, cand, goal_radius, jogs):
-    """Best program objective over the grid for the candidate's steps (jog blocks where it has them)."""
-    q_plus = np.arange(GRID_DEG, math.degrees(ctx.q_max) + 1e-9, GRID_DEG)
-    q_minus = np.arange(0.0, math.degrees(ctx.q_min) - 1e-9, -GRID_DEG)
-    layer = {round(state.radius, 3): (0.0, state)}
-    for st, jb in zip(cand.steps, cand.jog_before):
+    """Best program objective over the grid for the candidate's steps (jog blocks where it has them; the grid
+    may also leave a block out, as realise() does when the step is feasible without it). Returns (time,
+    number of step evaluations, whether the best leaves a jog block out)."""
+    q_plus = np.radians(np.arange(GRID_DEG, math.degrees(ctx.q_max) + 1e-9, GRID_DEG))
+    q_minus = np.radians(np.arange(0.0, math.degrees(ctx.q_min) - 1e-9, -GRID_DEG))
+    layer = {round(state.radius, 3): (0.0, state, False)}
+    n_eval = 0
+    for i_step, (st, jb) in enumerate(zip(cand.steps, cand.jog_before)):
         if jb:
-            nxt = dict(layer)
-            for t0, s0 in layer.values():
+            nxt = {key: (t0, s0, True) for key, (t0, s0, _) in layer.items()}      # the block left out
+            for t0, s0, skipped in layer.values():
                 lo, hi = S._radius_bounds(ctx, s0.edge)
-                for rt in np.arange(lo, hi, GRID_R):
+                for rt in np.arange(lo, hi + 1e-9, GRID_R):
                     jt = jogs.time(s0.edge, s0.radius, float(rt))
                     if math.isfinite(jt) and jogs.can_start(s0.edge, s0.radius, float(rt)):
                         key = round(float(rt), 3)
                         if key not in nxt or nxt[key][0] > t0 + jt:
-                            nxt[key] = (t0 + jt, P.RestState(s0.edge, float(rt), 0.0))
+                            nxt[key] = (t0 + jt, P.RestState(s0.edge, float(rt), 0.0), skipped)
             layer = nxt
         nxt = {}
-        for t0, s0 in layer.values():
+        minus = q_minus if st.kind == "turn" else q_minus[q_minus < -ctx.friction_angle]
+        for t0, s0, skipped in layer.values():
             for tp in q_plus:
-                if st.kind == "turn":
-                    combos = [(tp, tm) for tm in q_minus]
-                else:
-                    # theta_minus_1 within the friction angle (beyond it the first catch slides and the
-                    # intermediate edge rarely balances), theta_minus_2 anywhere below it
-                    combos = [(tp, t1, t2) for t1 in q_minus if t1 >= -math.degrees(ctx.friction_angle)
-                              for t2 in q_minus if t2 < t1]
-                for g in combos:
+                # the push up is the first part of both models: where it alone is infeasible the step is
+                if not P.stable_push(ctx, s0, float(tp), label="push to theta_plus").feasible:
+                    continue
+                for tm in minus:
+                    n_eval += 1
                     try:
-                        if st.kind == "turn":
-                            p = P.turn(ctx, s0, math.radians(g[0]), math.radians(g[1]), expected_edge=st.edges[-1])
-                        else:
-                            p = P.convergent_turn(ctx, s0, *(math.radians(x) for x in g), middle_edge=st.edges[1],
-                                                  expected_edge=st.edges[-1])
+                        p = _model(ctx, s0, st, float(tp), float(tm))
                     except P.PrimitiveInfeasible:
                         continue
                     if not p.feasible:
@@ -91,20 +104,30 @@ def grid_search(ctx, state, cand, goal_radius, jogs):
                     key = round(p.after.radius, 3)
                     t = t0 + p.duration
                     if key not in nxt or nxt[key][0] > t:
-                        nxt[key] = (t, p.after)
-        # keep the fastest LAYER_STATES radius bins (a beam over the grid, wide enough to be exhaustive in
-        # practice: states differ only by their radius)
+                        nxt[key] = (t, p.after, skipped)
+        if i_step == len(cand.steps) - 1 and goal_radius is not None:
+            # the end jogs: their approximate time, and (as in the program) they must start and reach the goal
+            ends = sorted(((t + jogs.time(s.edge, s.radius, goal_radius), s, skipped)
+                           for t, s, skipped in nxt.values()), key=lambda v: v[0])
+            for t, s, skipped in ends:
+                if jogs.can_start(s.edge, s.radius, goal_radius) and jogs.reaches(s, goal_radius):
+                    return t, n_eval, skipped
+            return math.inf, n_eval, False
+        # keep the fastest LAYER_STATES radius bins (the states of a step differ only by their radius)
         layer = dict(sorted(nxt.items(), key=lambda kv: kv[1][0])[:LAYER_STATES])
         if not layer:
-            return math.inf
-    best = math.inf
-    for t0, s0 in layer.values():
-        if goal_radius is not None:
-            if not jogs.can_start(s0.edge, s0.radius, goal_radius):
-                continue
-            t0 += jogs.time(s0.edge, s0.radius, goal_radius)
-        best = min(best, t0)
-    return best
+            return math.inf, n_eval, False
+    t, _, skipped = min(layer.values(), key=lambda v: v[0])
+    return t, n_eval, skipped
+
+
+def timed_plan(part, cell, start, goal):
+    w0, c0 = time.perf_counter(), time.process_time()
+    try:
+        plan, err = S.plan_feed(part, cell, start, goal_edge=goal), ""
+    except S.PlanningError as exc:
+        plan, err = None, str(exc)
+    return plan, err, time.perf_counter() - w0, time.process_time() - c0
 
 
 def main() -> int:
@@ -120,62 +143,74 @@ def main() -> int:
             s_edge = (goal + hops) % k
             lo, hi = S._radius_bounds(ctx, s_edge)
             start = ctx.pose(s_edge, lo + 0.6 * (hi - lo), 0.0)
-            t0 = time.perf_counter()
-            try:
-                plan = S.plan_feed(part, cell, start, goal_edge=goal)
-                err = ""
-            except S.PlanningError as exc:
-                plan, err = None, str(exc)
-            first_time = time.perf_counter() - t0
-            warm = []
-            for _ in range(2):
-                t0 = time.perf_counter()
-                try:
-                    S.plan_feed(part, cell, start, goal_edge=goal)
-                except S.PlanningError:
-                    pass
-                warm.append(time.perf_counter() - t0)
+            plan, err, first_wall, _ = timed_plan(part, cell, start, goal)
+            warm = [timed_plan(part, cell, start, goal)[2:] for _ in range(WARM_RUNS)]
             row = {"part": part.name, "stable_edges": k, "start_edge": s_edge, "goal_edge": goal,
-                   "cold": first, "first_s": first_time, "warm_s": statistics.median(warm), "error": err}
+                   "cold": first, "first_s": first_wall,
+                   "warm_s": statistics.median(w for w, _ in warm),
+                   "warm_cpu_s": statistics.median(c for _, c in warm), "error": err}
             first = False
             if plan is not None:
                 row["plan_duration_s"] = plan.duration
                 row["primitives"] = [p.type for p in plan.primitives]
+                free = any(UNREACHABLE in n for n in plan.notes)
+                goal_radius = None if free else S.default_goal_radius(ctx, goal)
+                row["goal_radius_m"] = goal_radius
                 st = S.start_state(ctx, start)
                 jogs = S._JogCost(ctx)
                 best = None
-                for seq in S.edge_sequences(ctx, st.edge, goal)[:6]:
-                    c = S.optimise_sequence(ctx, st, seq, None, jogs)
-                    if c is not None and (best is None or c.time < best.time):
+                for seq in S.edge_sequences(ctx, st.edge, goal)[:NLP_SEQUENCES]:
+                    c = S.optimise_sequence(ctx, st, seq, goal_radius, jogs)
+                    if c is not None and math.isfinite(c.time) and (best is None or c.time < best.time):
                         best = c
                 if best is not None and best.steps:
                     t0 = time.perf_counter()
-                    g = grid_search(ctx, st, best, None, jogs)
+                    g, n_eval, skipped = grid_search(ctx, st, best, goal_radius, jogs)
+                    row["sequence"] = [f"{s.kind} {s.edges[0]}->{s.edges[-1]}" for s in best.steps]
+                    row["jog_blocks"] = list(best.jog_before)
                     row["nlp_objective_s"] = best.time
                     row["grid_objective_s"] = g
+                    row["grid_evaluations"] = n_eval
+                    row["grid_best_leaves_a_jog_block_out"] = skipped
                     row["grid_time_s"] = time.perf_counter() - t0
-                    row["nlp_vs_grid"] = best.time / g - 1 if math.isfinite(g) else None
+                    row["nlp_vs_grid"] = float(best.time / g - 1) if math.isfinite(g) else None
                     # one grid step of one turn angle, pushed at the push speed and dropped at full speed
                     row["grid_resolution_time_s"] = math.radians(GRID_DEG) * (1 / cell.fence.push_speed
                                                                               + 1 / cell.fence.max_speed)
             rows.append(row)
-            print(f"{part.name:<15} k {k:>2} {s_edge}->{goal}  first {row['first_s']:5.2f} s  warm {row['warm_s']:5.3f} s  "
-                  + (f"plan {row.get('plan_duration_s', float('nan')):6.2f} s  nlp {row.get('nlp_objective_s', float('nan')):6.2f}"
-                     f"  grid {row.get('grid_objective_s', float('nan')):6.2f}" if not err else f"refused: {err[:60]}"),
+            ratio = row.get("nlp_vs_grid")
+            print(f"{part.name:<15} k {k:>2} {s_edge}->{goal}  first {row['first_s']:5.2f} s  warm "
+                  f"{row['warm_s']:5.3f} s (cpu {row['warm_cpu_s']:5.3f})  "
+                  + (f"plan {row.get('plan_duration_s', float('nan')):6.2f} s  nlp "
+                     f"{row.get('nlp_objective_s', float('nan')):6.2f}  grid {row.get('grid_objective_s', float('nan')):6.2f}"
+                     f"  nlp/grid-1 {ratio if ratio is None else f'{100 * ratio:+.2f} %'}"
+                     if not err else f"refused: {err[:60]}"),
                   flush=True)
     cold = [r["first_s"] for r in rows if r["cold"]]
     warm = [r["warm_s"] for r in rows]
+    warm_cpu = [r["warm_cpu_s"] for r in rows]
     ratios = [r["nlp_vs_grid"] for r in rows if r.get("nlp_vs_grid") is not None]
+    res = math.radians(GRID_DEG) * (1 / cell.fence.push_speed + 1 / cell.fence.max_speed)
+    excess = [r["nlp_objective_s"] - r["grid_objective_s"] for r in rows if r.get("nlp_vs_grid") is not None]
     summary = {
-        "median_cold_s": statistics.median(cold), "median_warm_s": statistics.median(warm),
-        "max_warm_s": max(warm),
+        "median_first_s": statistics.median(cold), "median_warm_s": statistics.median(warm),
+        "median_warm_cpu_s": statistics.median(warm_cpu), "max_warm_s": max(warm),
+        "warm_under_0_5_s": int(sum(w < 0.5 for w in warm)), "cases": len(rows),
         "nlp_vs_grid_worst": max(ratios) if ratios else None,
         "nlp_vs_grid_median": statistics.median(ratios) if ratios else None,
-        "grid_deg": GRID_DEG, "grid_radius_m": GRID_R,
+        "nlp_minus_grid_worst_s": max(excess) if excess else None,
+        "within_1_percent": int(sum(r <= 0.01 for r in ratios)), "compared": len(ratios),
+        "grid_resolution_time_s": res,
+        "grid_deg": GRID_DEG, "grid_radius_m": GRID_R, "layer_states": LAYER_STATES,
         "cell": cell.name,
     }
-    print(f"median planning time: cold {summary['median_cold_s']:.2f} s, warm {summary['median_warm_s']:.3f} s "
-          f"(target < 0.5 s); NLP vs grid: worst {summary['nlp_vs_grid_worst']}, median {summary['nlp_vs_grid_median']}")
+    print(f"median planning time: first {summary['median_first_s']:.2f} s, warm {summary['median_warm_s']:.3f} s "
+          f"(cpu {summary['median_warm_cpu_s']:.3f} s; target < 0.5 s; {summary['warm_under_0_5_s']}/{len(rows)} "
+          f"cases under it), max {summary['max_warm_s']:.2f} s")
+    if ratios:
+        print(f"optimiser vs grid ({GRID_DEG:g} deg, {1000 * GRID_R:g} mm): worst {100 * max(ratios):+.2f} %, median "
+              f"{100 * statistics.median(ratios):+.2f} %, {summary['within_1_percent']}/{len(ratios)} within +1 %; "
+              f"worst excess {max(excess):+.3f} s vs the grid's resolution {res:.3f} s")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2))
     print(f"wrote {RESULTS}")
