@@ -261,6 +261,24 @@ def _check_converging(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float,
                 note("converging push: the part converges onto the caught edge", -1.0)
 
 
+def _gaps(hulls: np.ndarray, qs: Sequence[float], L: float) -> np.ndarray:
+    """``_gap``'s lowest height for n hulls (n, m, 2) at n fence angles at once (the same arithmetic, so the
+    same numbers: cos and sin per angle by math, then elementwise)."""
+    cq = np.array([math.cos(q) for q in qs])[:, None]
+    sq = np.array([math.sin(q) for q in qs])[:, None]
+    s = hulls[..., 0] * cq + hulls[..., 1] * sq
+    h = -hulls[..., 0] * sq + hulls[..., 1] * cq
+    best = np.where((s >= 0) & (s <= L), h, np.inf).min(axis=1)
+    nxt = np.arange(1, s.shape[1] + 1) % s.shape[1]
+    sn, hn = s[:, nxt], h[:, nxt]
+    for line in (0.0, L):
+        cross = (s - line) * (sn - line) < 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            hc = h + (line - s) / (sn - s) * (hn - h)
+        best = np.minimum(best, np.where(cross, hc, np.inf).min(axis=1))
+    return best
+
+
 def _check_drop(P: _Part, cell: Cell, edge: int, r: float, seg, hold, new_edge: int, dt: float,
                 angle_tol: float, mu_angle: float, note, viol: list[str]) -> list[float]:
     """Check a drop and its catch; returns the landing contact directions checked (both lift-off extremes,
@@ -286,13 +304,13 @@ def _check_drop(P: _Part, cell: Cell, edge: int, r: float, seg, hold, new_edge: 
     contacts: list[float] = []
     for q_part in (q1, q_lo):
         hull0 = P.hull_world(edge, r, q_part)
-        for t, qq in zip(ts, qs):
-            if t <= t_lo:
-                continue
-            hull = hull0 - np.array([0.0, v * (t - t_lo)])
-            g, _, _ = _gap(hull, float(qq), L)
-            if math.isfinite(g):
-                note("drift: part above the moving fence", g)
+        after = ts > t_lo
+        if after.any():
+            drift = v * (ts[after] - t_lo)
+            hulls = hull0[None, :, :] - np.stack([np.zeros_like(drift), drift], axis=1)[:, None, :]
+            for g in _gaps(hulls, [float(qq) for qq in qs[after]], L):
+                if math.isfinite(g):
+                    note("drift: part above the moving fence", float(g))
         hull = hull0 - np.array([0.0, v * (seg.t1 - t_lo)])
         g, s_at, is_vertex = _gap(hull, q2, L)
         if not math.isfinite(g):

@@ -35,6 +35,7 @@ plans independently by sampling the trajectory.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -265,10 +266,17 @@ class FeedContext:
             self._node(edge, i)
         return np.stack([qs, vals])
 
+    def _grid(self, edge: int) -> list[float]:
+        """The table's fence-angle grid as a list (bisect on it: no numpy call per lookup)."""
+        grid = self.__dict__.setdefault("_grid_lists", {}).get(edge)
+        if grid is None:
+            grid = self._grid_lists[edge] = [float(v) for v in self._table(edge)[0]]
+        return grid
+
     def r_min(self, edge: int, q: float = 0.0) -> float:
         """Minimum stable-push radius at fence angle q, linear between the grid nodes."""
-        qs, _ = self._table(edge)
-        i = int(np.clip(np.searchsorted(qs, q) - 1, 0, len(qs) - 2))
+        qs = self._grid(edge)
+        i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
         a, b = self._node(edge, i), self._node(edge, i + 1)
         if not (math.isfinite(a) and math.isfinite(b)):
             return math.inf
@@ -277,11 +285,11 @@ class FeedContext:
 
     def push_radius_needed(self, edge: int, q_a: float, q_b: float) -> float:
         """Largest minimum radius over the sweep q_a -> q_b (grid nodes inside and both ends)."""
-        qs, _ = self._table(edge)
+        qs = self._grid(edge)
         lo, hi = min(q_a, q_b), max(q_a, q_b)
         need = max(self.r_min(edge, lo), self.r_min(edge, hi))
-        for i in np.flatnonzero((qs > lo) & (qs < hi)):
-            need = max(need, self._node(edge, int(i)))
+        for i in range(bisect.bisect_right(qs, lo), bisect.bisect_left(qs, hi)):   # lo < qs[i] < hi
+            need = max(need, self._node(edge, i))
         return float(need)
 
     def catch_outcome(self, phi_c: float, shift: float) -> tuple[int, float, float, float]:
@@ -387,10 +395,11 @@ def fence_gap(ctx: FeedContext, hull: np.ndarray, q) -> tuple[np.ndarray, np.nda
     inside = (s >= 0) & (s <= ctx.L)
     hv = np.where(inside, h, np.inf)
     j = np.argmin(hv, axis=-1)
-    best = np.take_along_axis(hv, j[..., None], axis=-1)[..., 0]
+    best = hv.min(axis=-1)
     best_s = np.take_along_axis(s, j[..., None], axis=-1)[..., 0]
     jj = j.copy()
-    sn, hn = np.roll(s, -1, axis=-1), np.roll(h, -1, axis=-1)
+    nxt = np.arange(1, s.shape[-1] + 1) % s.shape[-1]        # np.roll(., -1) along the vertices
+    sn, hn = s[..., nxt], h[..., nxt]
     for line in (0.0, ctx.L):
         cross = (s - line) * (sn - line) < 0
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -448,17 +457,15 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     delta = 0.5 * ctx.acc * tau * tau
     delta_part = 0.5 * delta
     q_lift = q1 - delta_part
-    hull0 = ctx.world_hull(e, r, q_lift)
-    # drift after lift-off: sample the rest of the drop
+    # drift after lift-off: sample the rest of the drop, for the modelled turn during lift-off (delta/2,
+    # the outcome) and both its extremes (0 and delta, the margins hold for them too): one gap evaluation
     ts = np.linspace(tau, seg.t1, DRIFT_SAMPLES)
     qs, _ = seg.sample(ts)
-    hulls = hull0[None, :, :] - np.stack([np.zeros_like(ts), ctx.v * (ts - tau)], axis=1)[:, None, :]
-    gaps, _, _ = fence_gap(ctx, hulls, qs)
-    # the margins hold for both extremes of the part's turn during lift-off (0 and delta), the outcome
-    # uses the middle
     shift = np.stack([np.zeros_like(ts), ctx.v * (ts - tau)], axis=1)[:, None, :]
-    ext = [fence_gap(ctx, ctx.world_hull(e, r, qx)[None, :, :] - shift, qs)[0] for qx in (q1, q1 - delta)]
-    allg = np.stack([gaps] + ext)
+    hull3 = np.stack([ctx.world_hull(e, r, qx) for qx in (q_lift, q1, q1 - delta)])
+    hulls3 = hull3[:, None, :, :] - shift[None]
+    allg = fence_gap(ctx, hulls3, np.broadcast_to(qs, (3, len(qs))))[0]
+    hulls = hulls3[0]
     finite = np.isfinite(allg[:, 1:])
     min_gap = float(allg[:, 1:][finite].min()) if finite.any() else math.inf
     final_gap = float(np.min(allg[:, -1]))
