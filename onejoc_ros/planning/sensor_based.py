@@ -43,6 +43,8 @@ JOG_BLOCK_TOL = 1e-4                 # m, detailed jogs before a turn reach the 
 MAX_JOGS = 40
 MAX_SEQUENCES = 4000
 BEAM_WIDTH = 4
+SEED_ROTATIONS = (0.03, 0.25, 0.55)  # beam seeds: catch rotation past the needed one, fraction of the basin width
+NEAR_NEED_SEED = math.radians(0.5)   # and just past it, where a stable push's limit leaves a narrow window
 
 
 _BLOCKING: dict[tuple, tuple[int, ...]] = {}   # blocking edges per part and cell (FeedContext.cache_key)
@@ -608,13 +610,21 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]
     beyond = [-mu - math.radians(d) for d in (8.0, 16.0, 28.0, 42.0)]
     minus = ([0.0, -0.5 * mu, -mu] + beyond) if st.kind == "turn" else \
         [-mu - math.radians(d) for d in (4.0, 8.0, 16.0, 28.0, 42.0, 56.0)]
-    for extra in (0.03, 0.25, 0.55):
+    for extra in SEED_ROTATIONS:
         rot = need + extra * width
         for tm in minus:
             if tm < ctx.q_min:
                 continue
             tp = rot - max(0.0, -tm - mu)
             if 0 < tp <= ctx.q_max:
+                out.append(np.array([tp, tm]))
+    # the smallest rotation that reaches the basin, caught within the friction angle: when the push up is near
+    # its stability limit at this radius (the L bracket's edge 1 from 0.16 m: theta_plus 60 deg, theta_minus
+    # 0 to -9 deg) the window is narrower than the fractions above, and without it only jogged seeds remain
+    if st.kind == "turn":
+        for tm in (0.0, -0.5 * mu):
+            tp = need + NEAR_NEED_SEED
+            if 0 < tp <= ctx.q_max and tm >= ctx.q_min:
                 out.append(np.array([tp, tm]))
     return out
 
