@@ -35,4 +35,10 @@
         y_start: 0.32          # m, centre of mass of an arriving part
         theta_min: -3.141592653589793
         theta_max: 3.141592653589793
-        # x_min / x_max: default to the fence's working side; poses: [x0, y0, theta0, x1, ...]
+        # The feeder lane: arriving parts have their centre of mass 0.10-0.22 m from the pivot. Nearer the
+        # pivot the fence cannot release a part it holds (it recedes at qdot s there, slower than the belt:
+        # docs/sensor_based.md "Dead zone"; the planner refuses parts landing there, e.g. x = 0.078-0.087 m
+        # in the main job with the default lane); beyond 0.22 m a long part (the pointed bar, 59 mm from its
+        # centre of mass to its tip) lands over the fence's end (0.30 m). poses: [x0, y0, theta0, x1, ...]
+        x_min: 0.10            # m
+        x_max: 0.22            # m

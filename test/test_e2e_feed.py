@@ -22,6 +22,8 @@ CASES = [
     ("sensor_based", "parts/rectangle.yaml", 1, 3),
     ("sensor_based", "parts/l_bracket.yaml", 1, 1),
     ("sensor_based", "parts/trapezoid.yaml", 1, 2),
+    # two parallel stable edges only: the second part starts on the other edge and needs a convergent turn
+    ("sensor_based", "parts/pointed_bar.yaml", 2, 1),
     ("sensorless", "parts/right_triangle.yaml", 1, 1),
     ("sensorless", "parts/rectangle.yaml", 1, 2),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
