@@ -141,10 +141,8 @@ def plan_sections(plan: Plan) -> list[Section]:
             sections.append(Section(first, k, i, "end", prim.edge_after))
             first = k + 1
         elif is_catch:
-            catches_before = sum(1 for jj in range(1, j) if prim.motions[jj].kind == "hold"
-                                 and prim.motions[jj - 1].kind == "move" and not prim.motions[jj - 1].carrying)
-            middle = prim.parameters.get("edge_middle", math.nan)
-            edge = middle if (prim.type == "convergent_turn" and catches_before == 0) else prim.edge_after
+            # a convergent turn's part is still rolling at its catch (the push back finishes it): no edge yet
+            edge = math.nan if prim.type == "convergent_turn" else prim.edge_after
             sections.append(Section(first, k, i, "catch", float(edge)))
             first = k + 1
     return sections
