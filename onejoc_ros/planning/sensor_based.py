@@ -45,6 +45,7 @@ MAX_SEQUENCES = 4000
 BEAM_WIDTH = 4
 SEED_ROTATIONS = (0.03, 0.25, 0.55)  # beam seeds: catch rotation past the needed one, fraction of the basin width
 NEAR_NEED_SEED = math.radians(0.5)   # and just past it, where a stable push's limit leaves a narrow window
+REALISED_CANDIDATES = 3              # candidates realised with exact jogs; the shortest plan is returned
 
 
 _BLOCKING: dict[tuple, tuple[int, ...]] = {}   # blocking edges per part and cell (FeedContext.cache_key)
@@ -1022,13 +1023,20 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
     best = None
     tries = [c2 for c in cands for c2 in [c] + sorted(c.fallbacks, key=lambda f: f.time)]
     tries.sort(key=lambda c: c.time)
-    for cand in tries[:10]:
+    # the program's objective approximates the jogs: realise the best few candidates with their exact jogs
+    # and keep the shortest plan (bench: poly4 1 -> 0 took 9.74 s from the best objective, 9.56 s exists)
+    realised: list[tuple[float, int, Candidate, list[Prediction]]] = []
+    for n, cand in enumerate(tries[:10]):
         try:
-            preds = prefix + realise(ctx, state, cand, goal_radius, jogs)
-            best = cand
-            break
+            out = prefix + realise(ctx, state, cand, goal_radius, jogs)
         except PlanningError as exc:
             errors.append(str(exc))
+            continue
+        realised.append((sum(p.duration for p in out), n, cand, out))
+        if len(realised) >= REALISED_CANDIDATES:
+            break
+    if realised:
+        _, _, best, preds = min(realised, key=lambda x: (x[0], x[1]))
     if preds is None or best is None:
         why = immobile_reason(ctx, state)
         raise PlanningError("infeasible: " + (why if why is not None else errors[0]))
