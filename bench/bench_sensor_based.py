@@ -69,26 +69,27 @@ def _model(ctx, state, step, tp, tm):
 def grid_search(ctx, state, cand, goal_radius, jogs):
     """Best program objective over the grid for the candidate's steps (jog blocks where it has them; the grid
     may also leave a block out, as realise() does when the step is feasible without it). Returns (time,
-    number of step evaluations, whether the best leaves a jog block out)."""
+    number of step evaluations, whether the best leaves a jog block out, the best as a Candidate or None)."""
     q_plus = np.radians(np.arange(GRID_DEG, math.degrees(ctx.q_max) + 1e-9, GRID_DEG))
     q_minus = np.radians(np.arange(0.0, math.degrees(ctx.q_min) - 1e-9, -GRID_DEG))
-    layer = {round(state.radius, 3): (0.0, state, False)}
+    layer = {round(state.radius, 3): (0.0, state, False, ())}     # (time, state, block left out, parameters)
     n_eval = 0
     for i_step, (st, jb) in enumerate(zip(cand.steps, cand.jog_before)):
         if jb:
-            nxt = {key: (t0, s0, True) for key, (t0, s0, _) in layer.items()}      # the block left out
-            for t0, s0, skipped in layer.values():
+            nxt = {key: (t0, s0, True, path + ((None,),)) for key, (t0, s0, _, path) in layer.items()}  # left out
+            for t0, s0, skipped, path in layer.values():
                 lo, hi = S._radius_bounds(ctx, s0.edge)
                 for rt in np.arange(lo, hi + 1e-9, GRID_R):
                     jt = jogs.time(s0.edge, s0.radius, float(rt))
                     if math.isfinite(jt) and jogs.can_start(s0.edge, s0.radius, float(rt)):
                         key = round(float(rt), 3)
                         if key not in nxt or nxt[key][0] > t0 + jt:
-                            nxt[key] = (t0 + jt, P.RestState(s0.edge, float(rt), 0.0), skipped)
+                            nxt[key] = (t0 + jt, P.RestState(s0.edge, float(rt), 0.0), skipped,
+                                        path + ((float(rt),),))
             layer = nxt
         nxt = {}
         minus = q_minus if st.kind == "turn" else q_minus[q_minus < -ctx.friction_angle]
-        for t0, s0, skipped in layer.values():
+        for t0, s0, skipped, path in layer.values():
             for tp in q_plus:
                 # the push up is the first part of both models: where it alone is infeasible the step is
                 if not P.stable_push(ctx, s0, float(tp), label="push to theta_plus").feasible:
@@ -104,21 +105,46 @@ def grid_search(ctx, state, cand, goal_radius, jogs):
                     key = round(p.after.radius, 3)
                     t = t0 + p.duration
                     if key not in nxt or nxt[key][0] > t:
-                        nxt[key] = (t, p.after, skipped)
+                        nxt[key] = (t, p.after, skipped, path + ((float(tp), float(tm)),))
         if i_step == len(cand.steps) - 1 and goal_radius is not None:
             # the end jogs: their approximate time, and (as in the program) they must start and reach the goal
-            ends = sorted(((t + jogs.time(s.edge, s.radius, goal_radius), s, skipped)
-                           for t, s, skipped in nxt.values()), key=lambda v: v[0])
-            for t, s, skipped in ends:
+            ends = sorted(((t + jogs.time(s.edge, s.radius, goal_radius), s, skipped, path)
+                           for t, s, skipped, path in nxt.values()), key=lambda v: v[0])
+            for t, s, skipped, path in ends:
                 if jogs.can_start(s.edge, s.radius, goal_radius) and jogs.reaches(s, goal_radius):
-                    return t, n_eval, skipped
-            return math.inf, n_eval, False
+                    return t, n_eval, skipped, _candidate(cand.steps, path, t, s)
+            return math.inf, n_eval, False, None
         # keep the fastest LAYER_STATES radius bins (the states of a step differ only by their radius)
         layer = dict(sorted(nxt.items(), key=lambda kv: kv[1][0])[:LAYER_STATES])
         if not layer:
-            return math.inf, n_eval, False
-    t, _, skipped = min(layer.values(), key=lambda v: v[0])
-    return t, n_eval, skipped
+            return math.inf, n_eval, False, None
+    t, s, skipped, path = min(layer.values(), key=lambda v: v[0])
+    return t, n_eval, skipped, _candidate(cand.steps, path, t, s)
+
+
+def _candidate(steps, path, t, end):
+    """The grid's best as the program's Candidate: per step an optional jog target, then its two angles."""
+    jog_before, params, i = [], [], 0
+    for _ in steps:
+        block = path[i] if len(path[i]) == 1 else None
+        if block is not None:
+            i += 1
+            jog_before.append(block[0] is not None)
+            if block[0] is not None:
+                params.append(block[0])
+        else:
+            jog_before.append(False)
+        params.extend(path[i])
+        i += 1
+    return S.Candidate(tuple(steps), tuple(jog_before), np.array(params), [], t, end)
+
+
+def realised_duration(ctx, state, cand, goal_radius, jogs) -> float:
+    """Duration of the plan that realise() (exact jogs, as plan_feed) makes of a candidate; inf if it fails."""
+    try:
+        return float(sum(p.duration for p in S.realise(ctx, state, cand, goal_radius, jogs)))
+    except S.PlanningError:
+        return math.inf
 
 
 def timed_plan(part, cell, start, goal):
@@ -165,7 +191,7 @@ def main() -> int:
                         best = c
                 if best is not None and best.steps:
                     t0 = time.perf_counter()
-                    g, n_eval, skipped = grid_search(ctx, st, best, goal_radius, jogs)
+                    g, n_eval, skipped, grid_best = grid_search(ctx, st, best, goal_radius, jogs)
                     row["sequence"] = [f"{s.kind} {s.edges[0]}->{s.edges[-1]}" for s in best.steps]
                     row["jog_blocks"] = list(best.jog_before)
                     row["nlp_objective_s"] = best.time
@@ -174,6 +200,10 @@ def main() -> int:
                     row["grid_best_leaves_a_jog_block_out"] = skipped
                     row["grid_time_s"] = time.perf_counter() - t0
                     row["nlp_vs_grid"] = float(best.time / g - 1) if math.isfinite(g) else None
+                    # the plans themselves: the grid's best realised with exact jogs, as plan_feed realises its own
+                    gp = realised_duration(ctx, st, grid_best, goal_radius, jogs) if grid_best is not None else math.inf
+                    row["grid_plan_duration_s"] = gp
+                    row["plan_vs_grid_plan"] = float(plan.duration / gp - 1) if math.isfinite(gp) else None
                     # one grid step of one turn angle, pushed at the push speed and dropped at full speed
                     row["grid_resolution_time_s"] = math.radians(GRID_DEG) * (1 / cell.fence.push_speed
                                                                               + 1 / cell.fence.max_speed)
@@ -184,6 +214,8 @@ def main() -> int:
                   + (f"plan {row.get('plan_duration_s', float('nan')):6.2f} s  nlp "
                      f"{row.get('nlp_objective_s', float('nan')):6.2f}  grid {row.get('grid_objective_s', float('nan')):6.2f}"
                      f"  nlp/grid-1 {ratio if ratio is None else f'{100 * ratio:+.2f} %'}"
+                     f"  plan {row.get('plan_duration_s', float('nan')):6.2f} vs grid plan "
+                     f"{row.get('grid_plan_duration_s', float('nan')):6.2f}"
                      if not err else f"refused: {err[:60]}"),
                   flush=True)
     cold = [r["first_s"] for r in rows if r["cold"]]
@@ -192,6 +224,9 @@ def main() -> int:
     ratios = [r["nlp_vs_grid"] for r in rows if r.get("nlp_vs_grid") is not None]
     res = math.radians(GRID_DEG) * (1 / cell.fence.push_speed + 1 / cell.fence.max_speed)
     excess = [r["nlp_objective_s"] - r["grid_objective_s"] for r in rows if r.get("nlp_vs_grid") is not None]
+    plan_ratios = [r["plan_vs_grid_plan"] for r in rows if r.get("plan_vs_grid_plan") is not None]
+    plan_excess = [r["plan_duration_s"] - r["grid_plan_duration_s"] for r in rows
+                   if r.get("plan_vs_grid_plan") is not None]
     summary = {
         "median_first_s": statistics.median(cold), "median_warm_s": statistics.median(warm),
         "median_warm_cpu_s": statistics.median(warm_cpu), "max_warm_s": max(warm),
@@ -200,6 +235,10 @@ def main() -> int:
         "nlp_vs_grid_median": statistics.median(ratios) if ratios else None,
         "nlp_minus_grid_worst_s": max(excess) if excess else None,
         "within_1_percent": int(sum(r <= 0.01 for r in ratios)), "compared": len(ratios),
+        "plan_vs_grid_plan_worst": max(plan_ratios) if plan_ratios else None,
+        "plan_vs_grid_plan_median": statistics.median(plan_ratios) if plan_ratios else None,
+        "plan_minus_grid_plan_worst_s": max(plan_excess) if plan_excess else None,
+        "plans_within_1_percent": int(sum(r <= 0.01 for r in plan_ratios)), "plans_compared": len(plan_ratios),
         "grid_resolution_time_s": res,
         "grid_deg": GRID_DEG, "grid_radius_m": GRID_R, "layer_states": LAYER_STATES,
         "cell": cell.name,
@@ -211,6 +250,10 @@ def main() -> int:
         print(f"optimiser vs grid ({GRID_DEG:g} deg, {1000 * GRID_R:g} mm): worst {100 * max(ratios):+.2f} %, median "
               f"{100 * statistics.median(ratios):+.2f} %, {summary['within_1_percent']}/{len(ratios)} within +1 %; "
               f"worst excess {max(excess):+.3f} s vs the grid's resolution {res:.3f} s")
+    if plan_ratios:
+        print(f"plans (exact jogs) vs the grid's best realised: worst {100 * max(plan_ratios):+.2f} %, median "
+              f"{100 * statistics.median(plan_ratios):+.2f} %, {summary['plans_within_1_percent']}/{len(plan_ratios)} "
+              f"within +1 %; worst excess {max(plan_excess):+.3f} s")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2))
     print(f"wrote {RESULTS}")
