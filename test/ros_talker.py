@@ -10,11 +10,10 @@ import math
 
 
 def main() -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
 
     from onejoc_interfaces.msg import PartPose
+    from onejoc_ros.nodes.parameters import run_node
 
     class Talker(Node):
         def __init__(self) -> None:
@@ -28,13 +27,6 @@ def main() -> int:
                            theta=msg.theta + math.pi / 2, confidence=msg.confidence, symmetry=msg.symmetry)
             self.reply.publish(out)
 
-    rclpy.init()
-    node = Talker()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # the nodes' own main() idiom, also for its shutdown race: SIGINT's handler can invalidate the context
+    # between the executor's check and its next wait set (a normal exit, not an error)
+    return run_node(Talker)

@@ -153,7 +153,9 @@ def test_dynamixel_backend_end_to_end(servo, harness):          # the driver sto
     # follows a command
     h.stream(0.4, 0.3)
     h.wait(lambda: (h.command(0.4), abs(h.position() - 0.4) < 2 * TICK)[1], "fence at 0.4 rad")
-    assert h.state() == "active"
+    # commanded, the driver reports itself active (its diagnostics come at 10 Hz: the last one received may
+    # predate the stream on a starved machine, fresh-clone CI)
+    h.wait(lambda: (h.command(0.4), h.state() == "active")[1], "driver active while commanded")
 
     # a command beyond the range: stops at the range end, never faster than the limits
     start = len(h.joints)
