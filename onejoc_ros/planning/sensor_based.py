@@ -46,6 +46,8 @@ BEAM_WIDTH = 4
 SEED_ROTATIONS = (0.03, 0.25, 0.55)  # beam seeds: catch rotation past the needed one, fraction of the basin width
 NEAR_NEED_SEED = math.radians(0.5)   # and just past it, where a stable push's limit leaves a narrow window
 REALISED_CANDIDATES = 3              # candidates realised with exact jogs; the shortest plan is returned
+CONVERGENT_SEED_ROTATIONS = (1.0, 3.0, 6.0, 10.0)                  # deg past the needed rotation
+CONVERGENT_SEED_STEEPNESS = (4.0, 8.0, 12.0, 16.0, 22.0, 28.0, 36.0, 44.0, 52.0, 60.0)   # deg beyond atan mu
 
 
 _BLOCKING: dict[tuple, tuple[int, ...]] = {}   # blocking edges per part and cell (FeedContext.cache_key)
@@ -606,11 +608,19 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]
     need = _needed_rotation(ctx, a, b)
     lo, hi = ctx.pf.basin(b)
     width = max(hi - lo - 2 * ctx.catch_margin, 0.0)
+    if st.kind == "convergent_turn":
+        # its rotations (nearly 180 deg between parallel edges) are only just reachable: seeds just past the
+        # needed one, on a finer grid of steep catches (the pointed bar's window is a few degrees wide)
+        for extra in CONVERGENT_SEED_ROTATIONS:
+            for d in CONVERGENT_SEED_STEEPNESS:
+                tm = -mu - math.radians(d)
+                tp = need + math.radians(extra) - math.radians(d)
+                if tm >= ctx.q_min and 0 < tp <= ctx.q_max:
+                    out.append(np.array([tp, tm]))
+        return out
     # turns: theta_minus within the friction angle (no extra rotation, radius control) and steeper (extra
-    # rotation |theta_minus| - atan mu, less push up); convergent turns: only steeper
-    beyond = [-mu - math.radians(d) for d in (8.0, 16.0, 28.0, 42.0)]
-    minus = ([0.0, -0.5 * mu, -mu] + beyond) if st.kind == "turn" else \
-        [-mu - math.radians(d) for d in (4.0, 8.0, 16.0, 28.0, 42.0, 56.0)]
+    # rotation |theta_minus| - atan mu, less push up)
+    minus = [0.0, -0.5 * mu, -mu] + [-mu - math.radians(d) for d in (8.0, 16.0, 28.0, 42.0)]
     for extra in SEED_ROTATIONS:
         rot = need + extra * width
         for tm in minus:
@@ -622,11 +632,10 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]
     # the smallest rotation that reaches the basin, caught within the friction angle: when the push up is near
     # its stability limit at this radius (the L bracket's edge 1 from 0.16 m: theta_plus 60 deg, theta_minus
     # 0 to -9 deg) the window is narrower than the fractions above, and without it only jogged seeds remain
-    if st.kind == "turn":
-        for tm in (0.0, -0.5 * mu):
-            tp = need + NEAR_NEED_SEED
-            if 0 < tp <= ctx.q_max and tm >= ctx.q_min:
-                out.append(np.array([tp, tm]))
+    for tm in (0.0, -0.5 * mu):
+        tp = need + NEAR_NEED_SEED
+        if 0 < tp <= ctx.q_max and tm >= ctx.q_min:
+            out.append(np.array([tp, tm]))
     return out
 
 
@@ -1035,27 +1044,36 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
         realised.append((sum(p.duration for p in out), n, cand, out))
         if len(realised) >= REALISED_CANDIDATES:
             break
-    if realised:
-        _, _, best, preds = min(realised, key=lambda x: (x[0], x[1]))
-    if preds is None or best is None:
+    if not realised:
         why = immobile_reason(ctx, state)
         raise PlanningError("infeasible: " + (why if why is not None else errors[0]))
-    if len(best.steps) > 3 and small_time < math.inf:
-        notes.append(f"a plan with at most three turns exists ({small_time:.2f} s); a faster one with "
-                     f"{len(best.steps)} turns ({best.time:.2f} s) was found")
-    final_radius = goal_radius if goal_radius is not None else (preds[-1].after.radius if preds else state.radius)
-    primitives = timed([to_primitive(ctx, p) for p in preds], ctx.cell, start_fence_angle)
-    plan = Plan(mode="sensor_based", part_name=ctx.part.name, primitives=primitives,
-                goal_edge=ctx.edges[goal].normal, goal_radius=final_radius,
-                period=ctx.pf.period, notes=tuple(notes + [f"{tried} of {len(seqs)} edge sequences optimised"]))
-    if check:
+    final_notes = notes + [f"{tried} of {len(seqs)} edge sequences optimised"]
+    failed: list[str] = []
+    # the shortest realised plan that passes the independent checker (a plan whose tabulated push radii
+    # disagree with the checker's direct push test at its own angles goes to the next one)
+    for _, _, best, preds in sorted(realised, key=lambda x: (x[0], x[1])):
+        plan_notes = list(final_notes)
+        if len(best.steps) > 3 and small_time < math.inf:
+            plan_notes.insert(len(notes), f"a plan with at most three turns exists ({small_time:.2f} s); a faster "
+                              f"one with {len(best.steps)} turns ({best.time:.2f} s) was found")
+        final_radius = goal_radius if goal_radius is not None else (preds[-1].after.radius if preds
+                                                                    else state.radius)
+        primitives = timed([to_primitive(ctx, p) for p in preds], ctx.cell, start_fence_angle)
+        plan = Plan(mode="sensor_based", part_name=ctx.part.name, primitives=primitives,
+                    goal_edge=ctx.edges[goal].normal, goal_radius=final_radius,
+                    period=ctx.pf.period, notes=tuple(plan_notes))
+        if not check:
+            break
         from onejoc_ros.planning.checker import check_plan
 
         report("checking", 0.97)
         result = check_plan(plan, ctx.part, ctx.cell, start, start_fence_angle=start_fence_angle,
                             goal_edge=goal, goal_radius=goal_radius, context=ctx)
-        if not result.ok:
-            raise PlanningError("the best plan fails the constraint check: " + "; ".join(result.violations[:5]))
+        if result.ok:
+            break
+        failed.append("; ".join(result.violations[:5]))
+    else:
+        raise PlanningError("the best plans fail the constraint check: " + " | ".join(failed[:2]))
     report("done", 1.0)
     return plan
 
