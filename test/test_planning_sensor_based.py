@@ -366,3 +366,22 @@ def test_a_faster_plan_with_more_than_three_turns_is_reported(rect, monkeypatch)
     plain = S.plan_with_context(rect, start)
     assert not any("at most three turns" in n for n in plain.notes)
     assert not any(p.type == "turn" for p in plain.primitives)
+
+
+@pytest.mark.parametrize("vertices", [
+    [[0, 0], [0.03, 0], [0.045, 0.01], [0.03, 0.02], [0, 0.02], [-0.015, 0.01]],      # short pointed bar
+    [[0, 0], [0.06, 0], [0.10, 0.02], [0.04, 0.02]],                                    # sheared parallelogram
+    [[0, 0], [0.08, 0], [0.10, 0.005], [0.08, 0.01], [0, 0.01], [-0.02, 0.005]],       # long thin bar
+], ids=["short_bar", "parallelogram", "thin_bar"])
+def test_other_parts_with_two_parallel_stable_edges_are_flipped(vertices):
+    """Other outlines whose only stable edges are two parallel ones: from the middle of the fence the plan to
+    the opposite edge has exactly one convergent turn and passes the checker."""
+    ctx = P.FeedContext(part_from_vertices(vertices), CELL)
+    assert ctx.k == 2 and S.blocking_edges(ctx) == [0, 1]
+    bottom, top = edge_with_normal(ctx, 270), edge_with_normal(ctx, 90)
+    lo, hi = S._radius_bounds(ctx, bottom)
+    start = ctx.pose(bottom, 0.5 * (lo + hi), 0.0)
+    plan = S.plan_with_context(ctx, start, goal_edge=top)
+    assert [p.type for p in plan.primitives].count("convergent_turn") == 1
+    assert plan.primitives[-1].edge_after == pytest.approx(math.pi / 2)
+    check(plan, ctx, start, goal_edge=top, goal_radius=plan.goal_radius)
