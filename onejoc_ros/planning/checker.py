@@ -162,7 +162,7 @@ def check_plan(plan: Plan, part: Part, cell: Cell, start: Sequence[float] | None
         r = prim.radius_before
         holds = [k for k, s in enumerate(psegs) if s.q0 == s.q1]
         after_hold = {}
-        for n, k in enumerate(holds):
+        for k in holds:
             after_hold[k] = (P.edge_by_normal(prim.edge_after), prim.radius_after)
         k = 0
         landing: list[float] = []
