@@ -145,16 +145,28 @@ def test_a_node_that_ignores_signals_is_killed(tmp_path):
 
 
 def test_a_required_node_exiting_stops_the_stack(tmp_path):
-    stack = script_stack(tmp_path, {"crash": "import sys; print('bye', flush=True); sys.exit(3)\n",
-                                    "other": SLEEPER})
+    # the crash waits until the other node has its SIGINT handler (a marker file): on a fresh-clone CI run the
+    # stack stopped while the other interpreter was still starting, its SIGINT did not end it within the 8 s
+    # grace, and the runner rightly escalated to SIGTERM (-15); what this test checks is the stop, not that race
+    marker = tmp_path / "other_ready"
+    crash = textwrap.dedent(f"""\
+        import os, sys, time
+        deadline = time.monotonic() + 60
+        while not os.path.exists({str(marker)!r}) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        print('bye', flush=True)
+        sys.exit(3)
+        """)
+    other = SLEEPER.replace("signal.signal(signal.SIGINT, bye)\n",
+                            f"signal.signal(signal.SIGINT, bye)\nopen({str(marker)!r}, 'w').close()\n")
+    assert other != SLEEPER
+    stack = script_stack(tmp_path, {"crash": crash, "other": other})
     runner = StackRunner(stack, echo=False)
     runner.start()
     assert runner.wait() == 1
     assert runner.failed == [("crash", 3)]
     codes = runner.stop()
-    # stopped by SIGINT, not killed: 0 once its handler is installed, -SIGINT if the interpreter of a loaded
-    # machine had not got that far when the crash stopped the stack
-    assert codes["other"] in (0, -signal.SIGINT)
+    assert codes["other"] == 0          # stopped by SIGINT through its handler, not killed
 
 
 def test_the_cli_stops_on_sigterm_and_leaves_no_orphans(tmp_path):
