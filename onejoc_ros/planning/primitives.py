@@ -609,7 +609,7 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     """Foot radius after the part lands on the fence at angle q on hull vertex j (fence abscissa s_v) with
     contact direction phi_c and rolls onto ``new_edge`` (normal unwrapped next to phi_c): hull edge by hull
     edge, about each contact vertex in turn, the vertex slipping along the fence as the quasi-static point
-    push says (``_landing_slip_rate``). With a fence that always sticks this is ``_rolled_radius``; with a
+    push says (``_landing_slip_rate``). With a fence that always sticks this is rolling without slip; with a
     frictionless flat fence the centre of mass keeps its abscissa (docs "Contact point"). Returns (radius,
     quasi-static duration of the roll in s)."""
     h = ctx.hull - ctx.part.center_of_mass
@@ -634,6 +634,15 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     raise PrimitiveInfeasible("catch: the rolling part does not reach its predicted edge")
 
 
+def _flat_slide_speed(ctx: FeedContext, q: float, fence_rate: float, r: float) -> float:
+    """Speed (m/s, >= 0, away from the pivot) of a part flat on its edge at radius r sliding down a fence at
+    q < 0 that turns toward it at ``fence_rate``: v sin|q| - mu (v cos q + qdot r) (translation, the fence force
+    on its friction-cone edge); the stationary fence's ``slide_speed`` for qdot = 0."""
+    if q >= 0:
+        return 0.0
+    return max(ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + fence_rate * r), 0.0)
+
+
 def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: np.ndarray, qs: np.ndarray,
                    ws: np.ndarray) -> tuple[float, bool, np.ndarray]:
     """The caught part in time after its landing (``info``) while the fence follows (ts, qs, ws): rolling about
@@ -656,8 +665,7 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
         dt = float(ts[i + 1] - ts[i])
         q, wf = 0.5 * float(qs[i] + qs[i + 1]), 0.5 * float(ws[i] + ws[i + 1])
         if flat:
-            u = ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + wf * r_flat) if q < 0 else 0.0
-            r_flat += max(u, 0.0) * dt
+            r_flat += _flat_slide_speed(ctx, q, wf, r_flat) * dt
             continue
         slip, omega = _landing_slip_rate(ctx, _fence_vector(h[k], phi), q, wf * s)
         s += slip * dt
@@ -676,29 +684,6 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
     if flat:
         return r_flat, True, trace
     return _landing_radius(ctx, k, s, phi, new_edge, new_normal, float(qs[-1]))[0], False, trace
-
-
-def _rolled_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge: int, new_normal: float) -> float:
-    """Foot radius after the part rolls without slip from first-contact hull vertex j (at fence abscissa
-    s_v) onto stable edge ``new_edge`` (docs "Rolling catch")."""
-    m = ctx.m
-    ed = ctx.edges[new_edge]
-    i_f = ed.hull_index
-    lengths = ctx.hull_edge_lengths
-    if new_normal >= phi_c:
-        # contact direction increases: hull edges j, j+1, ... land; the contact moves away from the pivot
-        total = 0.0
-        k = j
-        while k != i_f:
-            total += lengths[k]
-            k = (k + 1) % m
-        return s_v + total + ed.foot_margins[0]
-    total = 0.0
-    k = (j - 1) % m
-    while k != i_f:
-        total += lengths[k]
-        k = (k - 1) % m
-    return s_v - total - ed.foot_margins[1]
 
 
 def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: float, label: str
@@ -814,8 +799,7 @@ def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caugh
         r = trace[0] = state.radius
         for i in range(len(ts) - 1):
             q, om = 0.5 * (qs[i] + qs[i + 1]), 0.5 * (ws[i] + ws[i + 1])
-            u = ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + om * r) if q < 0 else 0.0
-            r += max(u, 0.0) * (ts[i + 1] - ts[i])
+            r += _flat_slide_speed(ctx, q, om, r) * (ts[i + 1] - ts[i])
             trace[i + 1] = r
         radius = r
     m0, m1 = ctx.margins_of(e)
