@@ -6,6 +6,12 @@ and compares it with the truth modulo the outline's symmetry. Prints a table and
 bench/results/vision.json.
 
     python bench/bench_vision.py [--frames 200] [--seed 1]
+
+``--lens``: the lens-distortion campaign instead (bench/results/vision_distortion.json): the plant's own camera
+(sim_bridge.camera) with a strongly distorting plumb_bob lens (|k1| = 0.2, barrel and pincushion), the config
+parts on a grid of places over the whole view (corners included, random angles), the pose measured with and
+without undistorting the image first (onejoc_ros.vision.undistort), and the time of the remap against the
+estimate's in the same run.
 """
 from __future__ import annotations
 
@@ -68,13 +74,115 @@ def error(outline, truth, pose):
     return math.hypot(pose.x - origin[0], pose.y - origin[1]), abs(d_theta)
 
 
+LENSES = {"barrel k1=-0.20": (-0.2, 0.05, 0.0012, -0.0008, 0.0),
+          "pincushion k1=+0.20": (0.2, -0.03, -0.001, 0.0005, 0.0)}
+
+
+def lens_campaign(args) -> int:
+    """Pose error over the view through a distorting lens, with and without undistortion (see the docstring)."""
+    from sim_bridge.camera import CameraModel as SimCamera
+    from sim_bridge.config import CameraConfig
+    from onejoc_ros.vision.render import part_polygon as place
+    from onejoc_ros.vision.undistort import Undistorter
+
+    rng = np.random.default_rng(args.seed)
+    outlines = [load_outline(p) for p in sorted((ROOT / "config" / "parts").glob("*.yaml"))]
+    rows = []
+    for lens, d in LENSES.items():
+        sim = SimCamera(CameraConfig(distortion=d, blur_sigma=0.7, noise_sigma=2.0), seed=args.seed)
+        info = sim.info()
+        und = Undistorter.from_camera_info(info.k, info.d, info.width, info.height, info.distortion_model)
+        cam_u = und.camera(info.x, info.y, info.mount_height, info.yaw)
+        cam_n = CameraModel.from_camera_info(info.k, info.width, info.height, info.x, info.y, info.mount_height,
+                                             info.yaw)
+        results = {"undistorted": [], "raw": []}
+        t_remap, t_est = [], []
+        for outline in outlines:
+            ests = {"undistorted": PoseEstimator(outline, cam_u), "raw": PoseEstimator(outline, cam_n)}
+            rel0 = outline.vertices - outline.vertices.mean(axis=0)
+            for gu in np.linspace(0.0, 1.0, args.grid[0]):
+                for gv in np.linspace(0.0, 1.0, args.grid[1]):
+                    for _ in range(200):      # a random angle at which the part fits whole at this place
+                        theta = float(rng.uniform(-math.pi, math.pi))
+                        rel = place(rel0, 0.0, 0.0, theta)
+                        ext = np.ptp(sim.project(rel + sim.unproject(np.array([[320.0, 240.0]]))[0]), axis=0)
+                        m = 0.5 * ext + 6.0
+                        target = np.array([m[0] + gu * (info.width - 1 - 2 * m[0]),
+                                           m[1] + gv * (info.height - 1 - 2 * m[1])])
+                        centre = sim.unproject(target[None])[0]
+                        q = sim.project(rel + centre)
+                        if q.min() >= 4.0 and q[:, 0].max() <= info.width - 5 and q[:, 1].max() <= info.height - 5:
+                            break
+                    # the vertex mean lands on ``centre``: origin = centre - R(theta) mean(vertices)
+                    origin = centre - place(outline.vertices.mean(axis=0)[None], 0.0, 0.0, theta)[0]
+                    truth = (float(origin[0]), float(origin[1]), theta)
+                    img = sim.render([place(outline.vertices, *truth)])
+                    t0 = time.perf_counter()
+                    flat = und(img)
+                    t1 = time.perf_counter()
+                    r = ests["undistorted"].estimate(flat)
+                    t2 = time.perf_counter()
+                    t_remap.append(t1 - t0)
+                    t_est.append(t2 - t1)
+                    for key, res in (("undistorted", r), ("raw", ests["raw"].estimate(img))):
+                        e = error(outline, truth, res.pose) if res.ok else None
+                        results[key].append((outline.name, float(target[0]), float(target[1]), e))
+        for key, res in results.items():
+            got = [r[3] for r in res if r[3] is not None]
+            e = np.array(got) if got else np.zeros((0, 2))
+            worst = max((r for r in res if r[3] is not None), key=lambda r: r[3][0], default=None)
+            rows.append({"lens": lens, "distortion": list(d), "undistort": key == "undistorted",
+                         "frames": len(res), "rejected": len(res) - len(got),
+                         "pos_err_mm_mean": float(e[:, 0].mean() * 1e3) if len(e) else None,
+                         "pos_err_mm_max": float(e[:, 0].max() * 1e3) if len(e) else None,
+                         "ang_err_deg_mean": float(np.degrees(e[:, 1]).mean()) if len(e) else None,
+                         "ang_err_deg_max": float(np.degrees(e[:, 1]).max()) if len(e) else None,
+                         "over_0.5mm_or_0.5deg": int(sum(1 for x in got if x[0] > 0.5e-3 or math.degrees(x[1]) > 0.5)),
+                         "worst": None if worst is None else {"part": worst[0], "pixel": [worst[1], worst[2]]}})
+        rows[-2]["remap_ms_median"] = float(np.median(t_remap) * 1e3)
+        rows[-2]["estimate_ms_median"] = float(np.median(t_est) * 1e3)
+        rows[-2]["undistorted_size"] = [und.out_width, und.out_height]
+    head = f"{'lens':<22}{'undistort':>10}{'frames':>7}{'rej':>5}{'mean mm':>9}{'max mm':>8}{'mean deg':>9}" \
+           f"{'max deg':>8}{'>tol':>6}  worst at (u, v) px"
+    print(head)
+    print("-" * len(head))
+    f = lambda v, w, p: f"{v:>{w}.{p}f}" if v is not None else f"{'-':>{w}}"  # noqa: E731
+    for r in rows:
+        w = r["worst"]
+        print(f"{r['lens']:<22}{'yes' if r['undistort'] else 'no':>10}{r['frames']:>7}{r['rejected']:>5}"
+              f"{f(r['pos_err_mm_mean'], 9, 4)}{f(r['pos_err_mm_max'], 8, 3)}{f(r['ang_err_deg_mean'], 9, 4)}"
+              f"{f(r['ang_err_deg_max'], 8, 3)}{r['over_0.5mm_or_0.5deg']:>6}  "
+              f"{'' if w is None else '%s (%.0f, %.0f)' % (w['part'], *w['pixel'])}")
+    for r in rows:
+        if "remap_ms_median" in r:
+            print(f"{r['lens']}: undistorted image {r['undistorted_size'][0]} x {r['undistorted_size'][1]}, remap "
+                  f"median {r['remap_ms_median']:.2f} ms = {r['remap_ms_median'] / r['estimate_ms_median']:.2f} x "
+                  f"the estimate's {r['estimate_ms_median']:.2f} ms")
+    print(f"load average (1 min) {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    out = args.out if args.out != ROOT / "bench" / "results" / "vision.json" else \
+        ROOT / "bench" / "results" / "vision_distortion.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"benchmark": "vision_distortion", "grid": list(args.grid), "seed": args.seed,
+                               "camera": "sim_bridge default 640 x 480, fx = fy = 1000 px, h = 0.5 m, blur 0.7 px, "
+                                         "noise 2", "tolerance": {"pos_err_mm": 0.5, "ang_err_deg": 0.5},
+                               "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                                           "load_average_1min_at_end": os.getloadavg()[0]},
+                               "rows": rows}, indent=2) + "\n")
+    print(f"written {out.relative_to(ROOT)}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lens", action="store_true", help="the lens-distortion campaign (see the docstring)")
+    ap.add_argument("--grid", type=int, nargs=2, default=(6, 5), help="places across x down the view (--lens)")
     ap.add_argument("--frames", type=int, default=50, help="frames per part (default 50; 8 parts)")
     ap.add_argument("--random-parts", type=int, default=4, help="random polygons besides config/parts")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "vision.json")
     args = ap.parse_args(argv)
+    if args.lens:
+        return lens_campaign(args)
     rng = np.random.default_rng(args.seed)
     cam = CameraModel()
     outlines = [load_outline(p) for p in sorted((ROOT / "config" / "parts").glob("*.yaml"))]

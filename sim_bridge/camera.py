@@ -4,7 +4,17 @@ Camera model (shared with the vision code, which implements it independently; ke
 a pinhole looking straight down from height h above the belt, at belt-frame position (cam_x, cam_y), yaw psi;
 intrinsics fx, fy, cx, cy in pixels, pixel centres at integer coordinates (OpenCV). A belt point p = (x, y):
     d = R(-psi) (p - (cam_x, cam_y)),   u = cx + fx d_x / h,   v = cy - fy d_y / h
-(image rows go downstream-ward: upstream is the top of the image). No distortion.
+(image rows go downstream-ward: upstream is the top of the image).
+
+Lens distortion (optional, ``CameraConfig.distortion``): the OpenCV plumb_bob model on the normalised camera
+coordinates x = (u_ideal - cx) / fx, y = (v_ideal - cy) / fy (x along the image columns, y along the rows),
+r^2 = x^2 + y^2:
+    x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)
+    y_d = y (1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y^2) + 2 p2 x y
+and the image pixel is (cx + fx x_d, cy + fy y_d). Parts are drawn with the coverage ramp evaluated at each
+pixel's *ideal* position (the inverse map, by Newton's method, once per camera), straight belt edges (fence,
+belt stripe) are drawn as densely sampled distorted polygons. The vision code undoes this independently
+(OpenCV's undistortion maps).
 """
 from __future__ import annotations
 
@@ -21,13 +31,46 @@ _SHIFT = 8                      # fixed-point bits for sub-pixel polygon vertice
 _SCALE = float(1 << _SHIFT)
 
 
+def distort_normalised(x: np.ndarray, y: np.ndarray, d: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """The plumb_bob model (k1, k2, p1, p2, k3) on normalised camera coordinates (see the module docstring)."""
+    k1, k2, p1, p2, k3 = (float(v) for v in d)
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    return (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+
+
+def undistort_normalised(xd: np.ndarray, yd: np.ndarray, d: Sequence[float],
+                         iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`distort_normalised` by Newton's method (numerical Jacobian), from x = x_d.
+    Raises ValueError where it does not converge to 1e-12 (a distortion that folds the view over)."""
+    xd, yd = np.asarray(xd, dtype=float), np.asarray(yd, dtype=float)
+    x, y = xd.copy(), yd.copy()
+    h = 1e-7
+    for _ in range(iterations):
+        fx, fy = distort_normalised(x, y, d)
+        rx, ry = fx - xd, fy - yd
+        if max(float(np.abs(rx).max(initial=0.0)), float(np.abs(ry).max(initial=0.0))) < 1e-12:
+            return x, y
+        ax, ay = distort_normalised(x + h, y, d)
+        bx, by = distort_normalised(x, y + h, d)
+        j11, j21, j12, j22 = (ax - fx) / h, (ay - fy) / h, (bx - fx) / h, (by - fy) / h
+        det = j11 * j22 - j12 * j21
+        x = x - (j22 * rx - j12 * ry) / det
+        y = y - (-j21 * rx + j11 * ry) / det
+    fx, fy = distort_normalised(x, y, d)
+    if max(float(np.abs(fx - xd).max(initial=0.0)), float(np.abs(fy - yd).max(initial=0.0))) > 1e-9:
+        raise ValueError("sim camera distortion cannot be inverted over the image (it folds the view)")
+    return x, y
+
+
 @dataclass(frozen=True)
 class CameraInfo:
     """What a camera_info message needs: intrinsics, size, zero distortion, and the camera pose."""
     width: int
     height: int
     k: tuple[float, ...]            # row-major 3x3 [fx 0 cx; 0 fy cy; 0 0 1]
-    d: tuple[float, ...]            # plumb_bob distortion, all zero
+    d: tuple[float, ...]            # plumb_bob distortion k1, k2, p1, p2, k3
     distortion_model: str
     mount_height: float             # m, h
     x: float                        # m, camera position over the belt (belt frame)
@@ -75,16 +118,37 @@ class CameraModel:
         self._ramp = math.sqrt(1.0 + 12.0 * c.blur_sigma ** 2)
         self._background_key: bytes | None = None
         self._background: np.ndarray | None = None
+        self._d = tuple(float(v) for v in getattr(c, "distortion", (0.0,) * 5))
+        self.distorted = any(v != 0.0 for v in self._d)
+        self._ideal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def info(self) -> CameraInfo:
         c = self.config
         return CameraInfo(width=c.width, height=c.height,
                           k=(c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0),
-                          d=(0.0, 0.0, 0.0, 0.0, 0.0), distortion_model="plumb_bob",
+                          d=self._d, distortion_model="plumb_bob",
                           mount_height=c.mount_height, x=c.x, y=c.y, yaw=c.yaw)
 
     def project(self, points: np.ndarray) -> np.ndarray:
-        """Belt-frame points (N, 2) -> pixel coordinates (N, 2) as (u, v)."""
+        """Belt-frame points (N, 2) -> image pixel coordinates (N, 2) as (u, v), with the lens distortion."""
+        q = self.project_ideal(points)
+        if not self.distorted:
+            return q
+        c = self.config
+        xd, yd = distort_normalised((q[:, 0] - c.cx) / c.fx, (q[:, 1] - c.cy) / c.fy, self._d)
+        return np.stack([c.cx + c.fx * xd, c.cy + c.fy * yd], axis=1)
+
+    def unproject(self, pixels: np.ndarray) -> np.ndarray:
+        """Image pixel coordinates (N, 2) -> belt-frame points (N, 2) on the belt plane (undoing distortion)."""
+        q = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        if self.distorted:
+            c = self.config
+            x, y = undistort_normalised((q[:, 0] - c.cx) / c.fx, (q[:, 1] - c.cy) / c.fy, self._d)
+            q = np.stack([c.cx + c.fx * x, c.cy + c.fy * y], axis=1)
+        return self.unproject_ideal(q)
+
+    def project_ideal(self, points: np.ndarray) -> np.ndarray:
+        """Belt-frame points (N, 2) -> ideal (undistorted) pinhole pixel coordinates (N, 2) as (u, v)."""
         c = self.config
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         dx0, dy0 = p[:, 0] - c.x, p[:, 1] - c.y
@@ -92,8 +156,8 @@ class CameraModel:
         dy = -self._sin * dx0 + self._cos * dy0
         return np.stack([c.cx + self._ax * dx, c.cy - self._ay * dy], axis=1)
 
-    def unproject(self, pixels: np.ndarray) -> np.ndarray:
-        """Pixel coordinates (N, 2) -> belt-frame points (N, 2) on the belt plane."""
+    def unproject_ideal(self, pixels: np.ndarray) -> np.ndarray:
+        """Ideal pinhole pixel coordinates (N, 2) -> belt-frame points (N, 2) on the belt plane."""
         c = self.config
         q = np.asarray(pixels, dtype=float).reshape(-1, 2)
         dx = (q[:, 0] - c.cx) / self._ax
@@ -103,12 +167,43 @@ class CameraModel:
     def footprint(self) -> np.ndarray:
         """Belt-frame corners of the area the image covers (pixel-area edges at -0.5 and size-0.5)."""
         c = self.config
-        return self.unproject(np.array([[-0.5, -0.5], [c.width - 0.5, -0.5], [c.width - 0.5, c.height - 0.5],
-                                        [-0.5, c.height - 0.5]]))
+        corners = np.array([[-0.5, -0.5], [c.width - 0.5, -0.5], [c.width - 0.5, c.height - 0.5],
+                            [-0.5, c.height - 0.5]])
+        if self.distorted:        # the border, densely: a distorted view is not a quadrilateral on the belt
+            t = np.linspace(0.0, 1.0, 33)[:-1, None]
+            corners = np.vstack([a + t * (b - a) for a, b in zip(corners, np.roll(corners, -1, axis=0))])
+        return self.unproject(corners)
+
+    def image_outline(self, polygon: np.ndarray, step_px: float = 2.0) -> np.ndarray:
+        """A belt-frame polygon -> its outline in the image, edges sampled every ``step_px`` (ideal pixels)
+        when the lens distorts (straight belt edges are curves in the image), else just its vertices."""
+        poly = np.asarray(polygon, dtype=float).reshape(-1, 2)
+        if not self.distorted:
+            return self.project(poly)
+        q = self.project_ideal(poly)
+        out = []
+        for a, b, qa, qb in zip(poly, np.roll(poly, -1, axis=0), q, np.roll(q, -1, axis=0)):
+            n = max(1, int(math.ceil(float(np.hypot(*(qb - qa))) / step_px)))
+            out.append(a + (np.arange(n) / n)[:, None] * (b - a))
+        return self.project(np.vstack(out))
+
+    def _ideal_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per image pixel centre: its ideal pixel coordinates (u, v) and the local scale (image px per ideal
+        px), computed once."""
+        if self._ideal is None:
+            c = self.config
+            vv, uu = np.mgrid[0:c.height, 0:c.width].astype(float)
+            x, y = undistort_normalised((uu - c.cx) / c.fx, (vv - c.cy) / c.fy, self._d)
+            iu, iv = c.cx + c.fx * x, c.cy + c.fy * y
+            du_u, du_v = np.gradient(iu, axis=1), np.gradient(iu, axis=0)
+            dv_u, dv_v = np.gradient(iv, axis=1), np.gradient(iv, axis=0)
+            scale = 1.0 / np.sqrt(np.abs(du_u * dv_v - du_v * dv_u))
+            self._ideal = (iu.astype(np.float32), iv.astype(np.float32), scale.astype(np.float32))
+        return self._ideal
 
     def _fill(self, img: np.ndarray, polygon: np.ndarray, level: int) -> None:
         # OpenCV's fixed-point vertices address pixel centres at integer coordinates, as our convention
-        pts = np.round(self.project(polygon) * _SCALE).astype(np.int32)
+        pts = np.round(self.image_outline(polygon) * _SCALE).astype(np.int32)
         cv2.fillPoly(img, [pts], int(level), lineType=cv2.LINE_AA, shift=_SHIFT)
 
     def _composite(self, img: np.ndarray, polygon: np.ndarray, level: int) -> None:
@@ -121,15 +216,24 @@ class CameraModel:
         own anti-aliased fill is not used for parts because it widens polygons by about a pixel.
         """
         h, w = img.shape
-        q = self.project(polygon)
-        u0 = max(int(math.floor(q[:, 0].min())) - 1, 0)
-        u1 = min(int(math.ceil(q[:, 0].max())) + 2, w)
-        v0 = max(int(math.floor(q[:, 1].min())) - 1, 0)
-        v1 = min(int(math.ceil(q[:, 1].max())) + 2, h)
+        box = self.image_outline(polygon)
+        u0 = max(int(math.floor(box[:, 0].min())) - 1, 0)
+        u1 = min(int(math.ceil(box[:, 0].max())) + 2, w)
+        v0 = max(int(math.floor(box[:, 1].min())) - 1, 0)
+        v1 = min(int(math.ceil(box[:, 1].max())) + 2, h)
         if u0 >= u1 or v0 >= v1:
             return
-        us = np.arange(u0, u1, dtype=np.float32)[None, None, :]
-        vs = np.arange(v0, v1, dtype=np.float32)[None, :, None]
+        inv_ramp: float | np.ndarray = 1.0 / self._ramp
+        if self.distorted:
+            # the coverage ramp at each pixel's ideal position; its width scaled to image pixels
+            iu, iv, scale = self._ideal_maps()
+            us, vs = iu[None, v0:v1, u0:u1], iv[None, v0:v1, u0:u1]
+            inv_ramp = scale[v0:v1, u0:u1] / self._ramp
+            q = self.project_ideal(polygon)
+        else:
+            us = np.arange(u0, u1, dtype=np.float32)[None, None, :]
+            vs = np.arange(v0, v1, dtype=np.float32)[None, :, None]
+            q = self.project(polygon)
         a = q.astype(np.float32)
         b = np.roll(a, -1, axis=0)
         ax, ay = a[:, 0, None, None], a[:, 1, None, None]
@@ -142,7 +246,7 @@ class CameraModel:
             x_at = ax + py * (ex / ey)
         crosses = ((ay > vs) != ((ay + ey) > vs)) & (us < x_at)
         inside = (np.count_nonzero(crosses, axis=0) & 1).astype(bool)
-        alpha = np.clip(0.5 + np.where(inside, d, -d) * (1.0 / self._ramp), 0.0, 1.0)
+        alpha = np.clip(0.5 + np.where(inside, d, -d) * inv_ramp, 0.0, 1.0)
         roi = img[v0:v1, u0:u1]
         roi[...] = np.rint(roi + alpha * (float(level) - roi)).astype(np.uint8)
 
@@ -153,7 +257,7 @@ class CameraModel:
         if drawn is not None:
             if not drawn:
                 return img
-            q = self.project(np.vstack(drawn))
+            q = np.vstack([self.image_outline(p) for p in drawn])
             m = k + 2
             u0, v0 = (max(int(math.floor(v)) - m, 0) for v in q.min(axis=0))
             u1 = min(int(math.ceil(q[:, 0].max())) + m + 1, c.width)

@@ -42,6 +42,7 @@ class CameraConfig:
     draw_fence: bool = True
     blur_sigma: float = 0.7        # px, Gaussian blur (0: none)
     noise_sigma: float = 2.0       # grey levels, Gaussian noise (0: none)
+    distortion: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)   # OpenCV plumb_bob k1, k2, p1, p2, k3 (0: ideal pinhole)
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,9 @@ def _validate(c: SimConfig) -> None:
             raise SimConfigError(f"sim camera.{name} must be > 0, got {getattr(cam, name)}")
     if cam.rate < 0 or cam.blur_sigma < 0 or cam.noise_sigma < 0:
         raise SimConfigError("sim camera rate, blur_sigma and noise_sigma must be >= 0")
+    if len(cam.distortion) != 5 or not all(math.isfinite(v) for v in cam.distortion):
+        raise SimConfigError(f"sim camera.distortion must be 5 finite numbers (plumb_bob k1, k2, p1, p2, k3), "
+                             f"got {cam.distortion!r}")
     for name in ("belt_level", "part_level", "fence_level", "outside_level"):
         if not 0 <= getattr(cam, name) <= 255:
             raise SimConfigError(f"sim camera.{name} must be a grey level 0..255")

@@ -3,7 +3,9 @@
 Subscribes
 - ``camera/image_raw`` (sensor_msgs/Image; mono8, bgr8, rgb8, bgra8, rgba8, mono16; any row padding),
   sensor-data QoS;
-- ``camera/camera_info`` (sensor_msgs/CameraInfo), sensor-data QoS: the intrinsics ``k`` and the image size.
+- ``camera/camera_info`` (sensor_msgs/CameraInfo), sensor-data QoS: the intrinsics ``k``, the image size and
+  the lens distortion ``d`` (plumb_bob or rational_polynomial: each image is undistorted first,
+  :mod:`onejoc_ros.vision.undistort`).
   The camera's pose over the belt is not in CameraInfo: it is the parameters ``camera.*``. Images that arrive
   before the first CameraInfo are ignored (diagnostic ``no_camera_info``);
 - ``joint_states`` (sensor_msgs/JointState), only with ``fence.mask``: the fence angle, to mask the fence.
@@ -41,8 +43,9 @@ from onejoc_ros.nodes.parameters import declare, run_node
 from onejoc_ros.stack.description import resolve_config_path
 from onejoc_ros.vision.camera import CameraError, CameraModel
 from onejoc_ros.vision.outline import OutlineError, load_outline
-from onejoc_ros.vision.pose import FenceMask, PoseConfig, PoseEstimator, VisionError, VisionResult
+from onejoc_ros.vision.pose import FenceMask, PoseConfig, PoseEstimator, VisionError, VisionResult, to_gray
 from onejoc_ros.vision.settle import PoseSample, SettleDetector
+from onejoc_ros.vision.undistort import Undistorter
 
 
 class ImageEncodingError(ValueError):
@@ -144,6 +147,7 @@ class VisionNode(Node):
             raise ValueError(f"vision_node: {exc}") from exc
         self.settle = SettleDetector(settle_frames, settle_tol, settle_ang)
         self.estimator: PoseEstimator | None = None
+        self.undistort: Undistorter | None = None
         self._camera_key: tuple | None = None
         self.fence_angle: float | None = None
 
@@ -167,19 +171,22 @@ class VisionNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------------------
     def _on_info(self, msg: CameraInfo) -> None:
-        key = (tuple(float(v) for v in msg.k), int(msg.width), int(msg.height))
+        key = (tuple(float(v) for v in msg.k), int(msg.width), int(msg.height), tuple(float(v) for v in msg.d),
+               str(msg.distortion_model))
         if key == self._camera_key:
             return
         try:
-            camera = CameraModel.from_camera_info(msg.k, msg.width, msg.height, self.cam_x, self.cam_y,
-                                                  self.cam_h, self.cam_yaw)
+            undistort = Undistorter.from_camera_info(msg.k, msg.d, msg.width, msg.height, msg.distortion_model)
+            camera = undistort.camera(self.cam_x, self.cam_y, self.cam_h, self.cam_yaw)
         except CameraError as exc:
             self._ignore("bad_camera_info", str(exc), Header(stamp=msg.header.stamp))
             return
         self.estimator = PoseEstimator(self.outline, camera, self.pose_config)
+        self.undistort = None if undistort.identity else undistort
         self._camera_key = key
         self.get_logger().info(f"camera {camera.width} x {camera.height}, fx {camera.fx}, fy {camera.fy}, "
-                               f"cx {camera.cx}, cy {camera.cy}")
+                               f"cx {camera.cx}, cy {camera.cy}"
+                               + ("" if undistort.identity else f", undistorting {msg.distortion_model} {undistort.d}"))
 
     def _on_joints(self, msg: JointState) -> None:
         if self.fence_joint in msg.name:
@@ -199,6 +206,8 @@ class VisionNode(Node):
                 fence = FenceMask(angle=self.fence_angle, start=self.fence_start, end=self.fence_end,
                                   half_width=self.fence_half_width)
             t0 = time.perf_counter()
+            if self.undistort is not None:
+                image = self.undistort(to_gray(image))
             result = self.estimator.estimate(image, fence=fence)
             self.last_ms = (time.perf_counter() - t0) * 1e3
         except (ImageEncodingError, VisionError) as exc:
