@@ -1,0 +1,157 @@
+"""A calibration checkerboard seen by the simulated camera: in any pose (intrinsics) or lying on the belt
+(extrinsics), drawn through the same pinhole and plumb_bob distortion as :mod:`sim_bridge.camera`.
+
+Board frame: origin at the first inner corner, x along a row of ``cols`` inner corners, y along the ``rows``
+rows, z out of the printed face (toward the camera when the face is seen). The board has ``cols + 1`` x
+``rows + 1`` squares; the square diagonally outside the origin corner (board (-s/2, -s/2)) is black, and
+squares alternate from there; around them a white margin of one square. Inner corner (i, j) lies at
+(i s, j s, 0).
+
+Drawing: each pixel centre is undistorted to its ray (Newton's method, :func:`undistort_normalised`), the ray
+is cut with the board plane and the pattern is evaluated there with a pixel-wide box filter per board axis
+(the product of the two filtered square waves: symmetric about every corner, so the corners carry no bias),
+then the camera blur and noise of the camera configuration.
+No import of the vision code: the calibration commands are tested against this drawing.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from .camera import distort_normalised, undistort_normalised
+from .config import CameraConfig
+
+
+@dataclass(frozen=True)
+class Checkerboard:
+    """A printed checkerboard: ``cols`` x ``rows`` inner corners, squares ``square`` m."""
+
+    cols: int = 9
+    rows: int = 6
+    square: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.cols < 2 or self.rows < 2 or not self.square > 0:
+            raise ValueError(f"checkerboard needs >= 2 x 2 inner corners and a positive square, got "
+                             f"{self.cols} x {self.rows}, {self.square} m")
+
+    def corners(self) -> np.ndarray:
+        """The inner corners (rows*cols, 3) in the board frame, row by row (OpenCV's order)."""
+        j, i = np.mgrid[0:self.rows, 0:self.cols]
+        return np.c_[i.ravel() * self.square, j.ravel() * self.square, np.zeros(i.size)]
+
+
+def camera_from_belt(cfg: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) mapping belt-frame points (m, z up) to the camera frame (OpenCV: x along the columns, y along
+    the rows, z along the optical axis, down) of the camera looking straight down (sim_bridge.camera)."""
+    c, s = math.cos(cfg.yaw), math.sin(cfg.yaw)
+    r = np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+    return r, -r @ np.array([cfg.x, cfg.y, cfg.mount_height])
+
+
+def board_on_belt(cfg: CameraConfig, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) board -> camera for a board lying face up on the belt, its origin corner at belt (x, y), its
+    x axis at ``yaw`` from the belt's x axis."""
+    rc, tc = camera_from_belt(cfg)
+    c, s = math.cos(yaw), math.sin(yaw)
+    rb = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rc @ rb, rc @ np.array([x, y, 0.0]) + tc
+
+
+@lru_cache(maxsize=4)
+def _rays(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+          d: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised ray (x, y, 1) of every pixel centre, the distortion undone (once per camera)."""
+    vv, uu = np.mgrid[0:height, 0:width].astype(float)
+    xd, yd = (uu - cx) / fx, (vv - cy) / fy
+    x, y = undistort_normalised(xd, yd, d) if any(d) else (xd, yd)
+    x.setflags(write=False)
+    y.setflags(write=False)
+    return x, y
+
+
+def random_board_views(rng: np.random.Generator, cfg: CameraConfig, board: Checkerboard, count: int,
+                       tilt_deg: tuple[float, float] = (15.0, 40.0), distance: tuple[float, float] = (0.35, 0.6),
+                       margin_px: float = 12.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` poses (R, t) board -> camera of the board seen face on, tilted by ``tilt_deg`` about a random
+    axis in the board plane, turned at random in its plane, its centre at ``distance`` m somewhere in the view;
+    every inner corner (and the square outside it) at least ``margin_px`` inside the image (a calibration set)."""
+    views: list[tuple[np.ndarray, np.ndarray]] = []
+    centre = np.array([0.5 * (board.cols - 1) * board.square, 0.5 * (board.rows - 1) * board.square, 0.0])
+    outer = np.array([[-1.0, -1.0, 0.0], [board.cols, -1.0, 0.0], [board.cols, board.rows, 0.0],
+                      [-1.0, board.rows, 0.0]]) * np.array([board.square, board.square, 1.0])
+    face_on = np.diag([1.0, -1.0, -1.0])               # board z toward the camera, its x along the columns
+    d = tuple(float(v) for v in cfg.distortion)
+    for _ in range(200 * count):
+        if len(views) == count:
+            break
+        spin = rng.uniform(-math.pi, math.pi)
+        c, s = math.cos(spin), math.sin(spin)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        axis_angle = rng.uniform(0.0, 2.0 * math.pi)
+        axis = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0]) * math.radians(rng.uniform(*tilt_deg))
+        r = cv2.Rodrigues(axis)[0] @ face_on @ rz
+        z = rng.uniform(*distance)
+        xy = rng.uniform(-0.35, 0.35, 2) * np.array([cfg.width / cfg.fx, cfg.height / cfg.fy]) * z
+        t = np.array([xy[0], xy[1], z]) - r @ centre
+        pts = outer @ r.T + t
+        if np.any(pts[:, 2] <= 0.05):
+            continue
+        x, y = pts[:, 0] / pts[:, 2], pts[:, 1] / pts[:, 2]
+        if any(d):
+            x, y = distort_normalised(x, y, d)
+        u, v = cfg.cx + cfg.fx * x, cfg.cy + cfg.fy * y
+        if u.min() >= margin_px and v.min() >= margin_px and u.max() <= cfg.width - 1 - margin_px \
+                and v.max() <= cfg.height - 1 - margin_px:
+            views.append((r, t))
+    if len(views) < count:
+        raise ValueError(f"only {len(views)} of {count} board views fit the image")
+    return views
+
+
+def render_board(cfg: CameraConfig, board: Checkerboard, rotation: np.ndarray, translation: np.ndarray,
+                 rng: np.random.Generator | None = None, white: float = 220.0, black: float = 30.0,
+                 background: float = 200.0) -> np.ndarray:
+    """The camera image (uint8, height x width) of ``board`` at pose (R, t) board -> camera."""
+    r = np.asarray(rotation, dtype=float).reshape(3, 3)
+    t = np.asarray(translation, dtype=float).reshape(3)
+    x, y = _rays(cfg.width, cfg.height, cfg.fx, cfg.fy, cfg.cx, cfg.cy, tuple(float(v) for v in cfg.distortion))
+    n = r[:, 2]
+    denom = n[0] * x + n[1] * y + n[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = float(n @ t) / denom
+    hit = np.isfinite(s) & (s > 0)
+    s = np.where(hit, s, 0.0)
+    pts = np.stack([s * x, s * y, s], axis=-1) - t
+    b = pts @ r                                          # R^T (X - t): board-frame coordinates
+    gx, gy = b[..., 0] / board.square, b[..., 1] / board.square
+
+    def wave(g: np.ndarray) -> np.ndarray:
+        # the square wave (-1)^floor(g), box-filtered over one pixel: linear within half a pixel of a line
+        per_px = np.hypot(np.gradient(g, axis=1), np.gradient(g, axis=0))
+        f = g - np.floor(g)
+        dist_px = np.minimum(f, 1.0 - f) / np.maximum(per_px, 1e-12)
+        sign = 1.0 - 2.0 * (np.floor(g).astype(np.int64) & 1)
+        return sign * np.clip(2.0 * dist_px, 0.0, 1.0)
+
+    v = wave(gx) * wave(gy)                              # +1 black (i + j even), -1 white
+    on_board = hit & (gx >= -1.0) & (gx <= board.cols) & (gy >= -1.0) & (gy <= board.rows)
+    margin = hit & (gx >= -2.0) & (gx <= board.cols + 1) & (gy >= -2.0) & (gy <= board.rows + 1)
+    img = np.full(gx.shape, float(background))
+    img[margin] = white
+    mid, amp = 0.5 * (white + black), 0.5 * (white - black)
+    img = np.where(on_board, mid - amp * v, img)
+    if cfg.blur_sigma > 0:
+        k = 2 * max(1, int(round(3 * cfg.blur_sigma))) + 1
+        img = cv2.GaussianBlur(img, (k, k), cfg.blur_sigma, borderType=cv2.BORDER_REPLICATE)
+    if cfg.noise_sigma > 0:
+        rng = np.random.default_rng(0) if rng is None else rng
+        img = img + rng.normal(0.0, cfg.noise_sigma, img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+__all__ = ["Checkerboard", "board_on_belt", "camera_from_belt", "random_board_views", "render_board"]

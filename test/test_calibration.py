@@ -1,0 +1,144 @@
+"""onejoc-calibrate against images the plant renders of a checkerboard with a known camera (sim_bridge.board)."""
+import math
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from onejoc_ros.calibrate_cli import main
+from onejoc_ros.vision.calibration import (BoardSpec, CalibrationError, calibrate_intrinsics, estimate_extrinsics,
+                                           find_board, load_camera_info_yaml)
+from sim_bridge.board import Checkerboard, board_on_belt, random_board_views, render_board
+from sim_bridge.config import CameraConfig
+
+BOARD = Checkerboard(9, 6, 0.02)
+SPEC = BoardSpec(9, 6, 0.02)
+LENS = CameraConfig(fx=1012.0, fy=1006.0, cx=324.3, cy=236.8, distortion=(-0.21, 0.06, 0.001, -0.0007, 0.0))
+
+
+def k_of(cfg):
+    return np.array([[cfg.fx, 0.0, cfg.cx], [0.0, cfg.fy, cfg.cy], [0.0, 0.0, 1.0]])
+
+
+def true_corners(cfg, r, t):
+    proj, _ = cv2.projectPoints(BOARD.corners(), cv2.Rodrigues(r)[0], t, k_of(cfg), np.array(cfg.distortion))
+    return proj.reshape(-1, 2)
+
+
+@pytest.fixture(scope="module")
+def views():
+    rng = np.random.default_rng(31)
+    poses = random_board_views(rng, LENS, BOARD, 8)
+    return poses, [render_board(LENS, BOARD, r, t, rng) for r, t in poses]
+
+
+def test_corners_are_found_in_the_canonical_order(views):
+    for (r, t), img in zip(*views):
+        found = find_board(img, SPEC)
+        assert found is not None
+        assert np.abs(found - true_corners(LENS, r, t)).max() < 0.3
+
+
+def test_intrinsics_reprojection_and_the_camera_info_yaml(views, tmp_path):
+    _, images = views
+    paths = []
+    for i, img in enumerate(images):
+        paths.append(str(tmp_path / f"view{i}.png"))
+        cv2.imwrite(paths[-1], img)
+    paths.append(str(tmp_path / "empty.png"))
+    cv2.imwrite(paths[-1], np.full((480, 640), 200, np.uint8))          # no board: skipped, not fatal
+    out = tmp_path / "camera_info.yaml"
+    assert main(["intrinsics", *paths, "-o", str(out)]) == 0
+    doc = yaml.safe_load(out.read_text())
+    for key in ("image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+                "distortion_coefficients", "rectification_matrix", "projection_matrix"):
+        assert key in doc
+    assert doc["camera_matrix"]["rows"] == 3 and len(doc["projection_matrix"]["data"]) == 12
+    assert doc["distortion_model"] == "plumb_bob" and doc["distortion_coefficients"]["cols"] == 5
+    info = load_camera_info_yaml(out)
+    intr = calibrate_intrinsics(images, SPEC)
+    assert intr.rms_px < 0.3 and max(intr.per_image_px) < 0.3
+    assert info.k == pytest.approx(intr.k) and (info.width, info.height) == (640, 480)
+    # the calibrated camera maps belt-plane points within 0.3 px of the true one over the whole view
+    rng = np.random.default_rng(2)
+    pts = np.c_[rng.uniform(-0.15, 0.15, (400, 2)), np.full(400, 0.5)]
+    true, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), k_of(LENS), np.array(LENS.distortion))
+    got, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), np.reshape(intr.k, (3, 3)), np.array(intr.d))
+    true, got = true.reshape(-1, 2), got.reshape(-1, 2)
+    inside = (true.min(axis=1) >= 0) & (true[:, 0] <= 639) & (true[:, 1] <= 479)
+    assert np.abs(got - true)[inside].max() < 0.3
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_extrinsics_from_a_board_on_the_belt(seed, tmp_path):
+    """Random camera poses over the belt and random board places: the straight-down camera within 1 mm and
+    0.1 deg, through the command line and its parameter file."""
+    rng = np.random.default_rng(seed)
+    cfg = CameraConfig(fx=LENS.fx, fy=LENS.fy, cx=LENS.cx, cy=LENS.cy, distortion=LENS.distortion,
+                       x=rng.uniform(0.1, 0.2), y=rng.uniform(0.05, 0.15), mount_height=rng.uniform(0.42, 0.58),
+                       yaw=rng.uniform(-math.pi, math.pi))
+    for _ in range(100):
+        byaw = rng.uniform(-math.pi, math.pi)        # the board's centre near the view's, its origin from it
+        c, s = math.cos(byaw), math.sin(byaw)
+        bx = cfg.x + rng.uniform(-0.04, 0.04) - (c * 0.08 - s * 0.05)
+        by = cfg.y + rng.uniform(-0.03, 0.03) - (s * 0.08 + c * 0.05)
+        r, t = board_on_belt(cfg, bx, by, byaw)
+        # the board (with its outer squares) whole in the view
+        outer = np.array([[-1, -1, 0], [9, -1, 0], [9, 6, 0], [-1, 6, 0]]) * np.array([0.02, 0.02, 1.0])
+        q, _ = cv2.projectPoints(outer, cv2.Rodrigues(r)[0], t, k_of(cfg), np.array(cfg.distortion))
+        q = q.reshape(-1, 2)
+        if q.min() > 10 and q[:, 0].max() < 629 and q[:, 1].max() < 469:
+            break
+    else:
+        raise AssertionError("no board place fits the view")
+    img = render_board(cfg, BOARD, r, t, rng)
+    ext = estimate_extrinsics(img, SPEC, k_of(cfg).ravel(), cfg.distortion, bx, by, byaw)
+    assert math.hypot(ext.x - cfg.x, ext.y - cfg.y) < 1e-3 and abs(ext.height - cfg.mount_height) < 1e-3
+    assert abs(math.degrees(math.remainder(ext.yaw - cfg.yaw, 2 * math.pi))) < 0.1
+    assert ext.rms_px < 0.3 and math.degrees(ext.tilt) < 0.2
+    # the command line writes the vision node's parameters
+    (tmp_path / "cam.yaml").write_text(yaml.safe_dump({
+        "image_width": 640, "image_height": 480, "camera_matrix": {"rows": 3, "cols": 3, "data": k_of(cfg).ravel().tolist()},
+        "distortion_model": "plumb_bob", "distortion_coefficients": {"rows": 1, "cols": 5, "data": list(cfg.distortion)}}))
+    cv2.imwrite(str(tmp_path / "belt.png"), img)
+    out = tmp_path / "vision_camera.yaml"
+    assert main(["extrinsics", str(tmp_path / "belt.png"), "--camera-info", str(tmp_path / "cam.yaml"),
+                 "--board-x", str(bx), "--board-y", str(by), "--board-yaw", str(math.degrees(byaw)),
+                 "-o", str(out)]) == 0
+    params = yaml.safe_load(out.read_text())["vision_node"]["ros__parameters"]
+    assert params["camera.x"] == pytest.approx(cfg.x, abs=1e-3) and params["camera.y"] == pytest.approx(cfg.y, abs=1e-3)
+    assert params["camera.height"] == pytest.approx(cfg.mount_height, abs=1e-3)
+
+
+def test_a_tilted_camera_is_reported(tmp_path):
+    cfg = CameraConfig()
+    r, t = board_on_belt(cfg, 0.08, 0.05, 0.0)
+    tilt = cv2.Rodrigues(np.array([math.radians(2.0), 0.0, 0.0]))[0]
+    img = render_board(cfg, BOARD, tilt @ r, tilt @ t)
+    ext = estimate_extrinsics(img, SPEC, k_of(cfg).ravel(), cfg.distortion, 0.08, 0.05, 0.0)
+    assert math.degrees(ext.tilt) == pytest.approx(2.0, abs=0.3)     # tilt trades against shift on a small board
+    assert ext.model_error_m > 0.25e-3
+    (tmp_path / "cam.yaml").write_text(yaml.safe_dump({
+        "image_width": 640, "image_height": 480, "camera_matrix": {"data": k_of(cfg).ravel().tolist()},
+        "distortion_coefficients": {"data": [0.0] * 5}}))
+    cv2.imwrite(str(tmp_path / "belt.png"), img)
+    assert main(["extrinsics", str(tmp_path / "belt.png"), "--camera-info", str(tmp_path / "cam.yaml"),
+                 "--board-x", "0.08", "--board-y", "0.05", "-o", str(tmp_path / "v.yaml")]) == 1
+
+
+def test_bad_input_is_a_clear_error(tmp_path, capsys):
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640), 200, np.uint8))
+    assert main(["intrinsics", str(blank), "-o", str(tmp_path / "c.yaml")]) == 2
+    assert "found in 0 of 1" in capsys.readouterr().err
+    assert main(["intrinsics", str(tmp_path / "missing.png")]) == 2
+    assert "cannot read image" in capsys.readouterr().err
+    assert main(["extrinsics", str(blank), "--camera-info", str(tmp_path / "none.yaml"), "--board-x", "0",
+                 "--board-y", "0"]) == 2
+    assert "cannot read camera info" in capsys.readouterr().err
+    with pytest.raises(CalibrationError, match="180 degrees"):
+        estimate_extrinsics(np.zeros((480, 640), np.uint8), BoardSpec(7, 7, 0.02), k_of(CameraConfig()).ravel(),
+                            [0.0] * 5, 0.0, 0.0, 0.0)
+    with pytest.raises(CalibrationError, match="9x6"):
+        BoardSpec.parse("nine", 0.02)
