@@ -8,7 +8,6 @@ Every conversion is exact (float64 both ways), so ``from_msg(to_msg(x)) == x`` f
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, Iterable
 
 from builtin_interfaces.msg import Time
@@ -19,24 +18,12 @@ from onejoc_interfaces.msg import PartDescription, PartPose
 from onejoc_interfaces.msg import Plan as PlanMsg
 from onejoc_interfaces.msg import Primitive as PrimitiveMsg
 
+from onejoc_ros.execution.geometry import Pose2D
 from onejoc_ros.mechanics import Part, part_from_msg as _part_from_msg
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive
 
 NAN = float("nan")
 FENCE_JOINT = "fence"          # joint name in sensor_msgs/JointState
-
-
-@dataclass(frozen=True)
-class Pose2D:
-    """A part pose in the belt frame with its time and what vision knows of it."""
-
-    x: float                    # m
-    y: float                    # m
-    theta: float                # rad
-    stamp: float = 0.0          # s (ROS time of the image the pose was measured in)
-    part_name: str = ""
-    confidence: float = 1.0
-    symmetry: float = 2 * math.pi   # rad, theta is known modulo this
 
 
 # -- time ----------------------------------------------------------------------------------------------

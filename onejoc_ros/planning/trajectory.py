@@ -6,6 +6,7 @@ the trajectory the executor streams, so predicted and executed durations agree e
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -60,6 +61,22 @@ class Segment:
         vel = np.where(tau < ta, a * tau, np.where(tau <= T - ta, vp, a * (T - tau)))
         return self.q0 + s * dist, s * vel
 
+    def at(self, t: float) -> tuple[float, float]:
+        """:meth:`sample` at one time, in plain floats (the executor's 100 Hz stream: no array overhead)."""
+        tau = min(max(t - self.t0, 0.0), self.duration)
+        if self.q1 == self.q0 or self.peak_speed == 0.0:
+            return self.q0, 0.0
+        s = math.copysign(1.0, self.q1 - self.q0)
+        a, vp, T = self.acceleration, self.peak_speed, self.duration
+        ta = vp / a
+        if tau < ta:
+            dist, vel = 0.5 * a * tau ** 2, a * tau
+        elif tau <= T - ta:
+            dist, vel = 0.5 * a * ta ** 2 + vp * (tau - ta), vp
+        else:
+            dist, vel = abs(self.q1 - self.q0) - 0.5 * a * (T - tau) ** 2, a * (T - tau)
+        return self.q0 + s * dist, s * vel
+
 
 @dataclass(frozen=True)
 class FenceTrajectory:
@@ -95,11 +112,20 @@ class FenceTrajectory:
             return q[0], w[0]
         return q, w
 
+    def at(self, t: float) -> tuple[float, float]:
+        """:meth:`sample` at one time ``t`` (s), in plain floats: (angle, angular velocity)."""
+        if not self.segments:
+            return self.start_angle, 0.0
+        starts = [seg.t0 for seg in self.segments]
+        i = min(max(bisect.bisect_right(starts, t) - 1, 0), len(self.segments) - 1)
+        return self.segments[i].at(t)
+
     def primitive_at(self, t: float) -> int:
         """Index of the plan primitive running at time ``t`` (the last one after the end)."""
         if not self.segments:
             return -1
-        return self.segments[int(self._index(np.array([t]))[0])].primitive
+        i = bisect.bisect_right([seg.t0 for seg in self.segments], t) - 1
+        return self.segments[min(max(i, 0), len(self.segments) - 1)].primitive
 
 
 def trajectory_from_motions(

@@ -1,0 +1,831 @@
+"""The feed sequencer: what the executor decides, without ROS, driven by events and a clock.
+
+:class:`FeedCore` runs one feed goal (``part_count`` parts) at a time, the way a ros2_control controller runs
+apart from its hardware interface. The adapter (``executor_node`` on topics and actions, or the in-process
+campaign against the plant's World) feeds it events and carries out what it asks:
+
+events in                                        outputs out
+- :meth:`on_pose` (vision, Pose2D)               - :meth:`setpoint` (t): the fence command (q, w) at t, sampled
+- :meth:`on_arrival` (light barrier stamp)         by the adapter on its command grid (``command_rate``)
+- :meth:`on_joint_state` (measured fence)        - :class:`PlanRequest` / :class:`CancelPlan`: a plan to ask for
+- :meth:`on_plan_result` (:class:`PlanResult`)     (its answer comes back through on_plan_result)
+- :meth:`cancel`, :meth:`shutdown`               - :class:`Feedback`, :class:`Log`, :class:`Done` (the result)
+- :meth:`step` (now): the clock tick              returned by :meth:`step`
+
+Sensor-based: for each part the fence homes, the core waits for a settled pose resting on an edge, asks for a
+plan, streams it in sections (:func:`plan_sections`) that end after each catch (hold until the part stopped
+rolling) and after primitives that end with a caught part (compare the settled pose with the prediction: off
+it, replan from the measured pose, at most ``max_replans`` times). Sensorless: the part's plan is asked for
+once and started ``barrier_distance / v`` (plus the drop onto an edge and ``catch_margin``) after the arrival
+stamp. Cancel, a timeout or any failure brakes the fence at the acceleration limit and holds it. Every wait is
+bounded by the per-part timeout (the clock given to step: simulated time in simulation); the waits for a clock
+and for a first fence state by ``plan_timeout`` of the adapter's wall clock.
+
+The sequence is written as a generator (the core's program counter): each :meth:`step` resumes it until it
+waits for something that has not happened yet. :attr:`phase` names that wait.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, replace
+from enum import Enum
+from typing import Callable, Iterator
+
+from onejoc_ros.cell import Cell
+from onejoc_ros.execution.geometry import (Brake, Pose2D, Section, angle_distance, equivalent_start,
+                                           fence_contact, plan_sections, resting_edge, settled_pose)
+from onejoc_ros.mechanics import Part, stable_edges
+from onejoc_ros.planning.plan import FenceMotion, Plan
+from onejoc_ros.planning.trajectory import trajectory_from_motions
+
+MODES = ("sensor_based", "sensorless")
+CATCH_UNSEEN_TIMEOUT = 0.5   # s after a catch's hold without any pose: the part is out of view, do not wait for it
+
+SUCCEEDED, ABORTED, TIMED_OUT, CANCELED = "succeeded", "aborted", "timed_out", "canceled"   # outcomes
+
+
+class Reason(str, Enum):
+    """Why a feed ended: one code per way it can end (the outcome says succeeded / aborted / timed_out /
+    canceled; the text reason says the details)."""
+
+    FED = "fed"                                  # every part was fed
+    CANCELED = "canceled"                        # the goal was canceled
+    SHUTDOWN = "shutdown"                        # the process is shutting down
+    NO_CLOCK = "no_clock"                        # the clock never started (no simulator / no /clock)
+    NO_FENCE_STATE = "no_fence_state"            # no measured fence state (no fence driver)
+    PLANNER_UNAVAILABLE = "planner_unavailable"  # no planner serves the request
+    PLANNER_REJECTED = "planner_rejected"        # the planner did not accept the request
+    PLANNER_TIMEOUT = "planner_timeout"          # the planner took too long
+    PLAN_FAILED = "plan_failed"                  # the planner refused: no plan from this pose (the text says why)
+    OFF_PLAN = "off_plan"                        # still off the plan after max_replans replans
+    FENCE_NOT_FOLLOWING = "fence_not_following"  # the measured fence left the commanded band (fault, e-stop, jam)
+    TIMEOUT_PART = "timeout_part"                # no part came (no settled pose resting on an edge, no arrival)
+    TIMEOUT_SETTLE = "timeout_settle"            # the part did not settle after a primitive / for a replan
+    TIMEOUT_FENCE = "timeout_fence"              # the fence did not reach its commanded angle
+    TIMEOUT_RUNNING = "timeout_running"          # the per-part time ran out while a plan ran
+    TIMEOUT_CLEAR = "timeout_clear"              # the previous part did not leave the fence
+    INTERNAL_ERROR = "internal_error"            # a bug (the text is the exception)
+
+
+class FeedFailure(Exception):
+    """A part could not be fed: ``outcome`` (aborted, timed_out, canceled), a reason code and a text."""
+
+    def __init__(self, outcome: str, reason: str, code: Reason) -> None:
+        super().__init__(reason)
+        self.outcome = outcome
+        self.reason = reason
+        self.code = code
+
+
+# -- configuration, events and outputs --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CoreConfig:
+    """The executor's parameters (the node declares them with the same names; SI units)."""
+
+    mode: str = "sensor_based"
+    feedback_rate: float = 10.0              # Hz, feedback while a plan runs
+    part_timeout: float = 120.0              # s per part (a goal's timeout overrides it)
+    plan_timeout: float = 30.0               # s (wall): the clock and the first fence state must come by then
+    settle_frames: int = 4
+    settle_position_tolerance: float = 0.0008
+    settle_angle_tolerance: float = math.radians(0.8)
+    min_confidence: float = 0.5
+    edge_tolerance: float = math.radians(5.0)
+    radius_tolerance: float = 0.004
+    max_replans: int = 6
+    goal_edge: int = -1                      # -1: the planner's choice
+    goal_radius: float = 0.0                 # 0: the planner's choice
+    home_angle: float = 0.0
+    barrier_distance: float = 0.26
+    catch_margin: float = 1.0
+    rest_angle_tolerance: float = math.radians(2.0)
+    rest_height_tolerance: float = 0.002
+    tracking_tolerance: float = 0.1
+    tracking_window: float = 0.4
+    idle_stream_time: float = 1.0            # -1: hold forever
+    catch_settle_timeout: float = 2.0
+    clear_time: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+
+
+@dataclass(frozen=True)
+class FeedGoal:
+    mode: str = ""            # '' : the configured mode
+    part_count: int = 1
+    timeout: float = 0.0      # s per part; <= 0: part_timeout
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """Ask the planner: ``kind`` feed (from ``start`` to the goal edge index / radius, None: its choice) or
+    sensorless. Answer with :meth:`FeedCore.on_plan_result` and the same ``id``."""
+
+    id: int
+    kind: str                            # "feed" | "sensorless"
+    start: Pose2D | None = None
+    goal_edge: int | None = None
+    goal_radius: float | None = None
+
+
+@dataclass(frozen=True)
+class CancelPlan:
+    """The plan request ``id`` is not wanted any more (the goal was canceled)."""
+
+    id: int
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The answer to a :class:`PlanRequest`: a plan (and the part it was made for, None: the configured one),
+    or ``plan`` None with the reason and its code."""
+
+    id: int
+    plan: Plan | None
+    part: Part | None = None
+    reason: str = ""
+    code: Reason = Reason.PLAN_FAILED
+
+
+@dataclass
+class Feedback:
+    part_index: int = 0
+    primitive_index: int = 0
+    primitive_count: int = 0
+    primitive_type: str = ""
+    progress: float = 0.0
+    time_left: float = 0.0
+    replans: int = 0
+
+
+@dataclass(frozen=True)
+class Log:
+    level: str            # "info" | "warning" | "error"
+    text: str
+
+
+@dataclass
+class FeedResult:
+    success: bool = False
+    outcome: str = ABORTED
+    reason: str = ""
+    code: Reason = Reason.INTERNAL_ERROR
+    parts_fed: int = 0
+    duration: float = 0.0
+    last_plan: Plan | None = None
+
+
+@dataclass(frozen=True)
+class Done:
+    result: FeedResult
+
+
+Output = PlanRequest | CancelPlan | Feedback | Log | Done
+
+
+# -- the core ---------------------------------------------------------------------------------------------
+class FeedCore:
+    """The executor's sequencing for one part and cell (see the module docstring)."""
+
+    def __init__(self, cell: Cell, part: Part, config: CoreConfig = CoreConfig()) -> None:
+        self.cell = cell
+        self.part = part
+        self.config = config
+        self.edges = stable_edges(part)
+        # the feed's goal (edge index, radius): the configuration, else the planner's choice for the first part,
+        # then kept for every later part, so that all parts end in the same pose
+        self.set_feed_goal(config.goal_edge, config.goal_radius)
+        self.now = 0.0
+        self.wall = 0.0
+        self.phase = "idle"
+        self._poses: deque[Pose2D] = deque(maxlen=400)
+        self._pose_count = 0
+        self._arrivals: deque[float] = deque(maxlen=100)
+        self._fence: tuple[float, float, float] | None = None       # (q, w, receive time)
+        self._source: Callable[[float], tuple[float, float]] | None = None
+        self._source_t0 = 0.0
+        self._last_command: tuple[float, float] | None = None
+        self._sent: deque[tuple[float, float]] = deque(maxlen=2000)     # (stamp, q) of recent commands
+        self.commands_sent = 0
+        self._sensorless_plan: Plan | None = None
+        self._current_plan: Plan | None = None
+        self._tracking_misses = 0
+        self._accepted_at = 0.0
+        self._part_done_at = 0.0
+        self._idle_since: float | None = None
+        self._want_poses_from = math.inf
+        self._gen: Iterator[None] | None = None
+        self.running_mode = config.mode
+        self._goal: FeedGoal | None = None
+        self._out: list[Output] = []
+        self._cancel = False
+        self._shutdown = False
+        self._next_request = 0
+        self._results: dict[int, PlanResult] = {}
+        self.feedback = Feedback()
+
+    # -- the goal's life -----------------------------------------------------------------------------------
+    @property
+    def busy(self) -> bool:
+        return self._gen is not None
+
+    def accept(self, now: float, mode: str = "") -> bool:
+        """Whether a goal in ``mode`` ('' : the configured one) can start now; marks its acceptance time
+        (arrivals from then on belong to it)."""
+        if self.busy or (mode or self.config.mode) not in MODES:
+            return False
+        self._accepted_at = now
+        self._idle_since = None
+        return True
+
+    def start(self, goal: FeedGoal, now: float | None = None, wall: float | None = None) -> None:
+        """Start a goal (after :meth:`accept`); it runs on the following :meth:`step` calls."""
+        if self.busy:
+            raise RuntimeError("a feed goal is already running")
+        if now is not None:
+            self.now = now
+            self.wall = now if wall is None else wall
+        self._goal = goal
+        self._cancel = False
+        self._results.clear()
+        self._idle_since = None
+        self.feedback = Feedback()
+        self._gen = self._run_goal(goal)
+
+    def cancel(self) -> None:
+        """Cancel the running goal: the fence brakes and holds; the goal ends canceled."""
+        self._cancel = True
+
+    def shutdown(self) -> None:
+        self._shutdown = True
+
+    def step(self, now: float, wall: float | None = None) -> list[Output]:
+        """Advance to ``now`` (the adapter's clock; ``wall``: its wall clock, default ``now``): run the goal
+        until it waits for something; returns what it asks for and reports."""
+        self.now = now
+        self.wall = now if wall is None else wall
+        if self._gen is not None:
+            try:
+                next(self._gen)
+            except StopIteration:
+                self._gen = None
+        out, self._out = self._out, []
+        return out
+
+    def set_feed_goal(self, edge: int, radius: float) -> None:
+        """The feed's goal (edge index < 0 / radius <= 0: the planner's choice), from the next plan on."""
+        self._feed_goal: tuple[int | None, float | None] = (None if edge < 0 else int(edge),
+                                                            None if radius <= 0 else float(radius))
+
+    @property
+    def feed_goal(self) -> tuple[int | None, float | None]:
+        """The feed's goal (edge index, radius); None where the planner's choice is still to come."""
+        return self._feed_goal
+
+    # -- events ------------------------------------------------------------------------------------------------
+    def on_pose(self, pose: Pose2D) -> None:
+        if pose.confidence >= self.config.min_confidence:
+            self._poses.append(pose)
+            self._pose_count += 1
+
+    def on_arrival(self, stamp: float) -> None:
+        self._arrivals.append(stamp)
+
+    def on_joint_state(self, position: float, velocity: float, now: float | None = None) -> None:
+        if math.isfinite(position):
+            self._fence = (position, velocity if math.isfinite(velocity) else 0.0,
+                           self.now if now is None else now)
+
+    def on_plan_result(self, result: PlanResult) -> None:
+        self._results[result.id] = result
+
+    def wants_poses(self, stamp: float) -> bool:
+        """Whether a pose of an image taken at ``stamp`` can matter (an adapter may skip the camera otherwise):
+        while the core waits for a pose and over the end of a catch's hold."""
+        return stamp >= self._want_poses_from
+
+    # -- the command stream --------------------------------------------------------------------------------------
+    def setpoint(self, t: float) -> tuple[float, float] | None:
+        """The fence command (q, w) at ``t`` (None: nothing to command; after a goal the hold is streamed for
+        ``idle_stream_time``, then the driver's watchdog holds the fence)."""
+        idle = self.config.idle_stream_time
+        if self._idle_since is not None and idle >= 0 and t - self._idle_since > idle:
+            self._source, self._idle_since = None, None
+        if self._source is None:
+            return None
+        q, w = self._source(t - self._source_t0)
+        q, w = float(q), float(w)
+        self._last_command = (q, w)
+        self._sent.append((t, q))
+        self.commands_sent += 1
+        return q, w
+
+    def _stream(self, source: Callable[[float], tuple[float, float]] | None, t0: float | None = None) -> None:
+        self._source = source
+        self._source_t0 = self.now if t0 is None else t0
+
+    def _hold(self, angle: float) -> None:
+        self._stream(lambda _t: (angle, 0.0))
+
+    def commanded(self) -> tuple[float, float]:
+        """The fence state last commanded (else the measured one, else home at rest)."""
+        if self._last_command is not None and self._source is not None:
+            return self._last_command
+        if self._fence is not None:
+            return self._fence[0], self._fence[1]
+        return self.config.home_angle, 0.0
+
+    def brake(self) -> float:
+        """Stop the fence safely from its commanded motion; returns the angle it will hold."""
+        q, w = self.commanded()
+        brake = Brake(q, w, self.cell.fence.max_acceleration)
+        self._stream(brake.sample)
+        return brake.end_angle
+
+    # -- reporting ---------------------------------------------------------------------------------------------
+    def _log(self, text: str, level: str = "info") -> None:
+        self._out.append(Log(level, text))
+
+    def _publish_feedback(self) -> None:
+        self._out.append(replace(self.feedback))
+
+    # -- waiting (generators: each ``yield`` waits for the next step) ------------------------------------------
+    def _check(self, deadline: float, what: str, code: Reason) -> None:
+        if self._cancel:
+            raise FeedFailure(CANCELED, "canceled", Reason.CANCELED)
+        if self._shutdown:
+            raise FeedFailure(ABORTED, "shutting down", Reason.SHUTDOWN)
+        if self.now > deadline:
+            raise FeedFailure(TIMED_OUT, f"timed out {what}", code)
+
+    def _sleep_until(self, t: float, deadline: float, what: str, code: Reason,
+                     on_tick: Callable[[float], None] | None = None, tick_period: float = math.inf):
+        next_tick = self.now
+        while self.now < t:
+            self._check(deadline, what, code)
+            if on_tick is not None and self.now >= next_tick:
+                on_tick(self.now)
+                next_tick = self.now + tick_period
+            yield
+
+    def _wait_clock(self):
+        """The clock is 0 until the first /clock message (simulated time)."""
+        start = self.wall
+        while self.now <= 0.0:
+            if self._cancel:
+                raise FeedFailure(CANCELED, "canceled", Reason.CANCELED)
+            if self.wall - start > self.config.plan_timeout:
+                raise FeedFailure(ABORTED, "no clock: is the simulator (or /clock) running?", Reason.NO_CLOCK)
+            yield
+
+    def _wait_fence_state(self, deadline: float):
+        start = self.wall
+        while self._fence is None:
+            self._check(deadline, "waiting for the fence state on joint_states", Reason.NO_FENCE_STATE)
+            if self.wall - start > self.config.plan_timeout:
+                raise FeedFailure(ABORTED, "no fence state on joint_states: is the fence driver running?",
+                                  Reason.NO_FENCE_STATE)
+            yield
+
+    def _move_to(self, angle: float, deadline: float):
+        """Move the fence to ``angle`` (if it is not there) and wait until it is there and at rest."""
+        q, w = self.commanded()
+        fence = self.cell.fence
+        if abs(q - angle) > 1e-6 or abs(w) > 1e-6:
+            if abs(w) > 1e-6:
+                q = self.brake()
+                yield from self._sleep_until(self.now + abs(w) / fence.max_acceleration + 0.01, deadline,
+                                             "braking", Reason.TIMEOUT_FENCE)
+            traj = trajectory_from_motions([FenceMotion.move(angle, label="home")], q, fence.max_speed,
+                                           fence.max_acceleration)
+            t0 = self.now
+            self._stream(traj.at, t0)
+            yield from self._sleep_until(t0 + traj.duration, deadline, "moving the fence", Reason.TIMEOUT_FENCE)
+        self._hold(angle)
+        yield from self._wait_fence_at(angle, deadline)
+
+    def _wait_fence_at(self, angle: float, deadline: float, tolerance: float = 0.01):
+        """Until the measured fence is within ``tolerance`` of ``angle`` and at rest."""
+        while True:
+            fence = self._fence
+            if fence is not None and abs(fence[0] - angle) <= tolerance and abs(fence[1]) <= 0.02:
+                return
+            self._check(deadline, f"waiting for the fence to reach {angle:.3f} rad "
+                        f"(it is at {fence[0] if fence else float('nan'):.3f} rad)", Reason.TIMEOUT_FENCE)
+            yield
+
+    def _wait_settled_pose(self, since: float, deadline: float, what: str, code: Reason,
+                           resting_at: float | None = None, give_up: float = math.inf,
+                           give_up_unseen: float = math.inf):
+        """The mean of the last ``settle_frames`` poses stamped after ``since`` once they agree (and, with
+        ``resting_at`` = the fence angle, once the part rests on one of its stable edges on the fence: a part
+        that turns slowly off an unstable balance at the start of a catch can look still for a few frames)."""
+        cfg = self.config
+        n = cfg.settle_frames
+        next_report = self.now + 10.0
+        self._want_poses_from = min(self._want_poses_from, since)
+        seen = -1
+        poses: list[Pose2D] = []
+        settled = None
+        try:
+            while True:
+                if self._pose_count != seen:       # new poses: are the last n (since ``since``) settled?
+                    seen = self._pose_count
+                    poses = [p for p in list(self._poses)[-n:] if p.stamp >= since]
+                    settled = (settled_pose(self.part, poses, cfg.settle_position_tolerance,
+                                            cfg.settle_angle_tolerance) if len(poses) == n else None)
+                    if settled is not None and (resting_at is None
+                                                or self.resting_edge(settled, resting_at) is not None):
+                        return settled
+                if self.now > give_up or (not poses and self.now > give_up_unseen):
+                    return None
+                if self.now > next_report:   # say why it takes long
+                    next_report = self.now + 10.0
+                    last = poses[-1] if poses else None
+                    self._log(f"still {what}: {len(poses)} recent poses"
+                              + (f", last ({last.x:.4f}, {last.y:.4f}, {math.degrees(last.theta):.1f} deg) at "
+                                 f"{last.stamp:.2f} s" if last else "")
+                              + (", settled but not resting on an edge" if settled is not None else ""))
+                self._check(deadline, what, code)
+                yield
+        finally:
+            self._want_poses_from = math.inf
+
+    def _seen_since(self, since: float) -> bool:
+        return bool(self._poses) and self._poses[-1].stamp >= since
+
+    def resting_edge(self, pose: Pose2D, fence_angle: float) -> int | None:
+        """The index of the stable edge the part rests on at ``fence_angle`` (None: not resting on one)."""
+        cfg = self.config
+        return resting_edge(self.part, self.edges, pose, fence_angle, cfg.rest_angle_tolerance,
+                            cfg.rest_height_tolerance)
+
+    def _wait_clear(self, deadline: float):
+        """Sensor-based, before a next part: until no pose has come for ``clear_time``."""
+        self._want_poses_from = self.now
+        try:
+            while True:
+                last = self._poses[-1].stamp if self._poses else -math.inf
+                if self.now - last >= self.config.clear_time:
+                    return
+                self._check(deadline, "waiting for the previous part to leave the fence", Reason.TIMEOUT_CLEAR)
+                yield
+        finally:
+            self._want_poses_from = math.inf
+
+    # -- planning ------------------------------------------------------------------------------------------------
+    def _ask(self, request: PlanRequest, what: str):
+        """Emit ``request`` and wait for its result (no per-part deadline: the adapter bounds the planner's time)."""
+        self._out.append(request)
+        self.phase = f"planning ({what})"
+        while request.id not in self._results:
+            if self._cancel:
+                self._out.append(CancelPlan(request.id))
+                raise FeedFailure(CANCELED, "canceled", Reason.CANCELED)
+            if self._shutdown:
+                raise FeedFailure(ABORTED, "shutting down", Reason.SHUTDOWN)
+            yield
+        result = self._results.pop(request.id)
+        if result.plan is None:
+            raise FeedFailure(ABORTED, result.reason or f"planning failed ({what})", result.code)
+        return result
+
+    def _new_id(self) -> int:
+        self._next_request += 1
+        return self._next_request
+
+    def _request_feed_plan(self, pose: Pose2D, goal: tuple[int | None, float | None] | None = None):
+        """A plan from ``pose`` to ``goal`` (edge index, radius; None: the planner's choice), by default the
+        feed's goal. Returns (plan, part)."""
+        edge, radius = self.feed_goal if goal is None else goal
+        if edge is not None:
+            start = equivalent_start(self.part, pose, self.edges[edge].normal)
+            if start is not pose:
+                self._log(f"start pose read as ({start.x:.4f}, {start.y:.4f}, {math.degrees(start.theta):.1f} deg): "
+                          f"the same pose up to the part's symmetry, fewer turns from the goal edge {edge}")
+            pose = start
+        result = yield from self._ask(PlanRequest(self._new_id(), "feed", pose, edge, radius), "plan_feed")
+        return result.plan, result.part if result.part is not None else self.part
+
+    def _request_sensorless_plan(self):
+        if self._sensorless_plan is None:
+            result = yield from self._ask(PlanRequest(self._new_id(), "sensorless"), "plan_sensorless")
+            self._sensorless_plan = result.plan
+        return self._sensorless_plan
+
+    # -- running a plan ------------------------------------------------------------------------------------------
+    def _plan_duration(self, plan: Plan) -> float:
+        return trajectory_from_motions(plan.motions, 0.0, self.cell.fence.max_speed,
+                                       self.cell.fence.max_acceleration).duration
+
+    def _check_tracking(self) -> None:
+        """Abort when the measured fence is outside every angle commanded over the last ``tracking_window``
+        (the driver stopped following: fault, e-stop, jam). Lag within the window is fine."""
+        fence = self._fence
+        since = self.now - self.config.tracking_window
+        sent = []
+        for t, q in reversed(self._sent):
+            if t < since:
+                break
+            sent.append(q)
+        if fence is None or not sent:
+            return
+        off = max(min(sent) - fence[0], fence[0] - max(sent), 0.0)
+        if off > self.config.tracking_tolerance:
+            self._tracking_misses += 1
+            if self._tracking_misses >= 3:
+                raise FeedFailure(ABORTED, f"the fence does not follow the commands: it is at {fence[0]:.3f} rad, "
+                                  f"{off:.3f} rad outside the last {self.config.tracking_window:g} s of commands "
+                                  "(fence driver fault or e-stop? see its diagnostics)", Reason.FENCE_NOT_FOLLOWING)
+        else:
+            self._tracking_misses = 0
+
+    def _run_section(self, plan: Plan, section: Section, deadline: float, total: float):
+        """Stream the motions of ``section`` from the commanded angle and wait until they are done."""
+        motions = plan.motions
+        indices = [i for i, p in enumerate(plan.primitives) for _ in p.motions]
+        q0, _ = self.commanded()
+        fence = self.cell.fence
+        traj = trajectory_from_motions(motions[section.first:section.last + 1], q0, fence.max_speed,
+                                       fence.max_acceleration, indices[section.first:section.last + 1])
+        offset = trajectory_from_motions(motions[:section.first], 0.0, fence.max_speed, fence.max_acceleration,
+                                         indices[:section.first]).duration if section.first else 0.0
+        t0 = self.now
+        self._stream(traj.at, t0)
+        if section.kind == "catch" and self.running_mode == "sensor_based":
+            # the catch's wait counts poses from the end of its hold: the camera must look from then on
+            self._want_poses_from = t0 + traj.duration - max(0.0, min(motions[section.last].duration, 0.5))
+        feedback = self.feedback
+        self.phase = f"running primitive {section.primitive}"
+
+        def publish(now: float) -> None:
+            self._check_tracking()
+            t = now - t0
+            index = max(traj.primitive_at(t), 0) if traj.segments else section.primitive
+            feedback.primitive_index = int(index)
+            feedback.primitive_type = plan.primitives[index].type if plan.primitives else ""
+            feedback.progress = float(min(1.0, (offset + t) / max(total, 1e-9)))
+            feedback.time_left = float(max(0.0, total - offset - t))
+            self._publish_feedback()
+
+        try:
+            yield from self._sleep_until(t0 + traj.duration, deadline, "running the plan", Reason.TIMEOUT_RUNNING,
+                                         publish, 1.0 / self.config.feedback_rate)
+        except FeedFailure:
+            self._want_poses_from = math.inf
+            self.brake()
+            raise
+        self._hold(traj.end_angle)
+        publish(self.now)
+
+    def _wait_caught(self, plan: Plan, section: Section, deadline: float, index: int):
+        """At a catch on a fence the part does not slide along (tan|q| <= fence friction): hold the fence until
+        the part rests on an edge and has stopped rolling (at most ``catch_settle_timeout`` beyond the plan's
+        settle hold). Poses from the hold count: a part that settled within the plan's own hold is not kept
+        waiting."""
+        self._want_poses_from = math.inf
+        q, _ = self.commanded()
+        if math.tan(abs(q)) > self.cell.friction.fence:
+            # on a fence this steep the caught part slides along it (the plan predicts the slide over its own
+            # settle hold): holding longer would move it off the predicted radius
+            return
+        yield from self._wait_fence_at(q, deadline)
+        hold = plan.motions[section.last]
+        now = self.now
+        since = now - max(0.0, min(hold.duration, 0.5))
+        self.phase = f"holding after the catch of primitive {section.primitive}"
+        pose = yield from self._wait_settled_pose(since, deadline, f"waiting for the part caught at {q:.3f} rad",
+                                                  Reason.TIMEOUT_SETTLE, resting_at=q,
+                                                  give_up=now + self.config.catch_settle_timeout,
+                                                  give_up_unseen=now + CATCH_UNSEEN_TIMEOUT)
+        waited = self.now - now
+        prim = plan.primitives[section.primitive]
+        if pose is None and not self._seen_since(since):
+            # caught out of the camera's view (a part far out on a fence below 0 is beyond the image's lower
+            # edge): nothing to wait for; the check after the primitive, at 0, sees it again
+            self._log(f"part {index}: not in view after the catch of primitive {section.primitive} "
+                      f"({prim.type}) at {q:.3f} rad; going on with the plan")
+            return
+        if pose is None:
+            self._log(f"part {index}: not at rest {waited:.2f} s after the catch of primitive "
+                      f"{section.primitive} ({prim.type}) at {q:.3f} rad; going on with the plan", "warning")
+            return
+        phi, _ = fence_contact(self.part, pose, q)
+        on_edge = (not math.isfinite(section.expected_edge)
+                   or angle_distance(phi, section.expected_edge, min(pose.symmetry, 2 * math.pi))
+                   <= self.config.edge_tolerance)
+        self._log(f"part {index}: caught at {q:.3f} rad in primitive {section.primitive} ({prim.type}) on edge "
+                  f"{math.degrees(phi):.1f} deg (plan {math.degrees(section.expected_edge):.1f} deg), at rest after "
+                  f"{waited:.2f} s more", "info" if on_edge else "warning")
+
+    def _off_plan(self, part: Part, pose: Pose2D, fence_angle: float, edge: float, radius: float) -> str:
+        """Why the measured pose is not the predicted one ('' when it is)."""
+        phi, r = fence_contact(part, pose, fence_angle)
+        problems = []
+        if (math.isfinite(edge)
+                and angle_distance(phi, edge, min(pose.symmetry, 2 * math.pi)) > self.config.edge_tolerance):
+            problems.append(f"edge {math.degrees(phi):.1f} deg instead of {math.degrees(edge):.1f} deg")
+        if math.isfinite(radius) and abs(r - radius) > self.config.radius_tolerance:
+            problems.append(f"contact radius {r * 1e3:.1f} mm instead of {radius * 1e3:.1f} mm")
+        return "; ".join(problems)
+
+    def _latch_goal(self, plan: Plan) -> None:
+        """Fix the feed's goal from the first plan where the configuration left it to the planner."""
+        edge, radius = self._feed_goal
+        chosen = self._goal_of(plan)
+        if chosen is None:
+            return
+        if edge is None or radius is None:
+            self._feed_goal = (chosen[0] if edge is None else edge, chosen[1] if radius is None else radius)
+            self._log(f"feed goal: edge {self._feed_goal[0]} "
+                      f"({math.degrees(self.edges[self._feed_goal[0]].normal):.1f} deg) at radius "
+                      f"{self._feed_goal[1] * 1e3:.1f} mm (kept for every part)")
+
+    def _with_feed_goal(self, plan: Plan) -> Plan:
+        edge, radius = self.feed_goal
+        if edge is None or radius is None:
+            return plan
+        return replace(plan, goal_edge=self.edges[edge].normal, goal_radius=radius)
+
+    def _goal_of(self, plan: Plan) -> tuple[int, float] | None:
+        """(edge index, radius) of a plan's goal, to keep it over replans."""
+        if not (math.isfinite(plan.goal_edge) and math.isfinite(plan.goal_radius)):
+            return None
+        index = min(self.edges, key=lambda e: angle_distance(e.normal, plan.goal_edge)).index
+        return index, plan.goal_radius
+
+    # -- the two modes -------------------------------------------------------------------------------------------
+    def _feed_sensor_based(self, index: int, deadline: float):
+        cfg = self.config
+        feedback = self.feedback
+        if index > 0:
+            self.phase = "waiting for the previous part to leave"
+            yield from self._wait_clear(deadline)
+        self.phase = "homing"
+        yield from self._move_to(cfg.home_angle, deadline)
+        self.phase = "waiting for a settled part pose"
+        pose = yield from self._wait_settled_pose(self.now, deadline, "waiting for a settled part pose",
+                                                  Reason.TIMEOUT_PART, resting_at=cfg.home_angle)
+        self._log(f"part {index}: settled at ({pose.x:.4f}, {pose.y:.4f}, {math.degrees(pose.theta):.1f} deg)")
+        goal_known = self.feed_goal[0] is not None
+        plan, part = yield from self._request_feed_plan(pose)
+        self._latch_goal(plan)
+        edge, _ = self.feed_goal
+        if (not goal_known and edge is not None
+                and equivalent_start(self.part, pose, self.edges[edge].normal) is not pose):
+            # the planner chose the goal from the reading vision gave; another reading of the same pose is closer
+            plan, part = yield from self._request_feed_plan(pose)
+        replans = 0
+        while True:
+            self._current_plan = self._with_feed_goal(plan)
+            feedback.primitive_count = len(plan.primitives)
+            feedback.replans = replans
+            feedback.primitive_index, feedback.progress = 0, 0.0
+            feedback.primitive_type = plan.primitives[0].type if plan.primitives else ""
+            total = self._plan_duration(plan)
+            feedback.time_left = total
+            self._publish_feedback()
+            self._log(f"part {index}: plan of {len(plan.primitives)} primitives "
+                      f"({', '.join(p.type for p in plan.primitives) or 'none'}), {plan.duration:.2f} s")
+            off_plan = ""
+            for section in plan_sections(plan):
+                yield from self._run_section(plan, section, deadline, total)
+                if section.kind == "catch":
+                    yield from self._wait_caught(plan, section, deadline, index)
+                    continue
+                predicted = plan.primitives[section.primitive]
+                q, _ = self.commanded()
+                self.phase = f"checking primitive {section.primitive}"
+                yield from self._wait_fence_at(q, deadline)
+                pose = yield from self._wait_settled_pose(
+                    self.now, deadline, f"waiting for a settled pose after primitive {section.primitive}",
+                    Reason.TIMEOUT_SETTLE, resting_at=q)
+                off_plan = self._off_plan(part, pose, q, predicted.edge_after, predicted.radius_after)
+                phi, r = fence_contact(part, pose, q)
+                self._log(f"part {index}: after primitive {section.primitive} ({predicted.type}): "
+                          f"edge {math.degrees(phi):.1f} deg, radius {r * 1e3:.1f} mm (plan "
+                          f"{math.degrees(predicted.edge_after):.1f} deg, {predicted.radius_after * 1e3:.1f} mm)")
+                if off_plan:
+                    self._log(f"part {index}: off the plan after primitive {section.primitive} "
+                              f"({predicted.type}): {off_plan}", "warning")
+                    break
+            if not off_plan:
+                # on the plan: is it on the feed's goal? (a plan to a relaxed radius is only a step toward it)
+                q, _ = self.commanded()
+                edge, radius = self.feed_goal
+                off_plan = self._off_plan(part, pose, q, self.edges[edge].normal if edge is not None else math.nan,
+                                          radius if radius is not None else math.nan)
+                if not off_plan:
+                    return self._with_feed_goal(plan)
+                self._log(f"part {index}: the plan ended off the feed's goal: {off_plan}", "warning")
+            if replans >= cfg.max_replans:
+                raise FeedFailure(ABORTED, f"part {index} still off the plan after {replans} replans: {off_plan}",
+                                  Reason.OFF_PLAN)
+            replans += 1
+            feedback.replans = replans
+            self._publish_feedback()
+            self.phase = "homing"
+            yield from self._move_to(cfg.home_angle, deadline)
+            self.phase = "waiting for a pose to replan from"
+            pose = yield from self._wait_settled_pose(self.now, deadline, "waiting for a pose to replan from",
+                                                      Reason.TIMEOUT_SETTLE, resting_at=cfg.home_angle)
+            self._log(f"part {index}: replan {replans} from ({pose.x:.4f}, {pose.y:.4f}, "
+                      f"{math.degrees(pose.theta):.1f} deg)")
+            try:
+                plan, part = yield from self._request_feed_plan(pose)
+            except FeedFailure as failure:
+                edge, radius = self.feed_goal
+                if failure.outcome != ABORTED or radius is None:
+                    raise
+                # the planner cannot reach the goal radius from here (e.g. no feasible turn at this radius):
+                # a plan to the goal edge at the planner's choice of radius is a step; the loop then jogs
+                # toward the feed's radius from where that plan ends
+                self._log(f"part {index}: {failure.reason}; a step to edge {edge} at the planner's choice of "
+                          "radius first", "warning")
+                plan, part = yield from self._request_feed_plan(pose, (edge, None))
+                plan = replace(plan, notes=plan.notes + (
+                    f"a step toward the goal: the goal radius {radius:.4f} m was not reachable from "
+                    f"({pose.x:.4f}, {pose.y:.4f}, {pose.theta:.3f}): {failure.reason}",))
+
+    def _feed_sensorless(self, index: int, deadline: float):
+        cfg = self.config
+        # from the goal's acceptance (first part) or the previous part's end: the part may cross the barrier
+        # while the planner works
+        since = self._accepted_at if index == 0 else self._part_done_at
+        plan = yield from self._request_sensorless_plan()
+        self._current_plan = plan
+        self.feedback.primitive_count = len(plan.primitives)
+        self.phase = "homing"
+        yield from self._move_to(cfg.home_angle, deadline)
+        self.phase = "waiting for a part to arrive"
+        while True:
+            arrivals = [t for t in self._arrivals if t >= since - 1e-3]
+            if arrivals:
+                arrival = arrivals[0]
+                self._arrivals = deque((t for t in self._arrivals if t > arrival), maxlen=100)
+                break
+            self._check(deadline, "waiting for a part to arrive (part/arrival)", Reason.TIMEOUT_PART)
+            yield
+        # the part's front crossed the beam at `arrival`; it touches the fence barrier_distance / v later and has
+        # turned onto a stable edge once its centre of mass has come down by at most r_max - r_min
+        v = self.cell.belt.speed
+        drop = self.part.max_support_distance - min(e.distance for e in self.edges)
+        start = arrival + cfg.barrier_distance / v + drop / v + cfg.catch_margin
+        self._log(f"part {index}: arrival at {arrival:.3f} s; plan starts at {start:.3f} s")
+        self.phase = "waiting for the part to reach the fence"
+        yield from self._sleep_until(start, deadline, "waiting for the part to reach the fence", Reason.TIMEOUT_PART)
+        if plan.motions:
+            whole = Section(0, len(plan.motions) - 1, len(plan.primitives) - 1, "end", math.nan)
+            yield from self._run_section(plan, whole, deadline, self._plan_duration(plan))
+        return plan
+
+    def _run_goal(self, goal: FeedGoal):
+        mode = self.running_mode = goal.mode or self.config.mode
+        result = FeedResult()
+        t_start = math.nan
+        try:
+            self.phase = "waiting for the clock"
+            yield from self._wait_clock()
+            t_start = self.now
+            per_part = goal.timeout if goal.timeout > 0 else self.config.part_timeout
+            self.phase = "waiting for the fence state"
+            yield from self._wait_fence_state(t_start + per_part)
+            for index in range(max(1, goal.part_count)):
+                self._current_plan = None
+                self.feedback.part_index = index
+                deadline = self.now + per_part
+                run = self._feed_sensor_based if mode == "sensor_based" else self._feed_sensorless
+                plan = yield from run(index, deadline)
+                result.parts_fed = index + 1
+                self._part_done_at = self.now
+                if plan is not None:
+                    result.last_plan = plan
+            result.success, result.outcome, result.code = True, SUCCEEDED, Reason.FED
+            result.duration = self.now - t_start
+            self._log(f"feed done: {result.parts_fed} part(s) in {result.duration:.2f} s")
+        except FeedFailure as failure:
+            self.brake()
+            result.outcome, result.reason, result.code = failure.outcome, failure.reason, failure.code
+            plan = self._current_plan
+            if plan is None and mode == "sensor_based" and None not in self.feed_goal:
+                plan = self._with_feed_goal(Plan(mode="sensor_based", part_name=self.part.name, primitives=(),
+                                                 notes=("no plan for this part; the feed's goal",)))
+            result.last_plan = plan
+            result.duration = self.now - t_start if math.isfinite(t_start) else 0.0
+            self._log(f"feed {failure.outcome}: {failure.reason}", "warning")
+        except Exception as exc:  # a bug must not leave the fence moving nor the goal running
+            self.brake()
+            result.outcome, result.reason, result.code = ABORTED, f"{type(exc).__name__}: {exc}", Reason.INTERNAL_ERROR
+            self._log(f"feed failed: {result.reason}", "error")
+        self._want_poses_from = math.inf
+        self._idle_since = self.now
+        self.phase = "idle"
+        self._out.append(Done(result))
+
+
+__all__ = ["ABORTED", "CANCELED", "CancelPlan", "CoreConfig", "Done", "FeedCore", "FeedFailure", "FeedGoal",
+           "FeedResult", "Feedback", "Log", "MODES", "Output", "PlanRequest", "PlanResult", "Reason", "SUCCEEDED",
+           "TIMED_OUT"]
