@@ -460,7 +460,7 @@ def execute_prediction(name: str, pred, cell: Cell, time_step: float | None = No
 
 SENSORLESS_SIM = ROOT / "config" / "sim_sensorless.yaml"
 SENSORLESS_CELL = ROOT / "config" / "cell_sensorless.yaml"
-# the executor's sensorless start rule (onejoc_ros/nodes/executor_node.py, _feed_sensorless): the plan starts at
+# the executor's sensorless start rule (onejoc_ros/execution/core.py, FeedCore._feed_sensorless): the plan starts at
 # arrival + barrier_distance / v + (r_max - min edge distance) / v + catch_margin; the values of
 # config/stack_sim_sensorless.yaml (barrier_distance = the plant's barrier y) and config/executor.yaml
 EXECUTOR_CATCH_MARGIN = 1.0      # s

@@ -2,7 +2,7 @@
 
 Each run does what the stack does (docs/crosscheck.md, "Sensorless plans"): the part arrives upstream at a given
 orientation, crosses the plant's light barrier and drifts onto the fence at 0; the plan starts at the executor's
-time after the barrier's rising edge (executor_node._feed_sensorless); the fence follows
+time after the barrier's rising edge (execution.core FeedCore._feed_sensorless); the fence follows
 ``plan_trajectory(plan.plan, cell)`` through ``set_fence_state`` every plant step. Judged at the end of the
 plan, from the plant's ground truth: the stable edge flat on the fence and the contact direction (one of the plan's
 ``final_orientations`` up to its period), the part against the planned final stop, and after every catch the

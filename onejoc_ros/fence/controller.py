@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 from onejoc_ros.fence.backend import FenceBackend, FenceBackendError, FenceCommError, FenceState
 from onejoc_ros.fence.limits import LimitsError, MotionLimits, Setpoint, SetpointLimiter
@@ -179,3 +180,20 @@ class FenceController:
             sup = self.supervisor
             sup.fault(t, error if self.comm_failures_to_fault == 1 else
                       f"{error} ({self.comm_failures} consecutive communication failures)")
+
+
+def command_at(commands: Sequence[tuple[float, float, float]], t: float) -> tuple[float, float] | None:
+    """The command stream ``(stamp, position, velocity)`` (in stamp order) at time ``t``: linear between the two
+    commands around ``t``, the newest one after it, the oldest one before it (never extrapolated: the stream's
+    samples bound where it goes). None without commands."""
+    if not commands:
+        return None
+    if t >= commands[-1][0]:
+        return commands[-1][1], commands[-1][2]
+    if t <= commands[0][0]:
+        return commands[0][1], commands[0][2]
+    for (t0, p0, v0), (t1, p1, v1) in zip(reversed(commands[:-1]), reversed(commands[1:])):
+        if t0 <= t:
+            f = (t - t0) / (t1 - t0)
+            return p0 + f * (p1 - p0), v0 + f * (v1 - v0)
+    return commands[0][1], commands[0][2]

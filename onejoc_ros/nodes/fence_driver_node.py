@@ -43,7 +43,7 @@ from std_srvs.srv import Trigger
 
 from onejoc_ros.cell import Cell, cell_from_parameters, default_cell, load_cell
 from onejoc_ros.fence.backend import FenceBackend, FenceBackendError, FenceCommError, FenceState
-from onejoc_ros.fence.controller import DriverStatus, FenceController
+from onejoc_ros.fence.controller import DriverStatus, FenceController, command_at  # noqa: F401
 from onejoc_ros.fence.limits import MotionLimits
 from onejoc_ros.fence.sim_backend import SimBackend
 from onejoc_ros.fence.supervisor import SupervisorState
@@ -56,23 +56,6 @@ BACKENDS = ("sim", "dynamixel")
 _LEVELS = {SupervisorState.ACTIVE: DiagnosticStatus.OK, SupervisorState.WAITING: DiagnosticStatus.OK,
            SupervisorState.TIMED_OUT: DiagnosticStatus.WARN, SupervisorState.ESTOPPED: DiagnosticStatus.WARN,
            SupervisorState.FAULT: DiagnosticStatus.ERROR}
-
-
-def command_at(commands: Sequence[tuple[float, float, float]], t: float) -> tuple[float, float] | None:
-    """The command stream ``(stamp, position, velocity)`` (in stamp order) at time ``t``: linear between the two
-    commands around ``t``, the newest one after it, the oldest one before it (never extrapolated: the stream's
-    samples bound where it goes). None without commands."""
-    if not commands:
-        return None
-    if t >= commands[-1][0]:
-        return commands[-1][1], commands[-1][2]
-    if t <= commands[0][0]:
-        return commands[0][1], commands[0][2]
-    for (t0, p0, v0), (t1, p1, v1) in zip(reversed(commands[:-1]), reversed(commands[1:])):
-        if t0 <= t:
-            f = (t - t0) / (t1 - t0)
-            return p0 + f * (p1 - p0), v0 + f * (v1 - v0)
-    return commands[0][1], commands[0][2]
 
 
 class FenceDriverNode(Node):

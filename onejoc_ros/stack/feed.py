@@ -82,6 +82,7 @@ class FeedRecord:
     replans: int = 0
     executed: list = field(default_factory=list)  # primitive types run, one list per plan (replans start new ones)
     judgement: str = ""
+    code: str = ""                         # onejoc-campaign: the feed core's reason code (execution.Reason)
     plan: dict | None = None
     trace: dict = field(default_factory=dict)   # t, x, y, theta, fence t, q
 

@@ -1,0 +1,544 @@
+"""``onejoc-campaign``: many feeds in one process per worker, as fast as the CPU allows (no ROS, no pacing).
+
+    onejoc-campaign [--mode sensor_based|sensorless] [--part config/parts/right_triangle.yaml] [--parts 20]
+                    [--seed 0] [--out out/campaign] [--jobs 1] [--timeout 120]
+
+Each feed is one part: the same :class:`~onejoc_ros.execution.FeedCore` as ``executor_node`` (with the stack's
+executor parameters, ``config/executor.yaml``) runs against the plant's :class:`sim_bridge.World` (the stack's
+cell and sim files), stepped directly in the bridge's 5 ms clock periods. What sits between them is what the
+ROS chain does, in process:
+
+- the core's setpoints at its 100 Hz command rate go to the fence driver's control path: every 10 ms the
+  command stream sampled ``command_delay`` behind (:func:`onejoc_ros.fence.controller.command_at`), limited and
+  supervised by :class:`~onejoc_ros.fence.controller.FenceController` (the driver's limits, watchdog and
+  following-error check) over a :class:`~onejoc_ros.fence.sim_backend.SimBackend`, whose setpoints the plant
+  follows ``direct_delay`` behind their stamps (:class:`sim_bridge.fence.SetpointTimeline`, as the bridge's
+  ``fence_follow: direct``); the measured fence comes back as joint states;
+- the camera: the plant renders a 15 Hz frame only when the core can use a pose from it
+  (:meth:`FeedCore.wants_poses`: while it waits for a settled pose, and over the end of a catch's hold), and
+  the real vision pipeline (:class:`~onejoc_ros.vision.PoseEstimator`) reads it;
+- the light barrier's arrival stamps (sensorless);
+- the planners, called in process (``planning.sensor_based.plan_with_context`` with one FeedContext per part,
+  ``planning.sensorless.plan_sensorless`` once per part). Planning takes wall time but no simulated time.
+
+The start poses are those of ``onejoc-feed --seed S``: feed i starts where that job's part i+1 does. Each feed
+is judged by the plant's ground truth with ``onejoc-feed``'s own :func:`~onejoc_ros.stack.feed.judge` and
+recorded as its :class:`~onejoc_ros.stack.feed.FeedRecord` (``code``: the core's reason code, ``judged_off_goal``
+when the core believed it fed a part the ground truth finds off the goal). ``--out`` gets ``summary.json``
+(the summary: share fed with a Wilson 95 % interval, the feed time distribution, failures by code, speed, and
+every record), ``feed_times.png`` and ``outcomes.png``. ``--jobs K`` runs K worker processes. Speed is quoted as
+simulated s / wall s of each worker. Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import yaml
+
+from onejoc_ros.cell import Cell, load_cell
+from onejoc_ros.execution.core import (CoreConfig, Done, FeedCore, FeedGoal, Feedback, Log, PlanRequest,
+                                       PlanResult, Reason)
+from onejoc_ros.execution.geometry import Pose2D
+from onejoc_ros.fence.backend import FenceState
+from onejoc_ros.fence.controller import FenceController, command_at
+from onejoc_ros.fence.limits import MotionLimits
+from onejoc_ros.fence.sim_backend import SimBackend
+from onejoc_ros.mechanics import Part, PartError, load_part
+from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
+from onejoc_ros.stack.feed import STACKS, FeedRecord, _jsonable, judge
+
+CLOCK_PERIOD = 0.005        # s, the bridge's step (config/bridge.yaml clock_period)
+COMMAND_PERIOD = 0.01       # s, the executor's command rate and the driver's control rate (100 Hz)
+COMMAND_DELAY = 0.015       # s, the driver samples the command stream this far behind (fence_driver_node)
+DIRECT_DELAY = 0.02         # s, the plant follows the driver's setpoints this far behind (sim_bridge direct_delay)
+DIRECT_STALE = 0.05         # s, without a setpoint this long the plant's fence stops (sim_bridge)
+WATCHDOG = 0.2              # s, the driver's command watchdog (fence_driver_node watchdog_timeout)
+FOLLOWING_ERROR = 1.0       # rad, the stacks' following_error_limit
+TRACE_PERIOD = 0.1          # s between ground-truth samples of a record's trace
+
+
+class CampaignError(ValueError):
+    """Bad arguments; the message names the problem."""
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a binomial share (95 % for the default z); (0, 1) for n = 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    lo = 0.0 if successes <= 0 else max(0.0, centre - half)      # exact at the ends (no rounding past p)
+    hi = 1.0 if successes >= n else min(1.0, centre + half)
+    return min(lo, p), max(hi, p)
+
+
+# -- the set-up of a campaign (shared by the workers) --------------------------------------------------------
+@dataclass
+class Setup:
+    """What every feed of a campaign uses: the stack's files and parameters, read once."""
+
+    mode: str
+    part_path: Path
+    seed: int
+    timeout: float
+    goal: tuple[int, float] | None = None     # the feed's goal (edge, radius); None: the planner's choice
+
+    def __post_init__(self) -> None:
+        stack = load_stack(CONFIG_DIR / STACKS[self.mode])
+        bridge = next(n for n in stack.nodes if n.executable == "sim_bridge")
+        executor = next(n for n in stack.nodes if n.executable == "executor_node")
+        self.cell: Cell = load_cell(resolve_config_path(executor.parameters["cell_file"]))
+        self.part: Part = load_part(self.part_path)
+        self.sim_file = resolve_config_path(bridge.parameters["sim_file"])
+        params: dict[str, Any] = {}
+        for path in executor.parameter_files:
+            for section in (yaml.safe_load(Path(path).read_text()) or {}).values():
+                params.update((section or {}).get("ros__parameters", {}))
+        params.update(executor.parameters)
+        names = {f.name for f in fields(CoreConfig)}
+        self.core_config = CoreConfig(**{k: v for k, v in params.items() if k in names and k != "mode"},
+                                      mode=self.mode)
+        vision = [n for n in stack.nodes if n.executable == "vision_node"]
+        self.camera_pose = None if not vision else tuple(
+            float(vision[0].parameters.get(f"camera.{k}", d)) for k, d in
+            (("x", 0.16), ("y", 0.10), ("height", 0.5), ("yaw", 0.0)))
+
+
+_CACHE: dict[str, Any] = {}     # per worker process: the plant's part, the vision, the planners' caches
+
+
+def _prepare(setup: Setup) -> dict[str, Any]:
+    key = f"{setup.mode}:{setup.part_path}"
+    if _CACHE.get("key") == key:
+        return _CACHE
+    from sim_bridge.config import load_sim_config
+    from sim_bridge.parts import load_part as load_sim_part
+
+    _CACHE.clear()
+    _CACHE["key"] = key
+    config = load_sim_config(setup.sim_file)
+    cam = config.camera
+    # the plant draws frames on demand only (rate 0): the campaign renders those the core can use
+    _CACHE["sim_config"] = replace(config, camera=replace(cam, rate=0.0))
+    _CACHE["shape"] = load_sim_part(setup.part_path, density=config.density)
+    if setup.mode == "sensor_based":
+        import cv2
+
+        from onejoc_ros.planning.primitives import FeedContext
+        from onejoc_ros.vision import CameraModel, PoseEstimator, load_outline
+
+        cv2.setNumThreads(1)     # one core per worker
+        x, y, h, yaw = setup.camera_pose
+        camera = CameraModel.from_camera_info((cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0),
+                                              cam.width, cam.height, x, y, h, yaw)
+        _CACHE["vision"] = PoseEstimator(load_outline(setup.part_path), camera)
+        _CACHE["context"] = FeedContext(setup.part, setup.cell)
+    return _CACHE
+
+
+def plan_in_process(setup: Setup, request: PlanRequest) -> PlanResult:
+    """Answer a core's plan request with the planners, in process (the planner node's call and error text)."""
+    cache = _prepare(setup)
+    what = "plan_feed" if request.kind == "feed" else "plan_sensorless"
+    try:
+        if request.kind == "sensorless":
+            if "sensorless_plan" not in cache:
+                from onejoc_ros.planning import sensorless
+
+                cache["sensorless_plan"] = sensorless.plan_sensorless(setup.part, setup.cell).plan
+            return PlanResult(request.id, cache["sensorless_plan"])
+        from onejoc_ros.planning.sensor_based import plan_with_context
+
+        s = request.start
+        plan = plan_with_context(cache["context"], (s.x, s.y, s.theta), request.goal_edge, request.goal_radius)
+        return PlanResult(request.id, plan)
+    except (ValueError, ArithmeticError) as exc:      # the planners' refusals are ValueErrors
+        return PlanResult(request.id, None, reason=f"planning failed ({what}): {type(exc).__name__}: {exc}",
+                          code=Reason.PLAN_FAILED)
+
+
+# -- one feed -----------------------------------------------------------------------------------------------------
+def run_feed(setup: Setup, index: int) -> dict[str, Any]:
+    """Feed part ``index`` of the campaign; returns its record (FeedRecord fields) and the run's counters."""
+    from sim_bridge.camera import CameraModel as PlantCamera
+    from sim_bridge.fence import SetpointTimeline
+    from sim_bridge.world import World
+
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    cache = _prepare(setup)
+    cell, part, mode = setup.cell, setup.part, setup.mode
+    world = World(cell, cache["shape"], replace(cache["sim_config"], seed=setup.seed))
+    world.camera = PlantCamera(world.config.camera, seed=int(np.random.SeedSequence([setup.seed, index])
+                                                             .generate_state(1)[0]))
+    world.reset_fence(0.0)
+    for _ in range(index):           # onejoc-feed's part index + 1 starts from the (index + 1)-th arrival pose
+        world.next_arrival_pose()
+    config = setup.core_config
+    if setup.goal is not None:
+        config = replace(config, goal_edge=setup.goal[0], goal_radius=setup.goal[1])
+    core = FeedCore(cell, part, config)
+
+    # the fence driver's control path and the plant's setpoint timeline
+    timeline = SetpointTimeline(hold_after=DIRECT_STALE)
+    state = {"stamp": 0.0, "last_goal": -math.inf, "stale": False}
+    backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - DIRECT_DELAY),
+                                       state.__setitem__("last_goal", world.time)),
+                         lambda: FenceState(world.fence_angle, world.fence_velocity, abs(world.fence_velocity) > 1e-6,
+                                            stamp=world.time))
+    controller = FenceController(backend, MotionLimits.from_cell(cell), WATCHDOG,
+                                 following_error_limit=FOLLOWING_ERROR)
+    controller.start(0.0)
+    commands: list[tuple[float, float, float]] = []
+
+    # like onejoc-feed: 0.2 s of an empty belt, the goal, then the part
+    world.advance(0.2)
+    t_goal = world.time
+    core.accept(t_goal)
+    core.start(FeedGoal(mode=mode, part_count=1, timeout=setup.timeout), t_goal)
+    spawn = world.next_arrival_pose()
+    world.spawn_part(spawn)
+    vision = cache.get("vision")
+    frame_period = 1.0 / world.config.camera.rate if world.config.camera.rate > 0 else 1.0 / 15.0
+    next_frame = world.time
+    feedback: list[Feedback] = []
+    logs: list[str] = []
+    trace = {"t": [], "x": [], "y": [], "theta": [], "fence_t": [], "q": []}
+    next_trace = world.time
+    frames = plans = 0
+    plan_wall = vision_wall = 0.0
+    result = None
+    tick = 0
+    while result is None:
+        t = world.time
+        if tick % 2 == 0:            # 100 Hz: the executor's command, then the driver's control cycle
+            t = round(t / COMMAND_PERIOD) * COMMAND_PERIOD
+            command = core.setpoint(t)
+            if command is not None:
+                commands.append((t, command[0], command[1]))
+                del commands[:-8]
+                controller.command(t, *command)
+            sampled = command_at(commands, t - COMMAND_DELAY) if commands else None
+            if sampled is not None and t - commands[-1][0] <= COMMAND_DELAY + 0.05:
+                controller.command(t, *sampled)
+            state["stamp"] = t
+            status = controller.update(t)
+            if status.measured is not None:
+                core.on_joint_state(status.measured.position, status.measured.velocity, t)
+        # the bridge: follow the setpoints direct_delay behind, stop when they stopped coming
+        if t - state["last_goal"] > DIRECT_STALE:
+            if not state["stale"]:
+                world.set_fence_state(world.fence_angle, 0.0)
+                state["stale"] = True
+                timeline.clear()
+        else:
+            state["stale"] = False
+            target = timeline.at(t + CLOCK_PERIOD - DIRECT_DELAY)
+            if target is not None:
+                world.set_fence_state(world.fence_angle, (target - world.fence_angle) / CLOCK_PERIOD)
+        world.step(CLOCK_PERIOD)
+        tick += 1
+        t = world.time
+        for stamp in world.pop_arrivals():
+            core.on_arrival(stamp)
+        if t + 1e-12 >= next_frame:
+            next_frame += frame_period
+            if vision is not None and core.wants_poses(t) and _in_view(world):
+                w0 = time.perf_counter()
+                found = vision.estimate(world.render_image())
+                vision_wall += time.perf_counter() - w0
+                frames += 1
+                if found.ok and found.pose.confidence >= 0.3:
+                    p = found.pose
+                    core.on_pose(Pose2D(p.x, p.y, p.theta, stamp=t, part_name=part.name,
+                                        confidence=p.confidence, symmetry=p.symmetry))
+        if t + 1e-12 >= next_trace:
+            next_trace += TRACE_PERIOD
+            _sample_trace(world, trace)
+        if tick % 2:                 # the executor's 100 Hz timer steps the core
+            continue
+        for out in core.step(t):
+            if isinstance(out, PlanRequest):
+                w0 = time.perf_counter()
+                core.on_plan_result(plan_in_process(setup, out))
+                plan_wall += time.perf_counter() - w0
+                plans += 1
+            elif isinstance(out, Feedback):
+                feedback.append(out)
+            elif isinstance(out, Log):
+                logs.append(f"{t:8.3f} {out.level}: {out.text}")
+            elif isinstance(out, Done):
+                result = out.result
+        if not core.busy and result is None:      # pragma: no cover - a core always ends with Done
+            raise RuntimeError("the feed core stopped without a result")
+    feed_time = world.time - t_goal
+    world.advance(0.3)                             # like onejoc-feed: the part at rest, then the ground truth
+    _sample_trace(world, trace)
+
+    rec = FeedRecord(index=index, initial_pose=(spawn.x, spawn.y, spawn.theta), outcome=result.outcome,
+                     reason=result.reason, feed_time=feed_time)
+    rec.replans = max((f.replans for f in feedback), default=0)
+    seen: set[tuple[int, int]] = set()
+    for f in feedback:
+        while len(rec.executed) <= f.replans:
+            rec.executed.append([])
+        if f.primitive_type and (f.replans, f.primitive_index) not in seen:
+            seen.add((f.replans, f.primitive_index))
+            rec.executed[f.replans].append(f.primitive_type)
+    stop_side = 0.0
+    plan = result.last_plan
+    if plan is not None:
+        rec.plan = plan.to_dict()
+        rec.goal_edge, rec.goal_radius = plan.goal_edge, plan.goal_radius
+        rec.final_orientations, rec.period = plan.final_orientations, plan.period
+        rec.plan_types = tuple(p.type for p in plan.primitives)
+        rec.plan_duration = plan.duration
+        if plan.primitives and plan.primitives[-1].type == "tilt":
+            stop_side = float(plan.primitives[-1].parameters.get("stop_side", 0.0))
+    if trace["t"]:
+        rec.final_pose = (trace["x"][-1], trace["y"][-1], trace["theta"][-1])
+    rec.fence_angle = trace["q"][-1] if trace["q"] else world.fence_angle
+    rec.trace = trace
+    judge(rec, part, cell, mode, stop_side)
+    rec.code = (Reason.FED.value if rec.success else
+                result.code.value if result.outcome != "succeeded" else "judged_off_goal")
+    rec.wall_time = time.perf_counter() - wall0
+    return {"record": rec, "sim_time": world.time, "cpu_time": time.process_time() - cpu0, "frames": frames,
+            "plans": plans, "plan_wall": plan_wall,
+            "vision_wall": vision_wall, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid()}
+
+
+def _in_view(world: Any) -> bool:
+    """Whether any part is at least partly in the camera's view (an image without one is known to show an
+    empty belt: the vision would find no part in it)."""
+    cam = world.camera
+    for pid in world.part_ids():
+        uv = cam.project(world.part_polygon(pid))
+        c = cam.config
+        if uv[:, 0].max() >= 0 and uv[:, 0].min() < c.width and uv[:, 1].max() >= 0 and uv[:, 1].min() < c.height:
+            return True
+    return False
+
+
+def _sample_trace(world: Any, trace: dict[str, list]) -> None:
+    ids = world.part_ids()
+    if ids:
+        pose = world.part_pose(ids[0])
+        trace["t"].append(world.time)
+        trace["x"].append(pose.x)
+        trace["y"].append(pose.y)
+        trace["theta"].append(pose.theta)
+    trace["fence_t"].append(world.time)
+    trace["q"].append(world.fence_angle)
+
+
+def _worker(args: tuple[Setup, int]) -> dict[str, Any]:
+    return run_feed(*args)
+
+
+# -- the campaign --------------------------------------------------------------------------------------------------
+@dataclass
+class Campaign:
+    mode: str = "sensor_based"
+    part_file: str = "parts/right_triangle.yaml"
+    parts: int = 20
+    seed: int = 0
+    out: Path = Path("out/campaign")
+    jobs: int = 1
+    timeout: float = 120.0
+    progress: bool = True
+    plots: bool = True
+
+    def __post_init__(self) -> None:
+        if self.mode not in STACKS:
+            raise CampaignError(f"--mode must be sensor_based or sensorless, got {self.mode!r}")
+        if self.parts < 1:
+            raise CampaignError(f"--parts must be >= 1, got {self.parts}")
+        if self.jobs < 1:
+            raise CampaignError(f"--jobs must be >= 1, got {self.jobs}")
+        if not (self.timeout > 0 and math.isfinite(self.timeout)):
+            raise CampaignError(f"--timeout must be > 0 s, got {self.timeout}")
+        try:
+            self.part_path = resolve_config_path(self.part_file)
+            load_part(self.part_path)
+        except (FileNotFoundError, PartError) as exc:
+            raise CampaignError(f"--part {self.part_file}: {exc}") from exc
+        self.out = Path(self.out)
+
+    def run(self) -> dict[str, Any]:
+        setup = Setup(self.mode, self.part_path, self.seed, self.timeout)
+        _prepare(setup)                         # the workers inherit the warm caches (fork)
+        if self.mode == "sensorless":
+            plan_in_process(setup, PlanRequest(0, "sensorless"))
+        wall0 = time.perf_counter()
+        results: list[dict[str, Any]] = []
+        todo = list(range(self.parts))
+        if self.mode == "sensor_based" and setup.goal is None:
+            # the feed's goal is the planner's choice for the first part, then the same for every part
+            results.append(run_feed(setup, todo.pop(0)))
+            self._progress(results, wall0)
+            edge, radius = results[0]["goal"]
+            if edge is not None and radius is not None:
+                setup.goal = (edge, radius)
+        if self.jobs == 1 or len(todo) <= 1:
+            for i in todo:
+                results.append(run_feed(setup, i))
+                self._progress(results, wall0)
+        else:
+            ctx = multiprocessing.get_context("fork")
+            with ctx.Pool(min(self.jobs, len(todo))) as pool:
+                for res in pool.imap_unordered(_worker, [(setup, i) for i in todo]):
+                    results.append(res)
+                    self._progress(results, wall0)
+        if self.progress:
+            print(file=sys.stderr)
+        results.sort(key=lambda r: r["record"].index)
+        summary = self.summary(setup, results, time.perf_counter() - wall0)
+        self.write(setup, results, summary)
+        return summary
+
+    def _progress(self, results: list[dict[str, Any]], wall0: float) -> None:
+        if not self.progress:
+            return
+        n, total = len(results), self.parts
+        fed = sum(r["record"].success for r in results)
+        sim = sum(r["sim_time"] for r in results)
+        wall = sum(r["record"].wall_time for r in results)
+        bar = "#" * int(30 * n / total)
+        print(f"\r[{bar:<30}] {n}/{total} feeds, {fed} fed, x{sim / max(wall, 1e-9):.1f} real time per worker, "
+              f"{time.perf_counter() - wall0:.0f} s", end="", file=sys.stderr, flush=True)
+
+    def summary(self, setup: Setup, results: list[dict[str, Any]], elapsed: float) -> dict[str, Any]:
+        records = [r["record"] for r in results]
+        n, fed = len(records), sum(r.success for r in records)
+        lo, hi = wilson_interval(fed, n)
+        times = np.array([r.feed_time for r in records])
+        fed_times = np.array([r.feed_time for r in records if r.success])
+        codes: dict[str, int] = {}
+        for r in records:
+            if not r.success:
+                codes[r.code] = codes.get(r.code, 0) + 1
+        sim = float(sum(r["sim_time"] for r in results))
+        wall = float(sum(r.wall_time for r in records))
+        cpu = float(sum(r["cpu_time"] for r in results))
+        plan_wall = float(sum(r["plan_wall"] for r in results))
+        vision_wall = float(sum(r["vision_wall"] for r in results))
+
+        def dist(x: np.ndarray) -> dict[str, float]:
+            if not len(x):
+                return {}
+            return {"mean": float(np.mean(x)), "min": float(np.min(x)), "p10": float(np.percentile(x, 10)),
+                    "median": float(np.median(x)), "p90": float(np.percentile(x, 90)), "max": float(np.max(x))}
+
+        goal = None
+        if setup.goal is not None:
+            goal = {"edge": setup.goal[0], "radius": setup.goal[1]}
+        summary = {
+            "mode": self.mode, "part": setup.part.name, "part_file": str(self.part_path), "seed": self.seed,
+            "parts": n, "succeeded": fed, "success_rate": fed / n, "success_rate_95": [lo, hi],
+            "goal": goal, "feed_time": dist(times), "feed_time_fed": dist(fed_times),
+            "failures": dict(sorted(codes.items(), key=lambda kv: -kv[1])),
+            "replans": int(sum(r.replans for r in records)),
+            "jobs": self.jobs, "sim_time": sim, "wall_time_workers": wall, "wall_time": elapsed,
+            "real_time_factor_per_worker": sim / wall if wall > 0 else math.nan,
+            "real_time_factor": sim / elapsed if elapsed > 0 else math.nan,
+            "cpu_time_workers": cpu, "cpu_real_time_factor": sim / cpu if cpu > 0 else math.nan,
+            "plan_wall_time": plan_wall, "vision_wall_time": vision_wall,
+            "frames": int(sum(r["frames"] for r in results)), "plans": int(sum(r["plans"] for r in results)),
+        }
+        return summary
+
+    def write(self, setup: Setup, results: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        parts = []
+        for r in results:
+            d = asdict(r["record"])
+            d.pop("trace")
+            if not r["record"].success:
+                d["log"] = r["logs"]
+            parts.append(d)
+        import json
+
+        (self.out / "summary.json").write_text(json.dumps(_jsonable({"summary": summary, "parts": parts}), indent=2))
+        if self.plots:
+            plot_campaign([r["record"] for r in results], summary, self.out)
+        lo, hi = summary["success_rate_95"]
+        ft = summary["feed_time"]
+        print(f"onejoc-campaign: {summary['succeeded']}/{summary['parts']} fed ({self.mode}, {setup.part.name}, "
+              f"seed {self.seed}): {100 * summary['success_rate']:.1f} % (95 %: {100 * lo:.1f}-{100 * hi:.1f} %); "
+              f"feed time median {ft['median']:.1f} s (p10 {ft['p10']:.1f}, p90 {ft['p90']:.1f}); "
+              + (f"failures {summary['failures']}; " if summary["failures"] else "")
+              + f"{summary['sim_time']:.0f} s simulated, x{summary['real_time_factor_per_worker']:.1f} real time "
+              f"per worker (x{summary['cpu_real_time_factor']:.1f} per CPU second), {summary['wall_time']:.0f} s wall "
+              f"with {self.jobs} job(s); {self.out / 'summary.json'}")
+
+
+def plot_campaign(records: list[FeedRecord], summary: dict[str, Any], out: Path) -> None:
+    """feed_times.png (histogram, fed and not fed) and outcomes.png (feeds per code)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fed = [r.feed_time for r in records if r.success]
+    failed = [r.feed_time for r in records if not r.success]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    bins = np.linspace(0.0, max([r.feed_time for r in records] + [1.0]) * 1.05, 25)
+    ax.hist([fed, failed], bins=bins, stacked=True, color=["tab:green", "tab:red"], label=["fed", "not fed"])
+    ax.set_xlabel("feed time (simulated), s")
+    ax.set_ylabel("feeds")
+    ax.set_title(f"{summary['mode']}, {summary['part']}: {summary['succeeded']}/{summary['parts']} fed")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "feed_times.png", dpi=90)
+    plt.close(fig)
+    counts: dict[str, int] = {}
+    for r in records:
+        counts[r.code] = counts.get(r.code, 0) + 1
+    fig, ax = plt.subplots(figsize=(7, 4))
+    names = sorted(counts, key=lambda k: (k != Reason.FED.value, -counts[k]))
+    ax.barh(names, [counts[k] for k in names],
+            color=["tab:green" if k == Reason.FED.value else "tab:red" for k in names])
+    lo, hi = summary["success_rate_95"]
+    ax.set_xlabel("feeds")
+    ax.set_title(f"outcomes: {100 * summary['success_rate']:.0f} % fed (95 %: {100 * lo:.0f}-{100 * hi:.0f} %)")
+    fig.tight_layout()
+    fig.savefig(out / "outcomes.png", dpi=90)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="onejoc-campaign", description=__doc__.split("\n\n")[0])
+    p.add_argument("--mode", default="sensor_based", help="sensor_based (default) or sensorless")
+    p.add_argument("--part", default="parts/right_triangle.yaml", help="part file (default the right triangle)")
+    p.add_argument("--parts", type=int, default=20, help="feeds (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the start poses (default 0, as onejoc-feed)")
+    p.add_argument("--out", default="out/campaign", help="output folder (default out/campaign)")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--timeout", type=float, default=120.0, help="simulated s allowed per part (default 120)")
+    p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
+    args = p.parse_args(argv)
+    try:
+        campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
+                            out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots)
+        summary = campaign.run()
+    except (CampaignError, StackError) as exc:
+        print(f"onejoc-campaign: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("onejoc-campaign: interrupted", file=sys.stderr)
+        return 130
+    return 0 if summary["succeeded"] == summary["parts"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
