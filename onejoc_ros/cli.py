@@ -3,7 +3,8 @@
 Subcommands
 -----------
 - ``onejoc-plan analyze PART.yaml [--json]`` (this module): stable edges, push function and period.
-- ``onejoc-plan sensorless ...`` and ``onejoc-plan feed ...``: added by the planner modules.
+- ``onejoc-plan sensorless ...``, ``onejoc-plan feed ...`` and ``onejoc-plan design ...``: added by the planner
+  modules (``design``: the cell-design verdict, planning/design.py).
 
 Registration hook (how a planner adds a subcommand)
 ---------------------------------------------------
@@ -36,6 +37,7 @@ from typing import Any, Sequence
 SUBCOMMAND_MODULES: tuple[str, ...] = (
     "onejoc_ros.planning.sensorless_cli",
     "onejoc_ros.planning.feed_cli",
+    "onejoc_ros.planning.design_cli",
 )
 
 

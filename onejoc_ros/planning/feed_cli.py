@@ -78,7 +78,7 @@ def _param_text(name: str, value: float) -> str:
 def run(args: argparse.Namespace) -> int:
     from onejoc_ros.cell import default_cell, load_cell
     from onejoc_ros.mechanics.radius import stable_edges
-    from onejoc_ros.planning.sensor_based import plan_feed
+    from onejoc_ros.planning.sensor_based import PlanningError, plan_feed
 
     part = load_part_arg(args)
     cell = load_cell(args.cell) if args.cell else default_cell()
@@ -88,7 +88,14 @@ def run(args: argparse.Namespace) -> int:
         fail(f"--start must be finite numbers, got {args.start}")
     if args.goal_radius is not None and not (math.isfinite(args.goal_radius) and args.goal_radius > 0):
         fail(f"--goal-radius must be a positive number of metres, got {args.goal_radius}")
-    plan = plan_feed(part, cell, tuple(args.start), goal_edge=args.goal_edge, goal_radius=args.goal_radius)
+    try:
+        plan = plan_feed(part, cell, tuple(args.start), goal_edge=args.goal_edge, goal_radius=args.goal_radius)
+    except PlanningError as exc:   # the refusal names its reason; the design verdict says what would work
+        from onejoc_ros.planning.design_cli import hint
+        extra = f" --cell {args.cell}" if args.cell else ""
+        extra += " --start " + " ".join(f"{v:g}" for v in args.start)
+        extra += f" --goal-edge {args.goal_edge}" if args.goal_edge is not None else ""
+        raise PlanningError(f"{exc}; {hint(args.part, 'sensor_based')}{extra}") from None
     edges = stable_edges(part)
     goal_index = min(range(len(edges)), key=lambda i: abs(math.remainder(edges[i].normal - plan.goal_edge,
                                                                              2 * math.pi)))

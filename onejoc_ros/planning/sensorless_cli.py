@@ -17,11 +17,16 @@ import math
 def run(args: argparse.Namespace) -> int:
     from onejoc_ros.cell import default_cell, load_cell
     from onejoc_ros.cli import load_part_arg
-    from onejoc_ros.planning.sensorless import plan_sensorless
+    from onejoc_ros.planning.sensorless import PlanningError, plan_sensorless
 
     part = load_part_arg(args)
     cell = load_cell(args.cell) if args.cell else default_cell(sensorless=True)
-    sp = plan_sensorless(part, cell)
+    try:
+        sp = plan_sensorless(part, cell)
+    except PlanningError as exc:   # the refusal names its reason; the design verdict says what would work
+        from onejoc_ros.planning.design_cli import hint
+        cell_opt = f" --cell {args.cell}" if args.cell else ""
+        raise PlanningError(f"{exc}; {hint(args.part, 'sensorless')}{cell_opt}") from None
     if args.json:
         out = sp.to_dict()
         out["primitives"] = [p.to_dict() for p in sp.plan.primitives]
