@@ -301,7 +301,7 @@ class Slide:
 def _slide_root(weights: np.ndarray, wt0: np.ndarray, wn: np.ndarray, lo: float, hi: float,
                 target: float = 0.0) -> float:
     """Root s of f(s) = sum w (wt0 + s) / |(wt0 + s, wn)| - target (increasing) in [lo, hi]: safeguarded Newton."""
-    s = float(np.clip(-(weights @ wt0), lo, hi))
+    s = min(max(-float(weights @ wt0), lo), hi)
     tol = 1e-10 * max(hi - lo, 1e-12)
     for _ in range(60):
         wt = wt0 + s
@@ -321,14 +321,25 @@ def _slide_root(weights: np.ndarray, wt0: np.ndarray, wn: np.ndarray, lo: float,
     return s
 
 
+def _weighted_levers(pof: PartOnFence) -> tuple[np.ndarray, np.ndarray]:
+    """weights * (u - u_c), weights * (h - h_c) of the support points (cached on the PartOnFence)."""
+    cached = pof.__dict__.get("_levers")
+    if cached is None:
+        cached = (pof.weights * (pof.points[:, 0] - pof.center[0]), pof.weights * (pof.points[:, 1] - pof.center[1]))
+        object.__setattr__(pof, "_levers", cached)
+    return cached
+
+
 def slide(pof: PartOnFence, q: float, omega: float, belt_speed: float, u_k: float = 0.0,
           inertia=None) -> Slide:
     """The sliding test (module docstring) at one fence state; ``inertia`` (3,): the inertial term of
     ``inertial_wrench`` (the part's acceleration taken as the fence's at c; the slide's own is neglected)."""
-    wt0, wn = relative_velocity(pof.points, q, omega, belt_speed, u_k)
-    wt0, wn = wt0[0], wn[0]
+    q, omega, u_k = float(q), float(omega), float(u_k)
+    # relative_velocity for one sample, without the broadcasting
+    wt0 = belt_speed * math.sin(q) - omega * pof.points[:, 1]
+    wn = omega * (pof.points[:, 0] - u_k) + belt_speed * math.cos(q)
     extra = np.zeros(3) if inertia is None else np.asarray(inertia, dtype=float).reshape(3)
-    it = float(np.clip(extra[0], -1 + 1e-9, 1 - 1e-9))
+    it = min(max(float(extra[0]), -1 + 1e-9), 1 - 1e-9)
     # each point's term (wt0 + s)/|w| equals -it where wt0 + s = -it |wn| / sqrt(1 - it^2): the root's range
     shift = -it * np.abs(wn) / math.sqrt(1 - it * it)
     lo, hi = float(np.min(shift - wt0)), float(np.max(shift - wt0))
@@ -336,9 +347,14 @@ def slide(pof: PartOnFence, q: float, omega: float, belt_speed: float, u_k: floa
     cu = pof.center[0]
     if pof.weights is not None:
         s = _slide_root(pof.weights, wt0, wn, lo, hi, -it) if hi - lo > _EPS else 0.5 * (lo + hi)
-        phi = _unit_wrench(pof, wt0[None] + s, wn[None])[0] + extra
-        W = pof.weights @ phi
-        Wn, Wm = W[1], W[2] * pof.size
+        # W = weights @ _unit_wrench(...) + extra, with the weighted lever arms precomputed (the same sums)
+        wdu, wdh = _weighted_levers(pof)
+        wt = wt0 + s
+        nrm = np.hypot(wt, wn)
+        inv = np.where(nrm > _EPS, 1.0 / np.where(nrm > _EPS, nrm, 1.0), 0.0)
+        ft, fn = wt * inv, wn * inv
+        Wn = float(pof.weights @ fn) + float(extra[1])
+        Wm = float(wdu @ fn - wdh @ ft) + float(extra[2]) * pof.size
         if Wn <= _EPS:
             return Slide(s, False, -math.inf)
         uN = cu + Wm / Wn

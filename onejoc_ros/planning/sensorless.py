@@ -179,14 +179,25 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
         held0 = SP.held_margin(pof, s.q, s.w, belt_speed, uk,
                                SP.inertial_wrench(pof, s.q, s.w, acc, accel_scale, uk) if dyn else None)
     detached = -1
+    # per-sample scalars (the vectorised mechanics functions cost more in call overhead than in arithmetic
+    # for one sample): inertial_wrench, carried_acceleration, kinematically_free and relative_velocity of c
+    cu, hc = pof.center
+    span_a, span_b = pof.span
+    k2s = pof.gyration2 / pof.size
+    qv, wv, tv, uv, av = s.q.tolist(), s.w.tolist(), s.t.tolist(), np.broadcast_to(uk, s.q.shape).tolist(), acc.tolist()
+    held_list = held0.tolist() if held0 is not None else None
     for k in range(n):
-        q, w, t = float(s.q[k]), float(s.w[k]), float(s.t[k])
+        q, w, t = qv[k], wv[k], tv[k]
         # a part slid by du sees the fence's instantaneous centre at u_K - du (same relative velocities)
-        uk_rel = float(uk[k]) - du
+        uk_rel = uv[k] - du
+        cq = belt_speed * math.cos(q)
         if detached < 0:
             mode = None
-            inertia = SP.inertial_wrench(pof, q, w, float(acc[k]), accel_scale, uk_rel)[0] if dyn else None
-            if abs(du) <= 1e-12 and (held0[k] if held0 is not None else
+            inertia = None
+            if dyn:
+                al, d_c = av[k], cu - uk_rel
+                inertia = np.array([-al * hc - w * w * d_c, al * d_c - w * w * hc, al * k2s]) / accel_scale
+            if abs(du) <= 1e-12 and (held_list[k] if held_list is not None else
                                      SP.held_margin(pof, q, w, belt_speed, uk_rel, inertia)[0]) > 0:
                 mode = "held"
             else:
@@ -198,34 +209,33 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
                     else:
                         mode = "slide"
                         if k + 1 < n:
-                            du += speed * (float(s.t[k + 1]) - t)
+                            du += speed * (tv[k + 1] - t)
                             if du * side > 0:
                                 du = 0.0   # back against its stop
                             if stop_travel and abs(du) > pof.travel:
                                 return Carry(False, f"it slides along the fence onto the other stop at "
                                              f"q = {math.degrees(q):.1f} deg", (q, q), -1, du, k)
             if mode is not None and dyn:
-                a_c = float(SP.carried_acceleration(pof, w, float(acc[k]), uk_rel)[0])
+                a_c = math.hypot(cu - uk_rel, hc) * math.hypot(av[k], w * w)
                 if a_c > ACCEL_FRACTION * accel_scale:
                     return Carry(False, f"its inertia is not negligible: the fence accelerates it by {a_c:.2f} m/s^2 "
                                  f"at q = {math.degrees(q):.1f} deg (more than {ACCEL_FRACTION} mu_s g = "
                                  f"{ACCEL_FRACTION * accel_scale:.2f} m/s^2)", (q, q), -1, du, k)
             if mode is None:
-                if SP.kinematically_free(pof, q, w, belt_speed, uk_rel)[0]:
+                if w * (span_a - uk_rel) + cq < 0 and w * (span_b - uk_rel) + cq < 0:   # kinematically free
                     return Carry(True, "", (q, q), k, du, k)
                 if t < detach_from:
                     return Carry(False, f"it turns on the fence (neither held by the stop nor sliding flat) at "
                                  f"q = {math.degrees(q):.1f} deg, fence speed {w:+.2f} rad/s", (q, q), -1, du, k)
                 if math.isfinite(detach_speed):
-                    wt, wn = SP.relative_velocity(np.array([pof.shifted(du).center]), q, w, belt_speed, float(uk[k]))
-                    rel = math.hypot(float(wt[0, 0]), float(wn[0, 0]))
+                    rel = math.hypot(belt_speed * math.sin(q) - w * hc, w * (cu - uk_rel) + cq)
                     if rel > detach_speed:
                         return Carry(False, f"it is flung off the fence: it lets go at q = {math.degrees(q):.1f} deg "
                                      f"moving at {rel:.2f} m/s relative to the belt (more than {detach_speed:.2f})",
                                      (q, q), -1, du, k)
                 detached = k
         else:
-            if SP.kinematically_free(pof, q, w, belt_speed, uk_rel)[0]:
+            if w * (span_a - uk_rel) + cq < 0 and w * (span_b - uk_rel) + cq < 0:
                 qs = s.q[detached:k + 1]
                 return Carry(True, "", (float(qs.min()), float(qs.max())), k, du, detached)
     if detached >= 0:
