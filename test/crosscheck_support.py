@@ -25,6 +25,11 @@ from onejoc_ros.cell import Cell, default_cell
 from onejoc_ros.mechanics.angles import wrap_to_pi
 from onejoc_ros.mechanics.part import Part
 from onejoc_ros.mechanics.radius import Edge, stable_edges
+from onejoc_ros import plant_runs
+from onejoc_ros.plant_runs import (EXECUTOR_CATCH_MARGIN, SensorlessRun, StageCheck, arrival_pose,  # noqa: F401
+                                     contact_direction_on_fence, fence_height, orientation_error_mod,
+                                     part_pose_for_com, resting_edge, sensorless_sim_config, sensorless_world,
+                                     stop_gap)
 from sim_bridge import CameraConfig, PartShape, SimConfig, World
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -68,13 +73,6 @@ def sensor_cell(mu_fence: float | None = None) -> Cell:
     if mu_fence is None:
         return cell
     return replace(cell, friction=replace(cell.friction, fence=mu_fence))
-
-
-def part_pose_for_com(part: PartShape | Part, com: Sequence[float], theta: float) -> tuple[float, float, float]:
-    """Pose (part-frame origin, theta) that puts the centre of mass at ``com`` (belt frame)."""
-    c = np.asarray(part.com if isinstance(part, PartShape) else part.center_of_mass, dtype=float)
-    ct, st = math.cos(theta), math.sin(theta)
-    return (com[0] - (ct * c[0] - st * c[1]), com[1] - (st * c[0] + ct * c[1]), theta)
 
 
 def rest_pose(part: Part, edge: Edge, radius: float, q: float, gap: float = REST_GAP) -> tuple[float, float, float]:
@@ -331,14 +329,6 @@ def drop_pose(part: Part, theta: float, q: float, s: float = 0.15, clearance: fl
     return part_pose_for_com(part, com, theta)
 
 
-def resting_edge(part: Part, theta: float, q: float) -> tuple[int, float]:
-    """Index of the stable edge flat on a fence at angle q for a part at orientation theta, and the error."""
-    normal = q - math.pi / 2 - theta
-    errs = [abs(float(wrap_to_pi(normal - e.normal))) for e in stable_edges(part)]
-    i = int(np.argmin(errs))
-    return (i, errs[i]) if errs[i] < math.radians(5.0) else (-1, errs[i])
-
-
 def run_catch(name: str, theta: float, q: float, cell: Cell, max_time: float = 6.0, s: float = 0.15) -> CatchRun:
     """Drop part ``name`` at orientation theta onto the stationary fence at q; run until it rests (in contact,
     turning slower than 1e-3 rad/s for 0.2 s) or max_time."""
@@ -457,22 +447,9 @@ def execute_prediction(name: str, pred, cell: Cell, time_step: float | None = No
 
 
 # ---------------------------------------------------------------------------------------------- sensorless plans
+# The runner lives in onejoc_ros/plant_runs.py (shared with bench/bench_coverage.py); by part name here.
 
-SENSORLESS_SIM = ROOT / "config" / "sim_sensorless.yaml"
 SENSORLESS_CELL = ROOT / "config" / "cell_sensorless.yaml"
-# the executor's sensorless start rule (onejoc_ros/nodes/executor_node.py, _feed_sensorless): the plan starts at
-# arrival + barrier_distance / v + (r_max - min edge distance) / v + catch_margin; the values of
-# config/stack_sim_sensorless.yaml (barrier_distance = the plant's barrier y) and config/executor.yaml
-EXECUTOR_CATCH_MARGIN = 1.0      # s
-
-
-def sensorless_sim_config(time_step: float | None = None) -> SimConfig:
-    """config/sim_sensorless.yaml without the camera (nobody looks at it here); the barrier stays on: its
-    rising edge is the executor's only signal."""
-    from sim_bridge import load_sim_config
-    cfg = load_sim_config(SENSORLESS_SIM)
-    cfg = replace(cfg, camera=replace(cfg.camera, enabled=False))
-    return cfg if time_step is None else replace(cfg, time_step=time_step)
 
 
 def sensorless_cell() -> Cell:
@@ -480,157 +457,13 @@ def sensorless_cell() -> Cell:
     return load_cell(SENSORLESS_CELL)
 
 
-def sensorless_world(cell: Cell, part: PartShape, config: SimConfig) -> World:
-    """An empty plant for the sensorless cell (reused like ``new_world``; barrier state and arrivals cleared)."""
-    key = ("sensorless", cell, part.name, part.vertices, part.com, config)
-    w = _WORLDS.get(key)
-    if w is None:
-        w = _WORLDS[key] = World(cell, part, config)
-    for pid in w.part_ids():
-        w.remove_part(pid)
-    w.pop_removed()
-    w.reset_fence(0.0)
-    w.advance(config.time_step)          # the barrier sees the empty belt
-    w.pop_arrivals()
-    return w
-
-
-def arrival_pose(part: Part, theta: float, x: float, y_com: float) -> tuple[float, float, float]:
-    """Pose of a part arriving at orientation theta with its centre of mass at (x, y_com)."""
-    return part_pose_for_com(part, (x, y_com), theta)
-
-
-def contact_direction_on_fence(theta: float, q: float) -> float:
-    """Contact direction (part frame, rad in [0, 2 pi)) of a part at orientation theta on a fence at q: the
-    fence's downstream normal -n(q) expressed in the part frame."""
-    return float((q - math.pi / 2 - theta) % (2 * math.pi))
-
-
-def stop_gap(world: World, stop_side: int) -> float:
-    """Distance (m) from the part to the stop at u = stop_side L/2 (the plant's stop polygon; 0: touching)."""
-    from shapely.geometry import Polygon
-    q = world.fence_angle
-    t = np.array([math.cos(q), math.sin(q)])
-    stops = world.fence_polygons()[1:]
-    stop = max(stops, key=lambda poly: stop_side * float(poly.mean(axis=0) @ t))
-    return float(Polygon(world.part_polygon()).distance(Polygon(stop)))
-
-
-def fence_height(world: World) -> float:
-    """Height (m) of the part's lowest point above the fence line (belt frame, fence at its current angle)."""
-    q = world.fence_angle
-    from sim_bridge import fence_origin
-    o = np.asarray(fence_origin(q, world.cell.fence.pivot_circle_diameter))
-    n = np.array([-math.sin(q), math.cos(q)])
-    return float(((world.part_polygon() - o) @ n).min())
-
-
-@dataclass(frozen=True)
-class StageCheck:
-    """The part at the end of a catch of a sensorless plan (plant ground truth): the stable edge flat on the
-    fence (-1: none within 5 degrees), its error, and the contact direction (rad)."""
-
-    primitive: int
-    edge: int
-    orientation_error: float
-    contact_direction: float
-
-
-@dataclass(frozen=True)
-class SensorlessRun:
-    """A sensorless plan executed in the plant from one arrival, measured at the end of the trajectory.
-
-    ``initial_edge``: the edge the part settled on after the arrival catch (measured when the plan starts);
-    ``edge``/``orientation_error``/``contact_direction``: at the end; ``stop_gap``: distance of the hull from
-    the planned final stop's face (m); ``height``: lowest hull point above the fence line (m); ``on_belt``:
-    the part is still there; ``catches``: the part after each catch's hold; ``max_spin``: the largest
-    |angular velocity| of the part seen during the plan (rad/s; a flung part spins); ``plan_start``: plant time the
-    plan started (s after the spawn)."""
-
-    initial_edge: int
-    edge: int
-    orientation_error: float
-    contact_direction: float
-    fence_angle: float
-    stop_gap: float
-    height: float
-    on_belt: bool
-    catches: tuple[StageCheck, ...]
-    max_spin: float
-    plan_start: float
-
-
 def run_sensorless_plan(name: str, plan, cell: Cell, theta: float, x: float = 0.0, config: SimConfig | None = None,
                         part: Part | None = None, shape: PartShape | None = None,
                         on_step: Callable[[World, float], None] | None = None) -> SensorlessRun:
-    """Execute ``plan`` (a SensorlessPlan) in the plant as the executor does: the part arrives at orientation
-    theta with its centre of mass at (x, the arrival y_start), drifts through the light barrier onto the fence
-    at 0; the plan starts at the executor's time after the barrier's rising edge; the fence follows
-    ``plan_trajectory(plan.plan, cell)`` by set_fence_state(q(t), qdot(t)) every plant step; ``on_step(world,
-    t)`` after each step of the plan (t from the plan's start)."""
-    from onejoc_ros.planning.plan import plan_trajectory
+    """plant_runs.run_sensorless_plan for config part ``name`` (or the given model part and plant shape)."""
     part = model_part(name) if part is None else part
     shape = plant_part(name) if shape is None else shape
-    config = sensorless_sim_config() if config is None else config
-    w = sensorless_world(cell, shape, config)
-    t_spawn = w.time
-    w.spawn_part(arrival_pose(part, theta, x, config.arrivals.y_start))
-    v = cell.belt.speed
-    drop = part.max_support_distance - min(e.distance for e in stable_edges(part))
-    arrival = None
-    while arrival is None:
-        w.advance(0.01)
-        got = w.pop_arrivals()
-        if got:
-            arrival = got[0]
-        if w.time - t_spawn > 2 * config.arrivals.y_start / v:
-            raise RuntimeError("the part never crossed the light barrier")
-    start = arrival + config.barrier.y / v + drop / v + EXECUTOR_CATCH_MARGIN
-    w.advance(max(0.0, start - w.time))
-    initial = plant_rest(w, part).edge
-    traj = plan_trajectory(plan.plan, cell)
-    # the end of each catch's last hold (its settle): where the stage's outcome is decided
-    ends = [p.end_time for k, p in enumerate(plan.plan.primitives) if p.type == "catch"]
-    kinds = [k for k, p in enumerate(plan.plan.primitives) if p.type == "catch"]
-    catches: list[StageCheck] = []
-    t0, h = w.time, config.time_step
-    # the whole trajectory sampled at once at the step starts (sampling it per step cost more than the physics)
-    n_steps = int(math.ceil(traj.duration / h - 1e-9))
-    times = np.arange(n_steps) * h
-    qs, qds = traj.sample(times)
-    spin = 0.0
-    for k in range(n_steps):
-        t = float(times[k])
-        while ends and t >= ends[0] - 1e-9:
-            st = w.parts[0]
-            e, err = resting_edge(part, st.pose.theta, w.fence_angle)
-            catches.append(StageCheck(kinds.pop(0), e, err, contact_direction_on_fence(st.pose.theta, w.fence_angle)))
-            ends.pop(0)
-        w.set_fence_state(float(qs[k]), float(qds[k]))
-        w.step(min(h, traj.duration - t))
-        if not w.part_ids():
-            break
-        if k % 10 == 0 or on_step is not None:
-            spin = max(spin, abs(w.parts[0].velocity[2]))
-        if on_step is not None:
-            on_step(w, w.time - t0)
-    if not w.parts:
-        return SensorlessRun(initial, -1, math.inf, math.nan, w.fence_angle, math.nan, math.nan, False,
-                             tuple(catches), spin, start - t_spawn)
-    st = w.parts[0]
-    e, err = resting_edge(part, st.pose.theta, w.fence_angle)
-    return SensorlessRun(initial, e, err, contact_direction_on_fence(st.pose.theta, w.fence_angle), w.fence_angle,
-                         stop_gap(w, plan.final_stop_side), fence_height(w), True, tuple(catches), spin,
-                         start - t_spawn)
-
-
-def orientation_error_mod(measured: float, predicted: Sequence[float], period: float) -> float:
-    """Smallest |measured - p| over the predicted orientations p, up to the period (rad)."""
-    best = math.inf
-    for p in predicted:
-        d = (measured - p) % period
-        best = min(best, d, period - d)
-    return best
+    return plant_runs.run_sensorless_plan(part, shape, plan, cell, theta, x, config, on_step)
 
 
 def _threshold_table() -> None:

@@ -21,9 +21,9 @@ import pytest
 
 from crosscheck_support import (PART_NAMES, model_part, orientation_error_mod, plant_part, run_sensorless_plan,
                                 sensorless_cell)
-from onejoc_ros.mechanics.push import push_function
 from onejoc_ros.mechanics.radius import stable_edges
 from onejoc_ros.planning.sensorless import PlanningError, plan_sensorless
+from onejoc_ros.plant_runs import arrival_theta
 from sim_bridge import part_from_dict
 
 CELL = sensorless_cell()
@@ -39,16 +39,6 @@ def _plan(name: str):
     if name not in _PLANS:
         _PLANS[name] = plan_sensorless(model_part(name), CELL)
     return _PLANS[name]
-
-
-def arrival_theta(part, edge_index: int, side: int) -> float:
-    """Orientation of an arriving part whose contact direction at first touch is halfway between the normal of
-    ``edge_index`` and the ``side`` end of its basin: it lands on a vertex and rolls onto that edge."""
-    pf = push_function(part)
-    step = next(st for st in pf.steps if st.edge_index == edge_index)
-    end = step.hi if side > 0 else step.lo
-    phi = step.orientation + 0.5 * (end - step.orientation)
-    return -math.pi / 2 - phi          # phi = q - pi/2 - theta at q = 0
 
 
 def check_run(plan, part, run, initial_edge: int) -> list[str]:
