@@ -317,7 +317,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-cases", type=int, default=12, help="start/goal pairs per part at most (sensor-based)")
     ap.add_argument("--design-budget", type=int, default=10,
                     help="planner calls of the design verdict per refused part (0: no verdict)")
+    ap.add_argument("--summarise", metavar="RECORDS.json", default=None,
+                    help="only rebuild the summary and table from a results or .partial.json file (no runs)")
     args = ap.parse_args(argv)
+    if args.summarise:
+        try:
+            records = json.loads(Path(args.summarise).read_text())["records"]
+        except (OSError, ValueError, KeyError) as exc:
+            ap.error(f"cannot read records from {args.summarise}: {exc}")
+        summary = summarise(sorted(records, key=lambda r: r["index"]))
+        print(table(summary))
+        return 0
     args.modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
     bad = [m for m in args.modes if m not in ("sensorless", "sensor_based")]
     if bad or args.parts < 1 or args.jobs < 1 or args.lane_samples < 1 or args.max_cases < 1:
@@ -337,9 +347,9 @@ def main(argv: list[str] | None = None) -> int:
                   f" | sensor-based {sb_ok}/{len(sb.get('cases', []))}"
                   f"{' ' + rec['crash'] if 'crash' in rec else ''}{' PLANT: ' + rec['plant_load_error'][:60] if 'plant_load_error' in rec else ''}",
                   flush=True)
-            if len(records) % 5 == 0:     # a long campaign leaves its records behind as it goes
-                Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-                Path(args.out + ".partial.json").write_text(json.dumps({"records": records}, default=float))
+            # a long campaign leaves its records behind as it goes (--summarise rebuilds the table from them)
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.out + ".partial.json").write_text(json.dumps({"records": records}, default=float))
     records.sort(key=lambda r: r["index"])
     Path(args.out + ".partial.json").unlink(missing_ok=True)
     summary = summarise(records)
