@@ -35,6 +35,7 @@ import pty
 import select
 import threading
 import time
+import termios
 import tty
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
@@ -301,12 +302,13 @@ class EmulatedServo:
     """The control table and motor of one XM430-W350; thread safety is the bus's (one lock)."""
 
     def __init__(self, servo_id: int = 1, *, spec: ServoSpec = XM430_W350, initial_position_rad: float = math.pi,
-                 model_number: int = MODEL_NUMBER_XM430_W350) -> None:
+                 model_number: int = MODEL_NUMBER_XM430_W350,
+                 hard_stops_rad: tuple[float, float] | None = None) -> None:
         self.spec = spec
         self.values: dict[str, int] = {r.name: r.default for r in XM430_W350_TABLE}
         self.values["model_number"] = model_number
         self.values["id"] = servo_id
-        self.model = ServoModel(spec, initial_position_rad)
+        self.model = ServoModel(spec, initial_position_rad, hard_stops=hard_stops_rad)
         self.time = 0.0
         self.last_packet_time = 0.0
         self.registered: Packet | None = None
@@ -418,6 +420,16 @@ class EmulatedServo:
             return status
         if name == "realtime_tick":
             return int(self.time * 1000.0) % 32768
+        if name == "present_current":
+            # no load model: the current is only modelled against a hard stop, where the position loop pushes
+            # with all it may (Goal Current in current-based position mode, the Current Limit otherwise)
+            if not (m.blocked and self.torque_on):
+                return 0
+            limit = self.values["current_limit"]
+            if self.values["operating_mode"] == 5:
+                limit = min(limit, abs(self.values["goal_current"]))
+            sign = 1 if (m.hard_stops is not None and m.position >= m.hard_stops[1]) else -1
+            return self._direction() * sign * limit
         return self.values[name]
 
     def value(self, name: str) -> int:
@@ -570,6 +582,7 @@ class BusStats:
     bad_crc: int = 0
     replies: int = 0
     dropped_while_link_lost: int = 0
+    dropped_wrong_baud: int = 0
     errors: dict[int, int] = field(default_factory=dict)
 
 
@@ -582,7 +595,9 @@ class DynamixelEmulator:
 
     def __init__(self, servo_ids: Iterable[int] = (1,), *, spec: ServoSpec = XM430_W350,
                  initial_positions_rad: Sequence[float] | None = None, clock: str = "external",
-                 reply_to_bad_crc: bool = False, apply_return_delay: bool = True) -> None:
+                 reply_to_bad_crc: bool = False, apply_return_delay: bool = True,
+                 hard_stops_rad: tuple[float, float] | None = None, check_baud: bool = False,
+                 model_number: int = MODEL_NUMBER_XM430_W350) -> None:
         ids = list(servo_ids)
         if not ids or len(set(ids)) != len(ids) or any(not 0 <= i <= 252 for i in ids):
             raise ValueError(f"servo ids must be distinct and in 0..252, got {ids}")
@@ -592,8 +607,12 @@ class DynamixelEmulator:
             initial_positions_rad = [math.pi] * len(ids)      # tick 2048, the middle of the turn
         if len(initial_positions_rad) != len(ids):
             raise ValueError("one initial position per servo id")
-        self.servos = [EmulatedServo(i, spec=spec, initial_position_rad=p)
+        # hard_stops_rad: mechanical end stops (shaft angles) of every servo; check_baud: the servos ignore
+        # bytes sent at another baud rate than their Baud Rate (8) register (a real servo sees noise)
+        self.servos = [EmulatedServo(i, spec=spec, initial_position_rad=p, hard_stops_rad=hard_stops_rad,
+                                     model_number=model_number)
                        for i, p in zip(ids, initial_positions_rad)]
+        self.check_baud = check_baud
         self.clock = clock
         self.reply_to_bad_crc = reply_to_bad_crc
         self.apply_return_delay = apply_return_delay
@@ -714,6 +733,17 @@ class DynamixelEmulator:
             self._link_lost = lost
             self._parser.clear()
 
+    def _line_speed_matches(self) -> bool:
+        """Whether the pty's line speed (what the client set) is the servos' Baud Rate (8)."""
+        if self._slave is None:
+            return True
+        try:
+            speed = termios.tcgetattr(self._slave)[4]
+        except termios.error:
+            return True
+        wanted = BAUD_RATES.get(self.servos[0].values["baud_rate"])
+        return getattr(termios, f"B{wanted}", None) == speed
+
     def set_reply_delay(self, seconds: float) -> None:
         """Extra delay before every status packet (a slow or congested bus)."""
         self._reply_delay = max(0.0, float(seconds))
@@ -747,6 +777,9 @@ class DynamixelEmulator:
             self._last_rx_wall = now
             if self._link_lost:
                 self.stats.dropped_while_link_lost += len(data)
+                return
+            if self.check_baud and not self._line_speed_matches():
+                self.stats.dropped_wrong_baud += len(data)
                 return
             self._sync_time()
             for item in self._parser.feed(data):

@@ -58,9 +58,20 @@ class ServoModel:
     moves time on. ``frozen`` models a jammed output (the position stops following, the goal is kept).
     """
 
-    def __init__(self, spec: ServoSpec = XM430_W350, position: float = 0.0) -> None:
+    def __init__(self, spec: ServoSpec = XM430_W350, position: float = 0.0,
+                 hard_stops: tuple[float, float] | None = None) -> None:
         if not math.isfinite(position):
             raise ValueError(f"servo initial position must be finite, got {position}")
+        if hard_stops is not None:
+            lo, hi = (float(v) for v in hard_stops)
+            if not (lo < hi and lo <= position <= hi):
+                raise ValueError(f"servo hard stops must be lo < hi around the initial position {position}, "
+                                 f"got {hard_stops}")
+            hard_stops = (lo, hi)
+        # mechanical end stops of what the shaft drives (shaft angles, rad): the shaft cannot pass them; pushing
+        # against one it stands still and ``blocked`` is set (the emulator reports the current it draws)
+        self.hard_stops = hard_stops
+        self.blocked = False
         self.spec = spec
         self.position = float(position)
         self.velocity = 0.0
@@ -134,6 +145,7 @@ class ServoModel:
             raise ValueError(f"servo time step must be finite and >= 0, got {dt}")
         if dt == 0.0:
             return
+        self.blocked = False
         if self.frozen:
             self.velocity = 0.0
             return
@@ -147,6 +159,16 @@ class ServoModel:
                 self.mode = MotionMode.POSITION
         else:
             self._advance_position(dt)
+        if self.hard_stops is not None:
+            lo, hi = self.hard_stops
+            if self.position <= lo or self.position >= hi:
+                stop = lo if self.position <= lo else hi
+                pushing = self.velocity * (stop - 0.5 * (lo + hi)) > 0 or (
+                    self.mode is MotionMode.POSITION and (self.goal_position - stop) * (stop - 0.5 * (lo + hi)) > 0) \
+                    or (self.mode is MotionMode.VELOCITY and self.goal_velocity * (stop - 0.5 * (lo + hi)) > 0)
+                self.position = stop
+                self.velocity = 0.0
+                self.blocked = bool(pushing)
 
     def _apply(self, dt: float, acc: float) -> None:
         self.position += self.velocity * dt + 0.5 * acc * dt * dt

@@ -230,10 +230,11 @@ class DynamixelBackend(FenceBackend):
                 f"(now {self.joint_zero_ticks:.1f} ticks) so that the whole range fits")
         return lo, hi
 
-    # -- FenceBackend ------------------------------------------------------------------------------------------
-    def connect(self) -> FenceState:
+    # -- raw register access (homing, the bring-up check) ----------------------------------------------------
+    def open(self) -> None:
+        """Open the serial port only (no servo configuration): for :meth:`read_register` /
+        :meth:`write_register` (homing, ``onejoc-hw check``). :meth:`connect` opens it too."""
         with self._lock:
-            limit_ticks = self._position_limit_ticks()       # config errors before touching the port
             if self._port is None:
                 port = _port_handler(self.port_name, self.latency_timer)
                 try:
@@ -243,6 +244,42 @@ class DynamixelBackend(FenceBackend):
                 if not opened or not port.setBaudRate(self.baud_rate):
                     raise FenceCommError(f"cannot open serial port {self.port_name} at {self.baud_rate} baud")
                 self._port, self._ph = port, _sdk.PacketHandler(2.0)
+
+    def close(self) -> None:
+        """Close the port without touching the servo (after :meth:`open`)."""
+        with self._lock:
+            self._close_port()
+
+    def ping(self) -> int:
+        """The servo's model number (PING); :class:`FenceCommError` when it does not answer."""
+        with self._lock:
+            model, _ = self._txrx("ping", self._ph.ping)
+            return int(model)
+
+    def read_register(self, address: int, size: int, what: str = "", signed: bool = False,
+                      check: bool = True) -> int:
+        """One READ of a 1-, 2- or 4-byte register; device errors raise as everywhere in this backend (with
+        ``check`` False the value is returned whatever the status's error byte says)."""
+        calls = {1: "read1ByteTxRx", 2: "read2ByteTxRx", 4: "read4ByteTxRx"}
+        with self._lock:
+            value, error = self._txrx(what or f"read of address {address}", getattr(self._ph, calls[size]), address)
+            if check:
+                self._check_error(what or f"read of address {address}", error)
+        value = int(value)
+        if signed and value & (1 << (8 * size - 1)):
+            value -= 1 << (8 * size)
+        return value
+
+    def write_register(self, address: int, size: int, value: int, what: str = "") -> None:
+        """One WRITE of a 1-, 2- or 4-byte register (two's complement for negative values)."""
+        with self._lock:
+            self._write(what or f"write of {value} to address {address}", size, address, int(value))
+
+    # -- FenceBackend ------------------------------------------------------------------------------------------
+    def connect(self) -> FenceState:
+        with self._lock:
+            limit_ticks = self._position_limit_ticks()       # config errors before touching the port
+            self.open()
             try:
                 self._configure(limit_ticks)
             except BaseException:

@@ -16,7 +16,10 @@ Topics: subscribes ``fence/command`` (onejoc_interfaces/FenceCommand); publishes
 (sensor_msgs/JointState, joint ``joint_name``, the measured position and velocity) every cycle and
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics_period`` s and on every state change.
 Services (std_srvs/Trigger): ``fence/estop`` (stop at the acceleration limit and hold; latched) and
-``fence/reset`` (leave the e-stop, or clear a fault: the servo is rebooted and configured again).
+``fence/reset`` (leave the e-stop, or clear a fault: the servo is rebooted and configured again), ``fence/home``
+(dynamixel, fence not commanded: home on the hard stop at ``homing.stop_angle``, keep the joint zero in
+``homing.state_file``, which is read at start; ``homing.on_start`` homes before the first connection;
+onejoc_ros/fence/homing.py).
 Without a command for ``watchdog_timeout`` s the fence brakes and holds, and the next command resumes.
 A communication failure (no valid answer from the servo in time, a stale plant state) is logged and
 tolerated for up to ``comm_failures_to_fault`` - 1 consecutive cycles; the next one is a FAULT (a fault the
@@ -126,6 +129,7 @@ class FenceDriverNode(Node):
                       "empty: the cell.* parameters")
         self.cell = self._load_cell(cell_file)
         self.limits = MotionLimits.from_cell(self.cell)
+        self._declare_homing(d)
 
         group = MutuallyExclusiveCallbackGroup()        # one controller, one thread at a time
         reliable = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -134,6 +138,7 @@ class FenceDriverNode(Node):
         self.create_subscription(FenceCommand, "fence/command", self._on_command, reliable, callback_group=group)
         self.create_service(Trigger, "fence/estop", self._on_estop, callback_group=group)
         self.create_service(Trigger, "fence/reset", self._on_reset, callback_group=group)
+        self.create_service(Trigger, "fence/home", self._on_home, callback_group=group)
 
         self._sim_state: FenceState | None = None
         self._cycle_t: float | None = None
@@ -196,8 +201,8 @@ class FenceDriverNode(Node):
             self._connect_error = f"waiting for the servo port on {self.port_topic}"
             return None
         return DynamixelBackend(port, baud_rate=self.baud_rate, servo_id=self.servo_id, joint_zero=self.joint_zero,
-                                joint_direction=self.joint_direction, limits=self.limits,
-                                bus_watchdog=self.bus_watchdog, latency_timer=self.latency_timer)
+                                joint_zero_ticks=self.homed_zero_ticks, joint_direction=self.joint_direction,
+                                limits=self.limits, bus_watchdog=self.bus_watchdog, latency_timer=self.latency_timer)
 
     # -- sim channel --------------------------------------------------------------------------------------------
     def _send_sim_goal(self, position: float, velocity: float) -> None:
@@ -224,6 +229,11 @@ class FenceDriverNode(Node):
         if t - self._last_connect_attempt < self.connect_retry_period:
             return
         self._last_connect_attempt = t
+        if self.homing_on_start and self.homed_zero_ticks is None and self.backend_name == "dynamixel":
+            ok, message = self._home()
+            if not ok:
+                self._connect_error = message
+                return
         try:
             backend = self._make_backend()
             if backend is None:
@@ -323,6 +333,75 @@ class FenceDriverNode(Node):
             self.get_logger().info(f"fence driver reset: {message}")
         else:
             self.get_logger().warning(f"fence driver reset failed: {message}")
+        return response
+
+    # -- homing (onejoc_ros.fence.homing) ------------------------------------------------------------------------
+    def _declare_homing(self, d) -> None:
+        from onejoc_ros.fence.homing import load_home_state
+        self.homing_state_file = d("homing.state_file", "", "dynamixel: YAML file keeping the homed joint zero "
+                                   "across restarts (read at start; written by fence/home); empty: none")
+        self.homing_on_start = d("homing.on_start", False, "dynamixel: home before the first connection when "
+                                 "the state file has no zero")
+        self.homing_stop_angle = d("homing.stop_angle", self.limits.angle_min - 0.05, "joint angle of the hard "
+                                   "stop the fence is homed on, rad (beyond the cell's range)",
+                                   float_range=(-10.0, 10.0))
+        self.homing_speed = d("homing.speed", 0.2, "homing speed, rad/s", float_range=(0.01, 2.0))
+        self.homing_current = d("homing.current", 0.3, "homing push, share of the servo's Current Limit",
+                                float_range=(0.05, 1.0))
+        self.homed_zero_ticks: float | None = None
+        if self.homing_state_file and self.backend_name == "dynamixel":
+            state = load_home_state(self.homing_state_file, self.servo_id, self.joint_direction)
+            if state is not None:
+                self.homed_zero_ticks = state.joint_zero_ticks
+                self.get_logger().info(f"joint zero {state.joint_zero_ticks:.1f} ticks from "
+                                       f"{self.homing_state_file} (homed {state.homed_at})")
+
+    def _home(self) -> tuple[bool, str]:
+        """Home on the hard stop (blocking, seconds), keep the zero (and write the state file)."""
+        from onejoc_ros.fence.homing import HomingConfig, home_to_hard_stop, save_home_state
+        if self.backend_name != "dynamixel":
+            return False, "homing needs the dynamixel backend (the sim channel's fence is at its zero)"
+        stop = self.homing_stop_angle
+        below = stop <= self.limits.angle_min
+        if not (below or stop >= self.limits.angle_max):
+            return False, (f"homing.stop_angle {stop:.4f} rad lies inside the cell's range "
+                           f"[{self.limits.angle_min:.4f}, {self.limits.angle_max:.4f}]")
+        park = (self.limits.angle_min + 0.05) if below else (self.limits.angle_max - 0.05)
+        backend = self._make_backend()
+        if backend is None:
+            return False, self._connect_error
+        try:
+            cfg = HomingConfig(stop_angle=stop, joint_direction=self.joint_direction,
+                               direction=-self.joint_direction if below else self.joint_direction,
+                               speed=self.homing_speed, current=self.homing_current, backoff=abs(park - stop))
+            backend.open()
+            result = home_to_hard_stop(backend, cfg)
+        except (FenceBackendError, ValueError) as exc:
+            self.get_logger().error(f"fence homing failed: {exc}")
+            return False, f"homing failed: {exc}"
+        finally:
+            backend.close()
+        self.homed_zero_ticks = result.joint_zero_ticks
+        if self.homing_state_file:
+            save_home_state(self.homing_state_file, self.servo_id, result, cfg)
+        message = (f"homed: stop at tick {result.stop_ticks}, joint zero {result.joint_zero_ticks:.1f} ticks "
+                   f"({result.joint_zero:.5f} rad) after {math.degrees(result.travel):.1f} deg in "
+                   f"{result.duration:.1f} s" + (f", kept in {self.homing_state_file}" if self.homing_state_file else ""))
+        self.get_logger().info(message)
+        return True, message
+
+    def _on_home(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.controller is not None:
+            if self.controller.state is SupervisorState.ACTIVE:
+                response.success, response.message = False, "the fence is being commanded: stop the feed first"
+                return response
+            controller, self.controller = self.controller, None
+            try:
+                controller.stop()
+            except (FenceBackendError, ValueError) as exc:
+                self._log_quietly(f"fence backend did not stop cleanly before homing: {exc}")
+        response.success, response.message = self._home()
+        self._last_connect_attempt = -math.inf          # reconnect with the new zero at the next cycle
         return response
 
     # -- diagnostics --------------------------------------------------------------------------------------------

@@ -1,0 +1,52 @@
+"""fence_driver_node homing: on start and by the fence/home service, against the emulated servo with a hard
+stop (wall clock, pty); the zero kept in the state file is used after a restart."""
+from __future__ import annotations
+
+import math
+
+import yaml
+from std_srvs.srv import Trigger
+
+from sim_bridge.dynamixel_emulator import DynamixelEmulator
+from test_node_fence_driver import CELL, TICK, Harness  # noqa: F401 - the shared node harness
+
+TRUE_ZERO = 2048 + 37                      # ticks: the horn is not where the parameter says
+STOP = -0.85                               # rad, the hard stop, 0.05 rad beyond the cell's -0.8
+
+
+def test_homing_on_start_and_by_service_keeps_the_zero_across_restarts(ros_context, make_node, tmp_path):
+    stops = ((TRUE_ZERO + STOP / TICK) * TICK, (TRUE_ZERO + STOP / TICK) * TICK + 4.0)
+    emu = DynamixelEmulator((1,), clock="wall", initial_positions_rad=((TRUE_ZERO - 0.55 / TICK) * TICK,),
+                            hard_stops_rad=stops).start()
+    state_file = tmp_path / "fence_home.yaml"
+    params = {"backend": "dynamixel", "port": emu.port_name, "servo_id": 1, "joint_zero": math.pi,
+              "joint_direction": 1, "bus_watchdog": 2.5, "latency_timer": 0.1, "cell_file": "", **CELL,
+              "diagnostics_period": 0.1, "homing.state_file": str(state_file), "homing.stop_angle": STOP,
+              "homing.speed": 0.5}
+    made = []
+    try:
+        h = Harness(ros_context, make_node, {**params, "homing.on_start": True})
+        made.append(h)
+        h.wait(lambda: h.joints, "joint_states after homing")
+        saved = yaml.safe_load(state_file.read_text())
+        assert abs(saved["joint_zero_ticks"] - TRUE_ZERO) <= 2.0
+        assert abs(h.position() - (-0.8 + 0.05)) < 3 * TICK            # parked inside the range
+        # the service homes again while the fence is idle, and the driver reconnects with the zero
+        home_cli = h.client.create_client(Trigger, "fence/home")
+        h.joints.clear()
+        response = h.call(home_cli)
+        assert response.success, response.message
+        assert "joint zero" in response.message
+        h.wait(lambda: h.joints, "joint_states after the service's homing")
+        assert abs(h.position() - (-0.75)) < 3 * TICK
+        h.close()
+        made.clear()
+        # a restart without homing reads the zero from the file
+        h2 = Harness(ros_context, make_node, params)
+        made.append(h2)
+        h2.wait(lambda: h2.joints, "joint_states after the restart")
+        assert abs(h2.position() - (-0.75)) < 3 * TICK
+    finally:
+        for m in made:
+            m.close()
+        emu.stop()
