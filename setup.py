@@ -30,6 +30,7 @@ setup(
             "onejoc-feed = onejoc_ros.stack.feed:main",
             "onejoc-calibrate = onejoc_ros.calibrate_cli:main",
             "onejoc-campaign = onejoc_ros.execution.campaign:main",
+            "onejoc-hw = onejoc_ros.hw_check:main",
             # nodes, started the `ros2 run onejoc_ros <executable>` way
             "vision_node = onejoc_ros.nodes.vision_node:main",
             "planner_node = onejoc_ros.nodes.planner_node:main",
