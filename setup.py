@@ -28,6 +28,7 @@ setup(
             "onejoc-plan = onejoc_ros.cli:main",
             "onejoc-stack = onejoc_ros.stack.runner:main",
             "onejoc-feed = onejoc_ros.stack.feed:main",
+            "onejoc-part = onejoc_ros.cad.cli:main",
             # nodes, started the `ros2 run onejoc_ros <executable>` way
             "vision_node = onejoc_ros.nodes.vision_node:main",
             "planner_node = onejoc_ros.nodes.planner_node:main",

@@ -1,0 +1,1 @@
+"""Parts from CAD drawings (DXF, SVG) and part reports; pure Python, no ROS."""
