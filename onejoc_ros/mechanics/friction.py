@@ -173,10 +173,24 @@ def _fence_generators(edge: Edge, r: float, mu: float, c: np.ndarray) -> list[np
     return gens
 
 
+_FACETS: dict[tuple[float, float, float, float], np.ndarray] = {}
+
+
 def _contact_facets(edge: Edge, r: float, mu: float) -> np.ndarray:
-    """Facet normals (k x 3, unit) of the contact wrench cone, wrench = (f_u, f_w, moment about c)."""
-    c = np.array([r, edge.distance])
-    return _facets_from_generators(np.array(_fence_generators(edge, r, max(mu, 1e-9), c)))
+    """Facet normals (k x 3, unit) of the contact wrench cone, wrench = (f_u, f_w, moment about c).
+
+    The cone does not depend on r: its generators act at the edge's endpoints, whose arms from c are
+    (-m0, -d) and (m1, -d) whatever the radius. Cached per (foot margins, distance, mu); built at r = 0."""
+    key = (float(edge.foot_margins[0]), float(edge.foot_margins[1]), float(edge.distance), float(mu))
+    f = _FACETS.get(key)
+    if f is None:
+        c = np.array([0.0, edge.distance])
+        f = _facets_from_generators(np.array(_fence_generators(edge, 0.0, max(mu, 1e-9), c)))
+        f.setflags(write=False)
+        if len(_FACETS) > 4096:
+            _FACETS.clear()
+        _FACETS[key] = f
+    return f
 
 
 def _phi(x: np.ndarray, c: np.ndarray, kappa: float, q: float) -> np.ndarray:
@@ -236,6 +250,48 @@ def _margin(part: Part, edge: Edge, r: float, kappa: float, q: float, facets: np
     margins = [_lower_envelope_at(x / scale, ph @ n, c / scale) for n in Fn]
     m = float(min(margins))
     return PushCheck(m > 0, m, (math.nan, math.nan, math.nan))
+
+
+def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu_fence: float, fence_angle,
+                 quadrature: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """``push_check(...).margin`` for the known ("uniform") support pressure, vectorised: ``contact_radius``
+    and ``fence_angle`` broadcast against each other (arrays of any shape), the result has their shape.
+    The same formula as push_check (the wrench's moment about c does not depend on r, nor does the contact
+    cone); equal to it to rounding with the default quadrature. ``quadrature``: other (nodes relative to c
+    in the part frame, weights), e.g. a coarser one for a first bracket."""
+    r_arr, q_arr = np.broadcast_arrays(np.asarray(contact_radius, dtype=float), np.asarray(fence_angle, dtype=float))
+    _validate(edge, 0.0, omega_over_v, mu_fence)
+    pts, w = _support_quadrature(part) if quadrature is None else quadrature
+    p = _to_fence(part, edge, 0.0, pts) - np.array([0.0, edge.distance])     # relative to c, fence frame
+    kappa = float(omega_over_v)
+    rf, qf = r_arr.ravel(), q_arr.ravel()
+    # V = kappa (-x_w, x_u) + (sin q, cos q), x = p + (r, d)
+    vx = (-kappa * (p[:, 1] + edge.distance))[None, :] + np.sin(qf)[:, None]
+    vy = kappa * (p[:, 0][None, :] + rf[:, None]) + np.cos(qf)[:, None]
+    nv = np.hypot(vx, vy)
+    inv = np.where(nv > 0, 1.0 / np.where(nv > 0, nv, 1.0), 0.0)
+    vx *= inv
+    vy *= inv
+    W = np.stack([vx @ w, vy @ w, (p[:, 0] * vy - p[:, 1] * vx) @ w], axis=-1)
+    scale = part.size
+    facets = _contact_facets(edge, 0.0, mu_fence)
+    Fn = facets * np.array([1.0, 1.0, scale])
+    Fn = Fn / np.linalg.norm(Fn, axis=1)[:, None]
+    Wn = W * np.array([1.0, 1.0, 1.0 / scale])
+    vals = (Wn @ Fn.T) / np.maximum(np.linalg.norm(Wn, axis=-1), 1e-300)[:, None]
+    return vals.min(axis=-1).reshape(r_arr.shape)
+
+
+def coarse_quadrature(part: Part, subtriangles: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """A coarser quadrature of the known support pressure (nodes relative to c, weights), cached on the part:
+    for brackets that the default quadrature then confirms (push_margins)."""
+    key = f"_coarse_quadrature_{subtriangles}"
+    cached = part.__dict__.get(key)
+    if cached is None:
+        pts, w = support_pressure(part, "uniform", subtriangles)
+        cached = (pts - part.center_of_mass, w)
+        object.__setattr__(part, key, cached)
+    return cached
 
 
 def _check(part: Part, edge: Edge, r: float, kappa: float, mu: float, pressure: str, q: float) -> PushCheck:
@@ -374,4 +430,4 @@ def catch(part: Part, phi: float, fence_angle: float = 0.0) -> CatchResult:
 
 __all__ = ["CatchResult", "FrictionError", "PushCheck", "R_MAX_FACTOR", "catch", "contact_direction",
            "min_contact_radii", "min_contact_radius", "push_check", "push_is_stable", "push_is_stable_over",
-           "rotation_center"]
+           "rotation_center", "push_margins", "coarse_quadrature"]

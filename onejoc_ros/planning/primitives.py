@@ -218,7 +218,8 @@ class FeedContext:
         return all(self.push_stable(edge, radius, q, f * self.w_push) > 0 for f in RMIN_SPEED_FRACTIONS)
 
     def _rmin_at(self, edge: int, q: float, lower: float | None = None) -> float:
-        """Smallest radius in [m0, L - m1] with a stable push at fence angle q (bisection, RMIN_TOL)."""
+        """Smallest radius in [m0, L - m1] with a stable push at fence angle q (bisection, RMIN_TOL; the
+        scalar reference of the vectorised table, ``_compute_table``)."""
         m0, m1 = self.edges[edge].foot_margins
         lo, hi = m0, max(self.L - m1, m0)
         if not self._push_ok(edge, hi, q):
@@ -235,26 +236,71 @@ class FeedContext:
                 lo = mid
         return hi
 
+    def _push_ok_many(self, edge: int, radii: np.ndarray, qs: np.ndarray, coarse: bool) -> np.ndarray:
+        """``_push_ok`` over arrays of radii and fence angles (friction.push_margins; ``coarse``: the coarse
+        quadrature, equal to the default one to about 1e-12 of the margin where the rotation centre is
+        outside the part)."""
+        from onejoc_ros.mechanics.friction import coarse_quadrature, push_margins
+
+        quad = coarse_quadrature(self.part) if coarse else None
+        ok = np.ones(np.broadcast(radii, qs).shape, dtype=bool)
+        for f in RMIN_SPEED_FRACTIONS:
+            ok &= push_margins(self.part, self.edges[edge], radii, f * self.w_push / self.v, self.mu, qs,
+                               quadrature=quad) > 0
+        return ok
+
+    def _compute_table(self, edge: int, qs: np.ndarray) -> np.ndarray:
+        """Minimum stable-push radius at every grid angle ``qs``, all nodes at once: a vectorised bisection
+        (RMIN_TOL) on the coarse quadrature, the result confirmed with the default one (stepped up by RMIN_TOL
+        where it is not stable: the conservative side). inf where the push is unstable on the whole fence;
+        taken to grow with |q| away from 0 (a node beyond an inf one is inf), as the scalar version did."""
+        m0, m1 = self.edges[edge].foot_margins
+        lo0, hi0 = m0, max(self.L - m1, m0)
+        n = len(qs)
+        vals = np.full(n, math.inf)
+        ok_hi = self._push_ok_many(edge, np.full(n, hi0), qs, True)
+        ok_lo = self._push_ok_many(edge, np.full(n, lo0), qs, True)
+        vals[ok_hi & ok_lo] = lo0
+        act = np.flatnonzero(ok_hi & ~ok_lo)
+        lo, hi = np.full(len(act), lo0), np.full(len(act), hi0)
+        qa = qs[act]
+        while len(act) and float(np.max(hi - lo)) > RMIN_TOL:
+            mid = 0.5 * (lo + hi)
+            ok = self._push_ok_many(edge, mid, qa, True)
+            hi = np.where(ok, mid, hi)
+            lo = np.where(ok, lo, mid)
+        vals[act] = hi
+        fin = np.flatnonzero(np.isfinite(vals))
+        for _ in range(8):
+            if not len(fin):
+                break
+            bad = ~self._push_ok_many(edge, vals[fin], qs[fin], False)
+            if not bad.any():
+                break
+            fin = fin[bad]
+            vals[fin] = np.where(vals[fin] + RMIN_TOL <= hi0, vals[fin] + RMIN_TOL, math.inf)
+            fin = fin[np.isfinite(vals[fin])]
+        i0 = int(np.argmin(np.abs(qs)))
+        for i in range(i0 + 1, n):
+            if not math.isfinite(vals[i - 1]):
+                vals[i] = math.inf
+        for i in range(i0 - 1, -1, -1):
+            if not math.isfinite(vals[i + 1]):
+                vals[i] = math.inf
+        return vals
+
     def _node(self, edge: int, i: int) -> float:
-        """Table value at grid node i (computed on demand; the minimum radius is taken to grow with |q|
-        away from 0, so the inner neighbour's value starts the bisection)."""
-        qs, vals = self._table(edge)
-        if np.isnan(vals[i]):
-            i0 = int(np.argmin(np.abs(qs)))
-            inner = None
-            if i != i0:
-                j = i - 1 if i > i0 else i + 1
-                inner = self._node(edge, j)
-            vals[i] = math.inf if inner is not None and not math.isfinite(inner) else \
-                self._rmin_at(edge, float(qs[i]), inner)
-        return float(vals[i])
+        """Table value at grid node i."""
+        return float(self._table(edge)[1][i])
 
     def _table(self, edge: int) -> tuple[np.ndarray, np.ndarray]:
+        """The edge's (grid, minimum radii), computed for all nodes on first use and cached per part and cell
+        (module-level: shared by every FeedContext of the same part and cell, hence by every replan)."""
         tab = self._rmin_table.get(edge)
         if tab is None:
             n = max(2, int(math.ceil((self.q_max - self.q_min) / RMIN_GRID_STEP)) + 1)
             qs = np.linspace(self.q_min, self.q_max, n)
-            tab = (qs, np.full(n, np.nan))
+            tab = (qs, self._compute_table(edge, qs))
             self._rmin_table[edge] = tab
         return tab
 
@@ -262,8 +308,6 @@ class FeedContext:
         """(2, n): the fence-angle grid over [angle_min, angle_max] and the minimum stable-push radius at
         each node (all nodes computed)."""
         qs, vals = self._table(edge)
-        for i in range(len(qs)):
-            self._node(edge, i)
         return np.stack([qs, vals])
 
     def _grid(self, edge: int) -> list[float]:

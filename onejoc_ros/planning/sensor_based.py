@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import brentq, minimize
@@ -53,8 +53,51 @@ CONVERGENT_SEED_STEEPNESS = (4.0, 8.0, 12.0, 16.0, 22.0, 28.0, 36.0, 44.0, 52.0,
 _BLOCKING: dict[tuple, tuple[int, ...]] = {}   # blocking edges per part and cell (FeedContext.cache_key)
 
 
+REFUSAL_CATEGORIES: dict[str, str] = {
+    # input errors (not about the part and cell)
+    "bad_start": "the start pose is not a part at rest on a stable edge on the fence",
+    "bad_goal": "the goal edge does not exist or the goal radius does not fit on the fence",
+    # geometric: the part and cell make the feed impossible, with the numbers that show it
+    "cell_too_small": "no stable push is possible: the minimum stable-push radius exceeds the fence, or the part "
+                      "at that radius does not fit on the belt",
+    "near_pivot": "the part rests in the dead zone near the pivot: no drop releases it and no jog or turn moves it",
+    "near_fence_end": "the part rests so near the fence's end that no catch lands it on the fence",
+    "rotation_out_of_reach": "the rotation to the goal edge needs a catch beyond the cell's fence angle range",
+    "push_radius": "every turn that reaches the next edge needs a stable push at a radius the fence does not have",
+    # not geometric: the search found nothing (a planner gap)
+    "search_exhausted": "the search found no feasible parameters (no geometric reason identified)",
+}
+GEOMETRIC_REFUSALS = frozenset({"cell_too_small", "near_pivot", "near_fence_end", "rotation_out_of_reach",
+                                "push_radius"})
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """Why there is no plan, as data (``PlanningError.refusal``; ``onejoc-plan design`` builds on it).
+
+    ``category``: a key of :data:`REFUSAL_CATEGORIES`; ``quantities``: the numbers behind it, SI units (m, rad,
+    s), named (e.g. ``min_stable_push_radius``, ``fence_length``); ``geometric``: the part and cell, not the
+    input or the search, make the feed impossible."""
+
+    category: str
+    quantities: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def geometric(self) -> bool:
+        return self.category in GEOMETRIC_REFUSALS
+
+    @property
+    def description(self) -> str:
+        return REFUSAL_CATEGORIES.get(self.category, self.category)
+
+
 class PlanningError(ValueError):
-    """No plan: the message names the reason (bad start, infeasible goal, cell too small, ...)."""
+    """No plan: the message names the reason (bad start, infeasible goal, cell too small, ...); ``refusal``
+    holds it as data (category and numbers)."""
+
+    def __init__(self, message: str, refusal: Refusal | None = None) -> None:
+        super().__init__(message)
+        self.refusal = refusal if refusal is not None else Refusal("search_exhausted")
 
 
 # ------------------------------------------------------------------------------------------------ start
@@ -64,9 +107,9 @@ def start_state(ctx: FeedContext, pose: Sequence[float], fence_angle: float = 0.
     try:
         x, y, theta = (float(v) for v in pose)
     except (TypeError, ValueError) as exc:
-        raise PlanningError(f"start pose must be (x, y, theta), got {pose!r}") from exc
+        raise PlanningError(f"start pose must be (x, y, theta), got {pose!r}", Refusal("bad_start")) from exc
     if not all(math.isfinite(v) for v in (x, y, theta)):
-        raise PlanningError(f"start pose must be finite, got ({x}, {y}, {theta})")
+        raise PlanningError(f"start pose must be finite, got ({x}, {y}, {theta})", Refusal("bad_start"))
     target = fence_angle - math.pi / 2
     errs = [abs(wrap_to_pi(theta + e.normal - target)) for e in ctx.edges]
     i = int(np.argmin(errs))
@@ -74,7 +117,8 @@ def start_state(ctx: FeedContext, pose: Sequence[float], fence_angle: float = 0.
         raise PlanningError(
             f"start pose is not resting on a stable edge: the nearest (edge {i}, normal "
             f"{math.degrees(ctx.edges[i].normal):.1f} deg) is {math.degrees(errs[i]):.1f} deg from the fence "
-            f"(tolerance {math.degrees(POSE_ANGLE_TOL):.1f} deg)")
+            f"(tolerance {math.degrees(POSE_ANGLE_TOL):.1f} deg)",
+            Refusal("bad_start", {"angle_error": errs[i], "tolerance": POSE_ANGLE_TOL}))
     c = ctx.part.center_of_mass
     ct, st = math.cos(theta), math.sin(theta)
     com = np.array([x + ct * c[0] - st * c[1], y + st * c[0] + ct * c[1]])
@@ -85,12 +129,15 @@ def start_state(ctx: FeedContext, pose: Sequence[float], fence_angle: float = 0.
     if abs(height - d) > POSE_HEIGHT_TOL:
         raise PlanningError(
             f"start pose is not resting on the fence: centre of mass {1000 * height:.1f} mm above the fence "
-            f"line, edge {i} needs {1000 * d:.1f} mm (tolerance {1000 * POSE_HEIGHT_TOL:.1f} mm)")
+            f"line, edge {i} needs {1000 * d:.1f} mm (tolerance {1000 * POSE_HEIGHT_TOL:.1f} mm)",
+            Refusal("bad_start", {"height": height, "edge_distance": d, "tolerance": POSE_HEIGHT_TOL}))
     r = float(com @ t)
     m0, m1 = ctx.edges[i].foot_margins
     if r - m0 < 0 or r + m1 > ctx.L:
         raise PlanningError(f"start pose is not on the fence: edge {i} spans [{r - m0:.4f}, {r + m1:.4f}] m, "
-                            f"the fence [0, {ctx.L:.4f}] m")
+                            f"the fence [0, {ctx.L:.4f}] m",
+                            Refusal("bad_start", {"edge_near_end": r - m0, "edge_far_end": r + m1,
+                                                  "fence_length": ctx.L}))
     return RestState(i, r, fence_angle)
 
 
@@ -129,7 +176,8 @@ def _turn_lb(ctx: FeedContext, rot: float) -> float:
     return move_time(rot, ctx.w_push, ctx.acc) + move_time(rot, ctx.w_max, ctx.acc) + ctx.settle
 
 
-def step_options(ctx: FeedContext, a: int, b: int, blocking: Sequence[int] = ()) -> list[Step]:
+def step_options(ctx: FeedContext, a: int, b: int, blocking: Sequence[int] = (), dense: bool = False
+                 ) -> list[Step]:
     """The steps from edge a to edge b: a turn when the rotation is within the cell's reach, a convergent turn
     instead when a is blocking (no turn leaves it: the catch must be steeper than the friction angle and the
     push back to 0 cannot be stable, docs "Convergent turn")."""
@@ -137,10 +185,13 @@ def step_options(ctx: FeedContext, a: int, b: int, blocking: Sequence[int] = ())
     need = _needed_rotation(ctx, a, b)
     if need > cap or _rotation(ctx, a, b) >= math.pi + 1e-9 + cap:
         return []
+    if dense:
+        # the dense search (only when the first found nothing) tries both kinds of step
+        return [Step("turn", (a, b), _turn_lb(ctx, need)), Step("convergent_turn", (a, b), _turn_lb(ctx, need))]
     return [Step("convergent_turn" if a in blocking else "turn", (a, b), _turn_lb(ctx, need))]
 
 
-def edge_sequences(ctx: FeedContext, start: int, goal: int, limit: int = MAX_SEQUENCES
+def edge_sequences(ctx: FeedContext, start: int, goal: int, limit: int = MAX_SEQUENCES, dense: bool = False
                    ) -> list[tuple[Step, ...]]:
     """All step sequences from start to goal rotating the part CCW by at most 360 degrees, by lower bound.
 
@@ -165,7 +216,7 @@ def edge_sequences(ctx: FeedContext, start: int, goal: int, limit: int = MAX_SEQ
         def options(i: int, j: int) -> list[Step]:
             key = (i, j)
             if key not in cache:
-                cache[key] = step_options(ctx, chain[i], chain[j], blocking) if chain[i] != chain[j] else []
+                cache[key] = step_options(ctx, chain[i], chain[j], blocking, dense) if chain[i] != chain[j] else []
             return cache[key]
 
         stack: list[tuple[int, tuple[Step, ...]]] = [(0, ())]
@@ -242,7 +293,7 @@ def select_goal(ctx: FeedContext, start: int, goal_edge: int | None) -> tuple[in
     if goal_edge is not None:
         if not (0 <= goal_edge < ctx.k):
             raise PlanningError(f"infeasible goal: edge {goal_edge} does not exist; the part has {ctx.k} stable "
-                                f"edges (0..{ctx.k - 1})")
+                                f"edges (0..{ctx.k - 1})", Refusal("bad_goal", {"stable_edges": ctx.k}))
         # (blocking edges only annotate a user's goal: reported when already known, not computed for it)
         blocking = list(_BLOCKING.get(ctx.cache_key, ()))
         if blocking and goal_edge not in blocking:
@@ -600,8 +651,15 @@ def _run(ctx: FeedContext, state: RestState, steps: Sequence[Step], jog_before: 
     return preds, state, jt, jm
 
 
-def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]:
-    """Coarse parameter grid of one step around the angles its catches need."""
+DENSE_SEED_ROTATIONS = (0.01, 0.05, 0.15, 0.3, 0.5, 0.75)
+DENSE_MINUS_BEYOND = (4.0, 8.0, 12.0, 16.0, 22.0, 28.0, 36.0, 45.0, 55.0, 65.0)        # deg beyond atan mu
+DENSE_CONVERGENT_ROTATIONS = (0.5, 1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0, 14.0)          # deg past the need
+DENSE_JOG_TARGETS = (0.05, 0.15, 0.25, 0.35, 0.5, 0.65, 0.8, 0.92)
+
+
+def _step_grid(ctx: FeedContext, state: RestState, st: Step, dense: bool = False) -> list[np.ndarray]:
+    """Coarse parameter grid of one step around the angles its catches need (``dense``: the finer grid of
+    the search that runs only when the coarse one finds no plan)."""
     mu = ctx.friction_angle
     out = []
     a, b = st.edges
@@ -611,7 +669,7 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]
     if st.kind == "convergent_turn":
         # its rotations (nearly 180 deg between parallel edges) are only just reachable: seeds just past the
         # needed one, on a finer grid of steep catches (the pointed bar's window is a few degrees wide)
-        for extra in CONVERGENT_SEED_ROTATIONS:
+        for extra in (DENSE_CONVERGENT_ROTATIONS if dense else CONVERGENT_SEED_ROTATIONS):
             for d in CONVERGENT_SEED_STEEPNESS:
                 tm = -mu - math.radians(d)
                 tp = need + math.radians(extra) - math.radians(d)
@@ -621,7 +679,9 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]
     # turns: theta_minus within the friction angle (no extra rotation, radius control) and steeper (extra
     # rotation |theta_minus| - atan mu, less push up)
     minus = [0.0, -0.5 * mu, -mu] + [-mu - math.radians(d) for d in (8.0, 16.0, 28.0, 42.0)]
-    for extra in SEED_ROTATIONS:
+    if dense:
+        minus = [0.0, -0.25 * mu, -0.5 * mu, -0.75 * mu, -mu] + [-mu - math.radians(d) for d in DENSE_MINUS_BEYOND]
+    for extra in (DENSE_SEED_ROTATIONS if dense else SEED_ROTATIONS):
         rot = need + extra * width
         for tm in minus:
             if tm < ctx.q_min:
@@ -639,13 +699,14 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step) -> list[np.ndarray]
     return out
 
 
-def _jog_targets(ctx: FeedContext, state: RestState) -> list[float]:
+def _jog_targets(ctx: FeedContext, state: RestState, dense: bool = False) -> list[float]:
     lo, hi = _radius_bounds(ctx, state.edge)
-    return [lo + f * (hi - lo) for f in (0.35, 0.6, 0.8, 0.92)]
+    return [lo + f * (hi - lo) for f in (DENSE_JOG_TARGETS if dense else (0.35, 0.6, 0.8, 0.92))]
 
 
 def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius: float | None,
-          jogs: "_JogCost", width: int = BEAM_WIDTH, allow_jogs: bool = True) -> list[Candidate]:
+          jogs: "_JogCost", width: int = BEAM_WIDTH, allow_jogs: bool = True, dense: bool = False
+          ) -> list[Candidate]:
     """Beam search over the steps on coarse grids (jog blocks optional before each step)."""
     Beam = tuple  # (time, x, jog flags, preds, state)
     beams: list[Beam] = [(0.0, np.zeros(0), (), [], state)]
@@ -654,12 +715,12 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
         for t0, x0, jb0, preds0, s0 in beams:
             starts = [(s0, None, 0.0)]
             if allow_jogs:
-                for rt in _jog_targets(ctx, s0):
+                for rt in _jog_targets(ctx, s0, dense):
                     jt = jogs.time(s0.edge, s0.radius, rt)
                     if math.isfinite(jt) and jogs.can_start(s0.edge, s0.radius, rt):
                         starts.append((RestState(s0.edge, rt, 0.0), rt, jt))
             for s1, rt, jt in starts:
-                for g in _step_grid(ctx, s1, st):
+                for g in _step_grid(ctx, s1, st, dense):
                     try:
                         p = step_prediction(ctx, s1, st, g)
                     except PrimitiveInfeasible:
@@ -785,12 +846,13 @@ def _polish(cand: Candidate, ev, bounds, n_con: int, step: float = math.radians(
 
 
 def optimise_sequence(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius: float | None,
-                      jogs: "_JogCost", starts: int = 2, jogs_allowed: bool = True) -> Candidate | None:
+                      jogs: "_JogCost", starts: int = 2, jogs_allowed: bool = True, dense: bool = False
+                      ) -> Candidate | None:
     """Best parameters of one sequence: beam-search seeds, SLSQP from the best ``starts`` of them."""
     if not steps:
         t = jogs.time(state.edge, state.radius, goal_radius) if goal_radius is not None else 0.0
         return Candidate((), (), np.zeros(0), [], t, state)
-    seeds = _beam(ctx, state, steps, goal_radius, jogs, allow_jogs=jogs_allowed)
+    seeds = _beam(ctx, state, steps, goal_radius, jogs, allow_jogs=jogs_allowed, dense=dense)
     if not seeds:
         return None
     refined = sorted((refine(ctx, state, c, goal_radius, jogs, polish=False) for c in seeds[:starts]),
@@ -902,19 +964,96 @@ def immobile_reason(ctx: FeedContext, state: RestState) -> str | None:
             f"{1000 * ctx.clearance:g} mm clear of it; no jog at 5-40 deg and no turn is feasible ({why})")
 
 
+def immobile_refusal(ctx: FeedContext, state: RestState) -> Refusal:
+    """The refusal (category and numbers) of a part that ``immobile_reason`` says cannot be moved."""
+    m0, m1 = ctx.margins_of(state.edge)
+    near_gap, far_gap = state.radius - m0, ctx.L - (state.radius + m1)
+    q = {"radius": state.radius, "near_end_to_pivot": near_gap, "far_end_to_fence_end": far_gap,
+         "fence_length": ctx.L, "max_speed": ctx.w_max, "max_acceleration": ctx.acc, "belt_speed": ctx.v,
+         "clearance": ctx.clearance}
+    return Refusal("near_fence_end" if far_gap < near_gap else "near_pivot", q)
+
+
+def _reach_refusal(ctx: FeedContext, a: int, goal: int) -> Refusal:
+    """No step sequence exists: the smallest rotation out of edge a exceeds what the cell can do."""
+    b = (a - 1) % ctx.k
+    return Refusal("rotation_out_of_reach", {"needed_rotation": _needed_rotation(ctx, a, b),
+                                             "max_rotation": _max_effective_rotation(ctx),
+                                             "angle_min": ctx.q_min, "angle_max": ctx.q_max,
+                                             "friction_angle": ctx.friction_angle})
+
+
+def diagnose(ctx: FeedContext, state: RestState, goal: int) -> Refusal:
+    """The geometric reason (with numbers) why no plan from ``state`` to ``goal`` exists, when there is one the
+    models show directly; else ``search_exhausted``.
+
+    push_radius: every step sequence has a step a -> b whose push up to the smallest theta_plus that can reach
+    b (the needed rotation less the steepest catch's extra rotation |angle_min| - atan mu) needs a contact
+    radius beyond the edge's reach on the fence (L - m1 - 1 mm); the minimum stable-push radius R_a(q) grows
+    with |q|, so no larger theta_plus does better (docs "Stable push")."""
+    seqs = edge_sequences(ctx, state.edge, goal, dense=True)
+    if not seqs:
+        return _reach_refusal(ctx, state.edge, goal)
+    extra = max(-ctx.q_min - ctx.friction_angle, 0.0)
+    worst: tuple[float, float, int, int, float] | None = None    # (excess, need, a, b, theta_plus) per sequence
+    blocked_all = True
+    for seq in seqs:
+        blocked = None
+        for st in seq:
+            a, b = st.edges
+            tp = max(_needed_rotation(ctx, a, b) - extra, 1e-3)
+            need = ctx.push_radius_needed(a, 0.0, tp)
+            m1 = ctx.margins_of(a)[1]
+            r_max = ctx.L - m1 - FENCE_END_MARGIN
+            if tp > ctx.q_max or not need <= r_max:
+                ex = (need - r_max) if math.isfinite(need) else math.inf
+                blocked = (ex, need, a, b, tp)
+                break
+        if blocked is None:
+            blocked_all = False
+            break
+        if worst is None or blocked[0] < worst[0]:
+            worst = blocked
+    if blocked_all and worst is not None:
+        _, need, a, b, tp = worst
+        m1 = ctx.margins_of(a)[1]
+        return Refusal("push_radius", {"edge": a, "next_edge": b, "theta_plus": tp,
+                                       "min_stable_push_radius": need,
+                                       "max_radius_on_fence": ctx.L - m1 - FENCE_END_MARGIN,
+                                       "fence_length": ctx.L})
+    return Refusal("search_exhausted", {"sequences": len(seqs)})
+
+
+def _diagnosis_text(r: Refusal | None) -> str:
+    if r is None or not r.geometric:
+        return ""
+    q = r.quantities
+    if r.category == "push_radius":
+        need = q["min_stable_push_radius"]
+        need_s = f"{need:.4f} m" if math.isfinite(need) else "more than the fence (no stable push)"
+        return (f": every sequence needs a step from edge {int(q['edge'])} to edge {int(q['next_edge'])} whose "
+                f"push up to at least {math.degrees(q['theta_plus']):.1f} deg needs a minimum stable-push radius "
+                f"{need_s}, beyond the {q['max_radius_on_fence']:.4f} m the edge reaches on the "
+                f"{q['fence_length']:g} m fence")
+    return f": {r.description}"
+
+
 def _check_cell(ctx: FeedContext) -> None:
     """Refuse cells in which no stable push is possible at all (belt too narrow, fence too short)."""
     b = ctx.cell.belt
     if b.x_max <= 0:
-        raise PlanningError(f"the belt does not reach the fence side x > 0 (belt.x_max = {b.x_max} m)")
+        raise PlanningError(f"the belt does not reach the fence side x > 0 (belt.x_max = {b.x_max} m)",
+                            Refusal("cell_too_small", {"belt_x_max": b.x_max}))
     reasons = []
     any_ok = False
+    best_need = math.inf
     for e in range(ctx.k):
         m0, m1 = ctx.margins_of(e)
         if ctx.L < m0 + m1 + 2e-3:
             reasons.append(f"edge {e} ({1000 * (m0 + m1):.1f} mm) longer than the fence")
             continue
         r_need = ctx.r_min(e, 0.0)
+        best_need = min(best_need, r_need + m1)
         if not math.isfinite(r_need) or r_need + m1 > ctx.L:
             reasons.append(f"edge {e} needs a contact radius of {r_need:.3f} m for a stable push at "
                            f"{ctx.w_push} rad/s, the fence is {ctx.L} m")
@@ -930,7 +1069,28 @@ def _check_cell(ctx: FeedContext) -> None:
     if not any_ok:
         width = b.x_max - max(b.x_min, 0.0)
         raise PlanningError("no stable push is possible in this cell: " + "; ".join(reasons)
-                            + f" (fence length {ctx.L} m, belt width {width:.3f} m on the fence side)")
+                            + f" (fence length {ctx.L} m, belt width {width:.3f} m on the fence side)",
+                            Refusal("cell_too_small", {"min_stable_push_radius_plus_edge": best_need,
+                                                       "fence_length": ctx.L, "belt_width": width}))
+
+
+_CONTEXTS: dict[tuple, FeedContext] = {}
+CONTEXTS_MAX = 8
+
+
+def feed_context(part: Part, cell: Cell) -> FeedContext:
+    """The FeedContext of (part, cell), cached (at most CONTEXTS_MAX, oldest dropped): everything in it depends
+    only on the part and the cell (stable edges, push function, push-radius tables, the memo of model
+    predictions, which are deterministic functions of their arguments), so every plan of the same part in the
+    same cell (the executor's replans, another start) reuses it."""
+    key = (part.name, part.hull.tobytes(), part.center_of_mass.tobytes(), part.vertices.tobytes(), repr(cell))
+    ctx = _CONTEXTS.get(key)
+    if ctx is None:
+        ctx = FeedContext(part, cell)
+        if len(_CONTEXTS) >= CONTEXTS_MAX:
+            _CONTEXTS.pop(next(iter(_CONTEXTS)))
+        _CONTEXTS[key] = ctx
+    return ctx
 
 
 def plan_feed(part: Part, cell: Cell, start: Sequence[float], goal_edge: int | None = None,
@@ -938,9 +1098,9 @@ def plan_feed(part: Part, cell: Cell, start: Sequence[float], goal_edge: int | N
               progress: Callable[..., None] | None = None, check: bool = True) -> Plan:
     """The fastest sensor-based plan from the sensed ``start`` pose to the goal (see module docstring)."""
     try:
-        ctx = FeedContext(part, cell)
+        ctx = feed_context(part, cell)
     except PrimitiveInfeasible as exc:
-        raise PlanningError(str(exc)) from exc
+        raise PlanningError(str(exc), Refusal("bad_goal")) from exc
     return plan_with_context(ctx, start, goal_edge, goal_radius, start_fence_angle, progress, check)
 
 
@@ -968,9 +1128,10 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
     report("checking the request", 0.0)
     if goal_edge is not None and not (0 <= int(goal_edge) < ctx.k):
         raise PlanningError(f"infeasible goal: edge {goal_edge} does not exist; the part has {ctx.k} stable "
-                            f"edges (0..{ctx.k - 1})")
+                            f"edges (0..{ctx.k - 1})", Refusal("bad_goal", {"stable_edges": ctx.k}))
     if not (ctx.q_min - 1e-9 <= start_fence_angle <= 1e-12):
-        raise PlanningError(f"start fence angle must be in [angle_min, 0], got {start_fence_angle}")
+        raise PlanningError(f"start fence angle must be in [angle_min, 0], got {start_fence_angle}",
+                            Refusal("bad_start", {"start_fence_angle": start_fence_angle, "angle_min": ctx.q_min}))
     _check_cell(ctx)
     s0 = start_state(ctx, start, start_fence_angle)
     notes: list[str] = []
@@ -979,7 +1140,10 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
     if start_fence_angle < 0:
         p = stable_push(ctx, s0, 0.0, label="push back to 0")
         if not p.feasible:
-            raise PlanningError(f"cannot push the part back to fence angle 0: {', '.join(p.violations())}")
+            raise PlanningError(f"cannot push the part back to fence angle 0: {', '.join(p.violations())}",
+                                Refusal("bad_start", {"radius": s0.radius, "start_fence_angle": start_fence_angle,
+                                                      "min_stable_push_radius": ctx.push_radius_needed(
+                                                          s0.edge, start_fence_angle, 0.0)}))
         prefix.append(p)
         state = p.after
     goal, gnotes = select_goal(ctx, state.edge, goal_edge)
@@ -993,12 +1157,14 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
         m0, m1 = ctx.margins_of(goal)
         if not (math.isfinite(goal_radius) and m0 + 1e-3 <= goal_radius <= ctx.L - m1 - 1e-3):
             raise PlanningError(f"infeasible goal radius {goal_radius} m: edge {goal} fits on the fence for "
-                                f"radii in [{m0 + 1e-3:.4f}, {ctx.L - m1 - 1e-3:.4f}] m")
+                                f"radii in [{m0 + 1e-3:.4f}, {ctx.L - m1 - 1e-3:.4f}] m",
+                                Refusal("bad_goal", {"goal_radius": goal_radius, "radius_min": m0 + 1e-3,
+                                                     "radius_max": ctx.L - m1 - 1e-3}))
     jogs = _JogCost(ctx)
     seqs = edge_sequences(ctx, state.edge, goal)
     if not seqs:
         raise PlanningError(f"infeasible goal: no sequence of turns rotates edge {state.edge} onto edge {goal} "
-                            f"within the fence's angle range")
+                            f"within the fence's angle range", _reach_refusal(ctx, state.edge, goal))
     report("optimising", 0.05, 0, len(seqs))
     cands: list[Candidate] = []
     best_time = math.inf
@@ -1017,14 +1183,29 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
         best_time = min(best_time, cand.time)
         if len(seq) <= 3:
             small_time = min(small_time, cand.time)
+    dense = False
+    if not cands and immobile_reason(ctx, state) is None:
+        # completeness: the coarse seeds found nothing; search again on the dense grids (finer catch angles
+        # and jog targets, a convergent turn as well as a turn for every step), every sequence
+        dense = True
+        report("dense search", 0.5)
+        for seq in edge_sequences(ctx, state.edge, goal, dense=True):
+            cand = optimise_sequence(ctx, state, seq, goal_radius, jogs, dense=True)
+            if cand is not None and math.isfinite(cand.time):
+                cands.append(cand)
+                break
+    diag = None
     if not cands:
+        diag = diagnose(ctx, state, goal)
         why = immobile_reason(ctx, state)
         if why is not None:
-            raise PlanningError(f"infeasible: {why}")
+            raise PlanningError(f"infeasible: {why}", immobile_refusal(ctx, state))
         moves = [w for w, inward in (("inward", True), ("outward", False)) if any_jog(ctx, state, inward)]
         raise PlanningError(f"infeasible: no feasible turn parameters bring edge {state.edge} onto edge {goal} "
                             f"in this cell from radius {state.radius:.4f} m (jogs feasible there: "
-                            f"{', '.join(moves) or 'none'}; {tried} of {len(seqs)} edge sequences optimised)")
+                            f"{', '.join(moves) or 'none'}; {tried} of {len(seqs)} edge sequences optimised"
+                            f"{', and the dense search' if dense else ''})" + _diagnosis_text(diag),
+                            diag)
     report("detailing jogs", 0.92)
     cands.sort(key=lambda c: c.time)
     errors: list[str] = []
@@ -1046,7 +1227,8 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
             break
     if not realised:
         why = immobile_reason(ctx, state)
-        raise PlanningError("infeasible: " + (why if why is not None else errors[0]))
+        raise PlanningError("infeasible: " + (why if why is not None else errors[0]),
+                            immobile_refusal(ctx, state) if why is not None else None)
     final_notes = notes + [f"{tried} of {len(seqs)} edge sequences optimised"]
     failed: list[str] = []
     # the shortest realised plan that passes the independent checker (a plan whose tabulated push radii
@@ -1078,7 +1260,8 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
     return plan
 
 
-__all__ = ["Candidate", "POSE_ANGLE_TOL", "POSE_HEIGHT_TOL", "PlanningError", "Step", "blocking_edges",
+__all__ = ["Candidate", "GEOMETRIC_REFUSALS", "POSE_ANGLE_TOL", "POSE_HEIGHT_TOL", "PlanningError", "REFUSAL_CATEGORIES",
+           "Refusal", "Step", "blocking_edges", "diagnose", "feed_context", "immobile_refusal",
            "default_goal_edge", "immobile_reason", "default_goal_radius", "detail_jogs", "edge_sequences", "jog_feasible_range",
            "max_jog_angle", "optimise_sequence", "plan_feed", "step_options", "step_prediction",
            "plan_with_context", "select_goal", "start_state"]
