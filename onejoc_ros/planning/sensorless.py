@@ -34,8 +34,9 @@ from onejoc_ros.mechanics.part import Part
 from onejoc_ros.mechanics.push import push_function
 from onejoc_ros.mechanics.radius import radius_derivative, stable_edges
 from onejoc_ros.mechanics.tilt import tilt_limit as mechanics_tilt_limit
-from onejoc_ros.planning.backchain import (AlphaPiece, BackchainError, BackchainPlan, apply_stage, backchain,
-                                           piece_centre)
+from onejoc_ros.mechanics.angles import TWO_PI, wrap_to_2pi
+from onejoc_ros.planning.backchain import (AlphaPiece, BackchainPlan, BackchainStage, _arc, _level, _one_period,
+                                           alpha_pieces, backchain_widths, piece_centre, spread_of)
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, timed
 from onejoc_ros.planning.trajectory import move_time, trajectory_from_motions
 
@@ -65,7 +66,50 @@ REGIMES = ("outboard", "inboard")
 
 
 class PlanningError(ValueError):
-    """A sensorless plan that cannot be made or executed in the given cell; the message names the problem."""
+    """A sensorless plan that cannot be made or executed in the given cell; the message names the problem.
+
+    When the search for an executable plan comes back empty (``plan_sensorless``), the refusal carries its data
+    for a caller that varies the cell (``onejoc-plan design``): ``reasons`` {category: count} of the failed stage
+    checks (categories of :func:`reason_category`, most frequent first), ``examples`` {category: one full
+    reason}, ``bound`` (the largest plan length searched, 2n - 1) and ``unrestricted_length`` (Goldberg's
+    optimum without the cell's limits). All are empty/None for the other refusals."""
+
+    def __init__(self, message: str, reasons: dict | None = None, examples: dict | None = None,
+                 bound: int | None = None, unrestricted_length: int | None = None):
+        super().__init__(message)
+        self.reasons: dict[str, int] = dict(reasons or {})
+        self.examples: dict[str, str] = dict(examples or {})
+        self.bound = bound
+        self.unrestricted_length = unrestricted_length
+
+
+# (key found in a stage's reason, category) in the order they are tried: the tilt's and the push's own reasons
+# before the wrappers that quote them
+REASON_CATEGORIES: tuple[tuple[str, str], ...] = (
+    ("fence angle range", "fence angle range"),
+    ("sweeps into the part", "inboard: the returning fence sweeps into the part"),
+    ("stop too low", "stop too low (tilt limit)"),
+    ("can keep the part pressed", "tilt too slow to keep the part pressed"),
+    ("no tilt keeps the part flat", "no tilt keeps the part flat on its edge"),
+    ("leave no margin", "push speed window too narrow"),
+    ("returning fence hits", "the returning fence hits the released part"),
+    ("no longer upstream", "released part not upstream of the fence"),
+    ("not over the fence", "released part not over the fence between the stops"),
+    ("outside the valid push angles", "the part's rotation leaves the push-angle interval"),
+    ("inertia is not negligible", "inertia (fence acceleration)"),
+    ("flung off", "part flung off the fence"),
+    ("turns on the fence", "part turns on the fence during the push"),
+    ("onto the other stop", "part slides onto the other stop"),
+    ("does not let go", "the returning fence does not let go"),
+)
+
+
+def reason_category(reason: str) -> str:
+    """The category (a short fixed label) of a stage's refusal reason (for counts by reason)."""
+    for key, label in REASON_CATEGORIES:
+        if key in reason:
+            return label
+    return reason[:60]
 
 
 # ---------------------------------------------------------------------------------------------- motions
@@ -303,6 +347,7 @@ class SensorlessPlan:
     plan: Plan
     backchain: BackchainPlan = field(repr=False)
     final_tilt_speed: float = math.nan
+    unrestricted_length: int = -1     # Goldberg's optimum without the cell's limits (<= len(stages))
 
     @property
     def duration(self) -> float:
@@ -327,6 +372,7 @@ class SensorlessPlan:
             "final_edges": list(self.final_edges),
             "period": self.period,
             "unique": self.unique,
+            "unrestricted_stages": self.unrestricted_length,
             "duration": self.duration,
             "notes": list(self.plan.notes),
             "timeline": self.timeline(),
@@ -370,6 +416,9 @@ class _Planner:
         self._limit: dict = {}
         self._tilts: dict = {}
         self._steps = {st.edge_index: st for st in self.pf.steps}
+        self._edge_cache: dict = {}     # (edge, side, beta, alpha, speed) -> reason or (lo, hi, drift, roll)
+        self._samples: dict = {}        # (beta, alpha, speed) -> Samples of the push and return
+        self._tilt_cache: dict = {}     # (edge, side, beta, speed) -> '' or the reason the tilt drops it
 
     # -- geometry ------------------------------------------------------------------------------------------
     def pof(self, i: int, side: int, pressure: str | None = None) -> SP.PartOnFence:
@@ -486,17 +535,34 @@ class _Planner:
     def _tilt_ok(self, indices, side: int, beta: float, speed: float) -> str:
         """'' when a tilt 0 -> beta at ``speed`` keeps every possible edge flat on the fence, wherever the part
         is along it (held at its stop or sliding flat, inertia included; never let go), else the reason."""
-        s = motion_samples(0.0, beta, speed, self.cell, with_return=False)
         for i in indices:
-            pof, kin = self.pof(i, side), self.kin(i, side)
-            for du in np.linspace(0.0, -side * pof.travel, TILT_POSITIONS):
-                c = carry(pof, kin, s, self.v, self.R, start_offset=float(du), detach_from=math.inf,
-                          stop_travel=False, accel_scale=self.mu_g)
-                if not c.ok:
-                    return f"edge {i} at {float(du) * 1e3:+.0f} mm from its stop: {c.why}"
-                if c.release >= 0:
-                    return f"edge {i} is let go at q = {math.degrees(float(s.q[c.release])):.1f} deg"
+            why = self._edge_tilt_ok(i, side, beta, speed)
+            if why:
+                return why
         return ""
+
+    def _edge_tilt_ok(self, i: int, side: int, beta: float, speed: float) -> str:
+        """``_tilt_ok`` for one edge (cached per edge, side, beta, speed: the search reuses it across sets)."""
+        key = (i, side, beta, speed)
+        if key in self._tilt_cache:
+            return self._tilt_cache[key]
+        skey = (0.0, beta, speed, "tilt")
+        s = self._samples.get(skey)
+        if s is None:
+            s = self._samples[skey] = motion_samples(0.0, beta, speed, self.cell, with_return=False)
+        pof, kin = self.pof(i, side), self.kin(i, side)
+        why = ""
+        for du in np.linspace(0.0, -side * pof.travel, TILT_POSITIONS):
+            c = carry(pof, kin, s, self.v, self.R, start_offset=float(du), detach_from=math.inf,
+                      stop_travel=False, accel_scale=self.mu_g)
+            if not c.ok:
+                why = f"edge {i} at {float(du) * 1e3:+.0f} mm from its stop: {c.why}"
+                break
+            if c.release >= 0:
+                why = f"edge {i} is let go at q = {math.degrees(float(s.q[c.release])):.1f} deg"
+                break
+        self._tilt_cache[key] = why
+        return why
 
     # -- a stage ---------------------------------------------------------------------------------------------
     def stage(self, indices, alpha: float, piece: AlphaPiece, regime: str) -> StageMotion | str:
@@ -542,39 +608,62 @@ class _Planner:
         return StageMotion(regime, alpha, side, tilt, speed, (lo, hi), rotation, drift, roll)
 
     def _push_ok(self, indices, side: int, beta: float, alpha: float, piece: AlphaPiece, speed: float):
-        s = motion_samples(beta, alpha, speed, self.cell)
         rot_lo, rot_hi, drift, roll = math.inf, -math.inf, 0.0, 0.0
         for i in indices:
-            pof, kin = self.pof(i, side), self.kin(i, side)
-            # held or sliding flat (inertia included) until the fence brakes; from then on it may be put down (let
-            # go at a speed of the order of the belt's), never flung
-            c = carry(pof, kin, s, self.v, self.R, detach_from=s.decel_start, accel_scale=self.mu_g,
-                      detach_speed=DETACH_SPEED_FACTOR * self.v)
-            if not c.ok:
-                return f"edge {i}: {c.why}"
-            if c.release < 0:
-                return f"edge {i}: the returning fence does not let go of it ({c.why or 'carried back'})"
-            lo, hi = c.rotation
-            # the released part still turns with the fence's speed and moves relative to the belt; friction
-            # stops both: the extra turn is bounded by omega (|w_c| / (mu g) + omega k^2 / (mu g c_bar))
-            k = max(c.detached_at, 0)
-            om = float(s.w[k])
-            wt, wn = SP.relative_velocity(np.array([pof.shifted(c.offset).center]), float(s.q[k]), om, self.v,
-                                          float(SP.instant_centre(s.q[k], self.R)))
-            extra = abs(om) * (math.hypot(float(wt[0, 0]), float(wn[0, 0])) / self.mu_g
-                               + abs(om) * pof.gyration2 / (self.mu_g * max(pof.mean_distance, 1e-12)))
-            lo, hi = (lo, hi + extra) if om > 0 else (lo - extra, hi)
+            res = self._edge_push(i, side, beta, alpha, speed)
+            if isinstance(res, str):
+                return f"edge {i}: {res}"
+            lo, hi, d, r = res
             if lo <= piece.a_lo + ANGLE_TOL or hi >= piece.a_hi - ANGLE_TOL:
                 return (f"edge {i}: it turns by {math.degrees(lo):.2f}..{math.degrees(hi):.2f} deg, outside the "
                         f"valid push angles ({math.degrees(piece.a_lo):.2f}, {math.degrees(piece.a_hi):.2f}) deg")
             rot_lo, rot_hi = min(rot_lo, lo), max(rot_hi, hi)
-            why, d = self._release_ok(pof, s, c)
-            if why:
-                return f"edge {i}: {why}"
-            drift = max(drift, d)
-            normal = float(self.edges[i].normal)
-            roll = max(roll, max(self.roll_time(normal - r) for r in (lo, 0.5 * (lo + hi), hi)))
+            drift, roll = max(drift, d), max(roll, r)
         return (rot_lo, rot_hi), drift, roll
+
+    def _edge_push(self, i: int, side: int, beta: float, alpha: float, speed: float):
+        """One possible edge through the push beta -> alpha at ``speed`` and the return: the reason it fails
+        (str), or (rotation lo, hi, drift time, roll time). It depends on the edge only, not on the set of
+        possible edges (the set enters through beta and the interval test of ``_push_ok``): cached per
+        (edge, side, beta, alpha, speed), so the search reuses it across states."""
+        key = (i, side, beta, alpha, speed)
+        hit = self._edge_cache.get(key)
+        if hit is not None:
+            return hit
+        skey = (beta, alpha, speed)
+        s = self._samples.get(skey)
+        if s is None:
+            s = self._samples[skey] = motion_samples(beta, alpha, speed, self.cell)
+        res = self._edge_push_eval(i, side, s)
+        self._edge_cache[key] = res
+        return res
+
+    def _edge_push_eval(self, i: int, side: int, s: Samples):
+        pof, kin = self.pof(i, side), self.kin(i, side)
+        # held or sliding flat (inertia included) until the fence brakes; from then on it may be put down (let
+        # go at a speed of the order of the belt's), never flung
+        c = carry(pof, kin, s, self.v, self.R, detach_from=s.decel_start, accel_scale=self.mu_g,
+                  detach_speed=DETACH_SPEED_FACTOR * self.v)
+        if not c.ok:
+            return c.why
+        if c.release < 0:
+            return f"the returning fence does not let go of it ({c.why or 'carried back'})"
+        lo, hi = c.rotation
+        # the released part still turns with the fence's speed and moves relative to the belt; friction
+        # stops both: the extra turn is bounded by omega (|w_c| / (mu g) + omega k^2 / (mu g c_bar))
+        k = max(c.detached_at, 0)
+        om = float(s.w[k])
+        wt, wn = SP.relative_velocity(np.array([pof.shifted(c.offset).center]), float(s.q[k]), om, self.v,
+                                      float(SP.instant_centre(s.q[k], self.R)))
+        extra = abs(om) * (math.hypot(float(wt[0, 0]), float(wn[0, 0])) / self.mu_g
+                           + abs(om) * pof.gyration2 / (self.mu_g * max(pof.mean_distance, 1e-12)))
+        lo, hi = (lo, hi + extra) if om > 0 else (lo - extra, hi)
+        why, d = self._release_ok(pof, s, c)
+        if why:
+            return why
+        normal = float(self.edges[i].normal)
+        roll = max(self.roll_time(normal - r) for r in (lo, 0.5 * (lo + hi), hi))
+        return lo, hi, d, roll
 
     def roll_time(self, phi: float) -> float:
         """Quasi-static time (s) for a part landing with contact direction phi on the stationary fence at 0 to roll
@@ -633,23 +722,151 @@ class _Planner:
         # prefer, after the first (the backchain's optimum), smaller turns
         return out[:1] + sorted(out[1:], key=lambda c: (abs(c[0]) > abs(out[0][0]), -c[1].margin(c[0])))
 
-    def choose(self, number: int, indices, pieces: list[AlphaPiece], log: dict) -> tuple[float, AlphaPiece] | None:
-        reasons = []
-        for alpha, piece in self.candidates(pieces)[:MAX_CANDIDATES]:
+
+class _Search:
+    """The shortest executable plan (docs/sensorless.md §2a): iterative deepening over sets of possible stable
+    edges, each action an executable stage, with Goldberg's backchain level of a set as the lower bound."""
+
+    def __init__(self, P: _Planner, reach: float):
+        self.P, self.pf, self.reach = P, P.pf, reach
+        self.per = _one_period(P.pf)
+        self.o = np.asarray(P.pf.stable_orientations, dtype=float)
+        self.bounds = np.array([st.lo for st in P.pf.steps])
+        self.start = tuple(range(len(self.o)))
+        spread0 = _arc(self.per.o, self.per.T)[1]
+        self.widths = backchain_widths(P.pf, upto=spread0) if self.per.m > 1 else ()
+        self.unrestricted = _level(spread0, self.widths, ANGLE_TOL)
+        self.bound = max(2 * len(self.o) - 1, self.unrestricted)
+        self._succ: dict = {}
+        self._trans: dict = {}
+        self._goal: dict = {}
+        self._h: dict = {}
+        self.reasons: dict[str, int] = {}
+        self.examples: dict[str, str] = {}
+        self.checks = 0
+
+    # -- the state graph ------------------------------------------------------------------------------------
+    def h(self, X: tuple[int, ...]) -> int:
+        """Stages needed without the cell's limits (the backchain level of X's spread): a lower bound."""
+        if X not in self._h:
+            self._h[X] = _level(spread_of(self.pf, X), self.widths, ANGLE_TOL)
+        return self._h[X]
+
+    def successors(self, X: tuple[int, ...]) -> list[tuple[tuple[int, ...], list[AlphaPiece]]]:
+        """Every image Y != X of X by a push angle in [-reach, reach], with the open intervals (pieces) of push
+        angles that give it, in the order the search tries them (fewest stages still needed, smaller sets)."""
+        if X in self._succ:
+            return self._succ[X]
+        x = self.o[list(X)]
+        crit = np.unique(np.mod((x[:, None] - self.bounds[None, :]).ravel(), TWO_PI))
+        nxt = np.append(crit[1:], crit[0] + TWO_PI)
+        keep = nxt - crit > 2 * ANGLE_TOL
+        lo, hi = crit[keep], nxt[keep]
+        mids = 0.5 * (lo + hi)
+        images = np.sort(np.asarray(self.pf.edge_index(x[None, :] - mids[:, None])).reshape(len(mids), -1), axis=1)
+        groups: dict[tuple[int, ...], list[AlphaPiece]] = {}
+        for row, a0, a1 in zip(images, lo, hi):
+            Y = tuple(sorted({int(e) for e in row}))
+            if Y == X:
+                continue
+            pieces = alpha_pieces([(float(a0), float(a1))], TWO_PI, (self.reach, self.reach))
+            if pieces:
+                groups.setdefault(Y, []).extend(pieces)
+        out = sorted(groups.items(), key=lambda kv: (self.h(kv[0]), len(kv[0]),
+                                                     -max(p.margin(piece_centre(p)) for p in kv[1])))
+        self._succ[X] = out
+        return out
+
+    def transition(self, X: tuple[int, ...], Y: tuple[int, ...], pieces: list[AlphaPiece]):
+        """The executable stage X -> Y: (StageMotion, alpha, piece) for the first candidate push angle that passes
+        every check (``_Planner.candidates``, at most MAX_CANDIDATES), or None. Failed checks are counted by
+        reason (the outboard regime's; the inboard one never releases the part)."""
+        key = (X, Y)
+        if key in self._trans:
+            return self._trans[key]
+        res = None
+        for alpha, piece in self.P.candidates(pieces)[:MAX_CANDIDATES]:
             if abs(alpha) < 1e-6:
                 continue
             found = []
             for regime in REGIMES:
-                res = self.stage(indices, alpha, piece, regime)
-                if isinstance(res, str):
-                    reasons.append(f"alpha {math.degrees(alpha):.1f} deg: {res}")
+                m = self.P.stage(X, alpha, piece, regime)
+                if isinstance(m, str):
+                    if regime == "outboard":
+                        self.checks += 1
+                        cat = reason_category(m)
+                        self.reasons[cat] = self.reasons.get(cat, 0) + 1
+                        self.examples.setdefault(cat, f"from edges {list(X)} at alpha {math.degrees(alpha):.1f} "
+                                                      f"deg: {m}")
                 else:
-                    found.append(res)
+                    found.append(m)
             if found:
-                log[(number, tuple(indices))] = min(found, key=lambda m: abs(m.alpha) / m.push_speed)
-                return alpha, piece
-        log[("why", number)] = reasons
+                res = (min(found, key=lambda m: abs(m.alpha) / m.push_speed), alpha, piece)
+                break
+        self._trans[key] = res
+        return res
+
+    def is_goal(self, X: tuple[int, ...]) -> bool:
+        """One orbit of the push function's period and a final tilt to a stop that keeps every edge of it."""
+        if X not in self._goal:
+            ok = self.h(X) == 0
+            if ok:
+                try:
+                    _final_tilt(self.P, X, 1)
+                except PlanningError as exc:
+                    ok = False
+                    cat = reason_category(str(exc))
+                    self.reasons[cat] = self.reasons.get(cat, 0) + 1
+                    self.examples.setdefault(cat, f"final tilt from edges {list(X)}: {exc}")
+            self._goal[X] = ok
+        return self._goal[X]
+
+    # -- the search --------------------------------------------------------------------------------------
+    def run(self) -> list[tuple[tuple[int, ...], tuple[int, ...], "StageMotion", float, AlphaPiece]] | None:
+        """The shortest list of executable stages from all stable edges to a goal set, or None (up to ``bound``).
+
+        Iterative deepening on the plan length L = unrestricted optimum, ..., bound: a depth-first search that
+        enters a set X with r stages left only if h(X) <= r (h never overestimates: an executable plan is a
+        plan), remembering the (X, r) that failed; so the first L that succeeds is the least."""
+        self._failed: dict = {}
+        for L in range(self.unrestricted, self.bound + 1):
+            path = self._dfs(self.start, L)
+            if path is not None:
+                return path
         return None
+
+    def _dfs(self, X, r):
+        if self.is_goal(X):
+            return []
+        if r <= 0 or self.h(X) > r or self._failed.get(X, -1) >= r:
+            return None
+        for Y, pieces in self.successors(X):
+            if self.h(Y) > r - 1 or self._failed.get(Y, -1) >= r - 1:
+                continue
+            t = self.transition(X, Y, pieces)
+            if t is None:
+                continue
+            rest = self._dfs(Y, r - 1)
+            if rest is not None:
+                return [(X, Y, t[0], t[1], t[2])] + rest
+        self._failed[X] = max(self._failed.get(X, -1), r)
+        return None
+
+    def refusal(self, cell_name: str) -> PlanningError:
+        ranked = sorted(self.reasons.items(), key=lambda kv: -kv[1])
+        total = sum(self.reasons.values())
+        if ranked:
+            top = "; ".join(f"{cat}: {n} of {total} (e.g. {self.examples[cat]})" for cat, n in ranked[:3])
+            rest = ", ".join(f"{cat}: {n}" for cat, n in ranked[3:])
+            detail = f"the constraints that bind most often: {top}" + (f"; then {rest}" if rest else "")
+        else:
+            detail = "no push angle within the fence's angle range changes the set of possible edges"
+        return PlanningError(
+            f"push angles too limited: no plan of at most {self.bound} stages (2n - 1, n = {len(self.o)} stable "
+            f"edges) can be executed in cell {cell_name!r}; the unrestricted optimum is {self.unrestricted} "
+            f"stage(s); {detail}",
+            reasons=dict(ranked), examples=self.examples, bound=self.bound,
+            unrestricted_length=self.unrestricted)
 
 
 def evaluate_stage(part: Part, cell: Cell, edge_indices, alpha: float, regime: str = "outboard",
@@ -678,22 +895,33 @@ def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "unifo
     P = _Planner(part, cell, pressure, min_tilt)
     for i in range(len(P.edges)):       # every edge must fit on the fence at both stops
         P.pof(i, -1), P.pof(i, 1)
-    reach = min(fe.angle_max, -fe.angle_min, math.pi)
-    log: dict = {}
-    try:
-        bc = backchain(P.pf, max_push_angle=reach,
-                       choose=lambda n, idx, pieces: P.choose(n, idx, pieces, log))
-    except BackchainError as exc:
-        stage_no = next((k[1] for k in log if isinstance(k, tuple) and k[0] == "why"), None)
-        reasons = log.get(("why", stage_no), [])
-        detail = "; ".join(dict.fromkeys(r.split(": ", 1)[1] for r in reasons[:6])) if reasons else str(exc)
-        raise PlanningError(
-            f"push angles too limited: stage {stage_no}: no valid push angle within +-{math.degrees(reach):.1f} deg "
-            f"can be executed in cell {cell.name!r}: {detail}") from exc
-    return _assemble(P, bc, log)
+    reach = min(fe.angle_max, -fe.angle_min, math.pi - 1e-9)
+    search = _Search(P, reach)
+    path = search.run()
+    if path is None:
+        raise search.refusal(cell.name)
+    bc = _backchain_plan(search, path)
+    log = {(k + 1, tuple(X)): m for k, (X, _, m, _, _) in enumerate(path)}
+    return _assemble(P, bc, log, search.unrestricted)
 
 
-def _assemble(P: _Planner, bc: BackchainPlan, log: dict) -> SensorlessPlan:
+def _backchain_plan(search: "_Search", path) -> BackchainPlan:
+    """The search's stages as the backchain's plan data (push angles, edge sets, intervals, levels)."""
+    pf = search.pf
+    stages = []
+    for k, (X, Y, m, alpha, piece) in enumerate(path):
+        stages.append(BackchainStage(push_angle=alpha, edges_before=tuple(X), edges_after=tuple(Y),
+                                     margin=piece.margin(alpha), level_before=len(path) - k,
+                                     interval=(piece.a_lo, piece.a_hi)))
+    final = tuple(path[-1][1]) if path else search.start
+    return BackchainPlan(
+        stages=tuple(stages), initial_edges=search.start, final_edges=final,
+        final_orientations=tuple(sorted(float(wrap_to_2pi(pf.stable_orientations[e])) for e in final)),
+        period=search.per.T, unique=len(final) == 1, widths=search.widths,
+        initial_spread=_arc(search.per.o, search.per.T)[1])
+
+
+def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | None = None) -> SensorlessPlan:
     cell, fe = P.cell, P.fe
     normals = P.pf.stable_orientations
     prims: list[Primitive] = [Primitive(type="catch", parameters={"fence_angle": 0.0},
@@ -736,6 +964,10 @@ def _assemble(P: _Planner, bc: BackchainPlan, log: dict) -> SensorlessPlan:
                            edge_after=final_normals[0] if bc.unique else math.nan))
     notes = [] if bc.unique else [f"oriented up to the part's symmetry: period {bc.period:.6f} rad, "
                                   f"{len(bc.final_edges)} equivalent final edges"]
+    if unrestricted is not None and len(stages) > unrestricted:
+        notes.append(f"executable plan of {len(stages)} stages; the unrestricted optimum (Goldberg's backchain "
+                     f"without the cell's limits) is {unrestricted}: no shorter plan can be executed in cell "
+                     f"{cell.name!r}")
     notes += [f"stage {k + 1}: {s.regime} push to {math.degrees(s.push_angle):.1f} deg at {s.push_speed:.2f} rad/s "
               f"(stable {s.speed_window[0]:.2f}..{s.speed_window[1]:.2f} rad/s), part at stop {s.stop_side:+d}"
               for k, s in enumerate(stages)]
@@ -745,7 +977,8 @@ def _assemble(P: _Planner, bc: BackchainPlan, log: dict) -> SensorlessPlan:
     return SensorlessPlan(part_name=P.part.name, stages=tuple(stages), final_tilt=final.beta,
                           final_stop_side=int(-np.sign(final.beta)), final_edges=final_normals,
                           final_edge_indices=bc.final_edges, final_orientations=bc.final_orientations,
-                          period=bc.period, unique=bc.unique, plan=plan, backchain=bc, final_tilt_speed=final.speed)
+                          period=bc.period, unique=bc.unique, plan=plan, backchain=bc, final_tilt_speed=final.speed,
+                          unrestricted_length=len(stages) if unrestricted is None else unrestricted)
 
 
 def _final_tilt(P: _Planner, indices, prefer_side: int) -> _Tilt:
