@@ -419,6 +419,8 @@ class _Planner:
         self._edge_cache: dict = {}     # (edge, side, beta, alpha, speed) -> reason or (lo, hi, drift, roll)
         self._samples: dict = {}        # (beta, alpha, speed) -> Samples of the push and return
         self._tilt_cache: dict = {}     # (edge, side, beta, speed) -> '' or the reason the tilt drops it
+        self._last_fail: dict = {}      # edge -> when its push check last failed (the order of the checks)
+        self._fail_count = 0
 
     # -- geometry ------------------------------------------------------------------------------------------
     def pof(self, i: int, side: int, pressure: str | None = None) -> SP.PartOnFence:
@@ -584,34 +586,45 @@ class _Planner:
             tilt = self.tilt(indices, side, "tilt")
         except PlanningError as exc:
             return f"{regime}: {exc}"
-        # the stable window: speeds on a geometric grid from the fastest down, contiguous from the first that works
-        why = ""
-        window: dict[float, tuple] = {}
-        for speed in push_speeds(fe.push_speed):
+        # the push speed (docs/sensorless.md §3b): the slowest grid speed whose neighbours on the grid, a factor
+        # SPEED_MARGIN slower and faster, are stable too; scanned from the slowest up, it stops at the first
+        # contiguous run of 2 k + 1 stable speeds (k grid steps make the margin): the middle one is the push speed,
+        # the run's ends are the verified stable window around it
+        steps = max(1, math.ceil(math.log(SPEED_MARGIN) / math.log(1.0 / SPEED_FACTOR) - 1e-9))
+        first_why, last_why = "", ""
+        run: list[tuple[float, tuple]] = []
+        partial: list[tuple[float, tuple]] = []      # the first stable run too short for the margin
+        for speed in reversed(push_speeds(fe.push_speed)):
             res = self._push_ok(indices, side, tilt.beta, alpha, piece, speed)
             if isinstance(res, str):
-                if window:
-                    break
-                why = why or f"at {speed:.2f} rad/s, {res}"
+                last_why = f"at {speed:.2f} rad/s, {res}"
+                first_why = first_why or last_why
+                partial = partial or run
+                run = []
                 continue
-            window[speed] = res
-        if not window:
-            return f"{regime}: no push speed in [{MIN_PUSH_SPEED}, {fe.push_speed}] rad/s works: {why}"
-        lo, hi = min(window), max(window)
-        # the slowest speed with a margin SPEED_MARGIN from both ends of the window (docs/sensorless.md §3b)
-        inside = [w for w in window if w >= SPEED_MARGIN * lo * (1 - 1e-9) and w <= hi / SPEED_MARGIN * (1 + 1e-9)]
-        if not inside:
+            run.append((speed, res))
+            if len(run) == 2 * steps + 1:
+                break
+        run = run or partial
+        if not run:
+            detail = first_why if last_why == first_why else f"{first_why}; {last_why}"
+            return f"{regime}: no push speed in [{MIN_PUSH_SPEED}, {fe.push_speed}] rad/s works: {detail}"
+        lo, hi = run[0][0], run[-1][0]
+        if len(run) < 2 * steps + 1:
             return (f"{regime}: the stable push speeds {lo:.2f}..{hi:.2f} rad/s leave no margin of x{SPEED_MARGIN} "
                     f"from their ends")
-        speed = min(inside)
-        rotation, drift, roll = window[speed]
+        speed, (rotation, drift, roll) = run[steps]
         return StageMotion(regime, alpha, side, tilt, speed, (lo, hi), rotation, drift, roll)
 
     def _push_ok(self, indices, side: int, beta: float, alpha: float, piece: AlphaPiece, speed: float):
         rot_lo, rot_hi, drift, roll = math.inf, -math.inf, 0.0, 0.0
-        for i in indices:
+        # the edge that failed last is checked first (a failing speed then usually costs one carry, not |X|)
+        order = sorted(indices, key=lambda i: self._last_fail.get(i, 0), reverse=True)
+        for i in order:
             res = self._edge_push(i, side, beta, alpha, speed)
             if isinstance(res, str):
+                self._fail_count += 1
+                self._last_fail[i] = self._fail_count
                 return f"edge {i}: {res}"
             lo, hi, d, r = res
             if lo <= piece.a_lo + ANGLE_TOL or hi >= piece.a_hi - ANGLE_TOL:

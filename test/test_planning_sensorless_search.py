@@ -1,0 +1,121 @@
+"""The sensorless planner's search for the shortest *executable* plan (docs/sensorless.md §2a), on seeded random
+parts (onejoc_ros.mechanics.random_parts): every plan is executable (each stage passes the cell checks again, in
+a fresh planner), maps every stable orientation to its final one(s), is never shorter than Goldberg's unrestricted
+optimum and never longer than the exhaustive breadth-first search over the same action set finds; refusals carry
+their reason counts."""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+
+from onejoc_ros.cell import default_cell, replace
+from onejoc_ros.mechanics import push_function
+from onejoc_ros.mechanics.part import PartError, part_from_dict
+from onejoc_ros.mechanics.random_parts import random_parts
+from onejoc_ros.planning import sensorless as SL
+from onejoc_ros.planning.backchain import backchain
+from onejoc_ros.planning.sensorless import PlanningError, StageMotion, evaluate_stage, plan_sensorless
+
+from test_planning_sensorless import verify
+
+CELL = default_cell(sensorless=True)
+
+
+def small_parts(seed: int, count: int, max_edges: int):
+    """Random parts (all kinds) with at most ``max_edges`` stable edges and an asymmetric push function."""
+    out = []
+    for d in random_parts(seed, 12 * count):
+        try:
+            part = part_from_dict(d)
+            pf = push_function(part)
+        except PartError:
+            continue
+        if pf.symmetry_order == 1 and 2 <= len(pf.steps) <= max_edges:
+            out.append(part)
+            if len(out) == count:
+                break
+    return out
+
+
+def exhaustive_length(part, cell=CELL) -> int | None:
+    """Breadth-first search over every executable stage of the planner's action set (no lower bound, no order):
+    the fewest stages from all stable edges to a goal set, or None within the search's bound."""
+    P = SL._Planner(part, cell, "uniform", SL.MIN_TILT)
+    reach = min(cell.fence.angle_max, -cell.fence.angle_min, math.pi - 1e-9)
+    S = SL._Search(P, reach)
+    depth = {S.start: 0}
+    queue = deque([S.start])
+    while queue:
+        X = queue.popleft()
+        if S.is_goal(X):
+            return depth[X]
+        if depth[X] >= S.bound:
+            continue
+        for Y, pieces in S.successors(X):
+            if Y not in depth and S.transition(X, Y, pieces) is not None:
+                depth[Y] = depth[X] + 1
+                queue.append(Y)
+    return None
+
+
+def test_search_is_as_short_as_the_exhaustive_bfs_over_the_same_actions():
+    """Small parts (2-4 stable edges): the iterative deepening with the backchain bound returns exactly the
+    exhaustive BFS's length (or refuses exactly when it finds nothing)."""
+    for part in small_parts(21, 4, 4):
+        bfs = exhaustive_length(part)
+        try:
+            sp = plan_sensorless(part, CELL)
+            got = len(sp.stages)
+        except PlanningError:
+            got = None
+        assert got == bfs, f"{part.name}: search {got}, exhaustive BFS {bfs}"
+
+
+def test_random_plans_are_executable_complete_and_not_shorter_than_goldberg():
+    planned = 0
+    for part in small_parts(5, 5, 5):
+        try:
+            sp = plan_sensorless(part, CELL)
+        except PlanningError as exc:
+            assert exc.reasons and exc.bound == 2 * len(push_function(part).steps) - 1
+            continue
+        planned += 1
+        verify(part, sp)                    # every stable orientation ends on the final one(s), via p directly
+        optimum = len(backchain(push_function(part)))
+        assert sp.unrestricted_length == optimum <= len(sp.stages) <= 2 * len(push_function(part).steps) - 1
+        if len(sp.stages) > optimum:
+            assert any(f"unrestricted optimum (Goldberg's backchain without the cell's limits) is {optimum}" in n
+                       for n in sp.plan.notes)
+        for st in sp.stages:                # each stage passes the cell checks again, in a fresh planner
+            res = evaluate_stage(part, CELL, st.edge_indices_before, st.push_angle, st.regime,
+                                 interval=st.interval)
+            assert isinstance(res, StageMotion), f"{part.name}: {res}"
+            assert res.push_speed == pytest.approx(st.push_speed) and res.tilt.beta == pytest.approx(st.tilt)
+    assert planned >= 3
+
+
+def test_refusal_says_which_constraint_binds_with_counts():
+    """A stop 1 mm high: every tilt tips the parts over it; the refusal names the bound, the unrestricted
+    optimum and counts by reason (the data `onejoc-plan design` reads)."""
+    low = replace(CELL, fence=replace(CELL.fence, stop_height=0.001))
+    part = small_parts(3, 1, 4)[0]
+    with pytest.raises(PlanningError, match="constraints that bind most often") as info:
+        plan_sensorless(part, low)
+    exc = info.value
+    n = len(push_function(part).steps)
+    assert exc.bound == 2 * n - 1 and exc.unrestricted_length == len(backchain(push_function(part)))
+    assert exc.reasons and all(v > 0 for v in exc.reasons.values())
+    top = max(exc.reasons, key=exc.reasons.get)
+    assert top in str(exc) and top in exc.examples
+    assert list(exc.reasons.values()) == sorted(exc.reasons.values(), reverse=True)
+
+
+def test_reason_categories_cover_the_stage_reasons():
+    assert SL.reason_category("outboard: tilt: stop too low: the part on edge 2 tips over") == "stop too low (tilt limit)"
+    assert SL.reason_category("outboard: no push speed in [0.05, 3.0] rad/s works: at 3.00 rad/s, edge 1: the "
+                              "returning fence hits the released part at q = 35.0 deg") == \
+        "the returning fence hits the released part"
+    assert SL.reason_category("something new") == "something new"
