@@ -1,6 +1,13 @@
 """Sensorless planning time and plan length against vertex count (backchain on the push function, and the
 full 1JOC plan where the default cell admits it: feasible count, plan durations, refusal reasons), and the four
-config parts' plans. Prints a table, writes bench/results/sensorless.json."""
+config parts' plans. Prints a table, writes bench/results/sensorless.json.
+
+``--search [N] [--seed S] [--plant K]``: the search for the shortest executable plan (docs/sensorless.md §2a) on
+N seeded random parts (onejoc_ros.mechanics.random_parts, all kinds) with an asymmetric push function, against
+the planner of commit BASELINE (a git archive in a temp dir, run in a subprocess on the same part descriptions
+in the same run): share planned, plan length against the unrestricted optimum, CPU time per part (median),
+refusal reasons; the plans of the first K planned parts run in the plant from every initial stable edge
+(test/crosscheck_support.py). Writes bench/results/sensorless_search.json."""
 from __future__ import annotations
 
 import json
@@ -94,5 +101,10 @@ def _reason(message: str) -> str:
     return message[:60]
 
 
+from bench_sensorless_search import search_main  # noqa: E402
+
 if __name__ == "__main__":
-    main()
+    if "--search" in sys.argv:
+        search_main(sys.argv[1:])
+    else:
+        main()

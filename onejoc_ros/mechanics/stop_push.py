@@ -273,15 +273,22 @@ def held_margin(pof: PartOnFence, q, omega, belt_speed: float, u_k=0.0, inertia=
     """Margin (> 0: held, per sample) of the required wrench against the fence-and-stop cone. ``inertia``:
     (S, 3) the inertial term of ``inertial_wrench`` added to the required wrench (None: quasi-static)."""
     wt, wn = relative_velocity(pof.points, q, omega, belt_speed, u_k)
-    phi = _unit_wrench(pof, wt, wn)
-    if inertia is not None:
-        # every pressure's mean shifts by the same constant (the weights sum to 1)
-        phi = phi + np.asarray(inertia, dtype=float).reshape(-1, 1, 3)
     F = held_facets(pof)
     if pof.weights is not None:
-        W = np.einsum("n,snk->sk", pof.weights, phi)
+        # W = weights @ _unit_wrench(...) (+ inertia), as matrix-vector products without the (S, N, 3) stack
+        wdu, wdh = _weighted_levers(pof)
+        nrm = np.hypot(wt, wn)
+        inv = np.where(nrm > _EPS, 1.0 / np.where(nrm > _EPS, nrm, 1.0), 0.0)
+        ft, fn = wt * inv, wn * inv
+        W = np.column_stack([ft @ pof.weights, fn @ pof.weights, (fn @ wdu - ft @ wdh) / pof.size])
+        if inertia is not None:
+            # every pressure's mean shifts by the same constant (the weights sum to 1)
+            W = W + np.asarray(inertia, dtype=float).reshape(-1, 3)
         nW = np.linalg.norm(W, axis=1)
         return np.where(nW > _EPS, (W @ F.T).min(axis=1) / np.where(nW > _EPS, nW, 1.0), 1.0)
+    phi = _unit_wrench(pof, wt, wn)
+    if inertia is not None:
+        phi = phi + np.asarray(inertia, dtype=float).reshape(-1, 1, 3)
     return np.array([_envelope_margin(pof, phi[k], F) for k in range(phi.shape[0])])
 
 
@@ -299,9 +306,10 @@ class Slide:
 
 
 def _slide_root(weights: np.ndarray, wt0: np.ndarray, wn: np.ndarray, lo: float, hi: float,
-                target: float = 0.0) -> float:
-    """Root s of f(s) = sum w (wt0 + s) / |(wt0 + s, wn)| - target (increasing) in [lo, hi]: safeguarded Newton."""
-    s = min(max(-float(weights @ wt0), lo), hi)
+                target: float = 0.0, guess: float | None = None) -> float:
+    """Root s of f(s) = sum w (wt0 + s) / |(wt0 + s, wn)| - target (increasing) in [lo, hi]: safeguarded Newton
+    from ``guess`` (default: minus the mean of wt0)."""
+    s = min(max(-float(weights @ wt0) if guess is None or not math.isfinite(guess) else float(guess), lo), hi)
     tol = 1e-10 * max(hi - lo, 1e-12)
     for _ in range(60):
         wt = wt0 + s
@@ -331,9 +339,11 @@ def _weighted_levers(pof: PartOnFence) -> tuple[np.ndarray, np.ndarray]:
 
 
 def slide(pof: PartOnFence, q: float, omega: float, belt_speed: float, u_k: float = 0.0,
-          inertia=None) -> Slide:
+          inertia=None, guess: float | None = None) -> Slide:
     """The sliding test (module docstring) at one fence state; ``inertia`` (3,): the inertial term of
-    ``inertial_wrench`` (the part's acceleration taken as the fence's at c; the slide's own is neglected)."""
+    ``inertial_wrench`` (the part's acceleration taken as the fence's at c; the slide's own is neglected);
+    ``guess``: a start for the root of the sliding speed (e.g. the previous sample's: the same root, fewer
+    Newton steps)."""
     q, omega, u_k = float(q), float(omega), float(u_k)
     # relative_velocity for one sample, without the broadcasting
     wt0 = belt_speed * math.sin(q) - omega * pof.points[:, 1]
@@ -346,7 +356,7 @@ def slide(pof: PartOnFence, q: float, omega: float, belt_speed: float, u_k: floa
     a, b = pof.span
     cu = pof.center[0]
     if pof.weights is not None:
-        s = _slide_root(pof.weights, wt0, wn, lo, hi, -it) if hi - lo > _EPS else 0.5 * (lo + hi)
+        s = _slide_root(pof.weights, wt0, wn, lo, hi, -it, guess) if hi - lo > _EPS else 0.5 * (lo + hi)
         # W = weights @ _unit_wrench(...) + extra, with the weighted lever arms precomputed (the same sums)
         wdu, wdh = _weighted_levers(pof)
         wt = wt0 + s

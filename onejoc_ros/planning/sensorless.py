@@ -230,6 +230,7 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
     k2s = pof.gyration2 / pof.size
     qv, wv, tv, uv, av = s.q.tolist(), s.w.tolist(), s.t.tolist(), np.broadcast_to(uk, s.q.shape).tolist(), acc.tolist()
     held_list = held0.tolist() if held0 is not None else None
+    last_speed = None          # the previous sample's sliding speed: the start of the next root search
     for k in range(n):
         q, w, t = qv[k], wv[k], tv[k]
         # a part slid by du sees the fence's instantaneous centre at u_K - du (same relative velocities)
@@ -245,7 +246,9 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
                                      SP.held_margin(pof, q, w, belt_speed, uk_rel, inertia)[0]) > 0:
                 mode = "held"
             else:
-                sl = SP.slide(pof, q, w, belt_speed, uk_rel, inertia)
+                sl = SP.slide(pof, q, w, belt_speed, uk_rel, inertia, guess=last_speed)
+                if pof.weights is not None:
+                    last_speed = sl.speed
                 if sl.pressing and sl.margin > 0:
                     speed = sl.speed if kin is pof else SP.slide(kin, q, w, belt_speed, uk_rel, inertia).speed
                     if abs(du) <= 1e-12 and speed * side > 0:

@@ -1,0 +1,157 @@
+"""``bench/bench_sensorless.py --search [N] [--seed S] [--plant K]``: the executable-plan search on random parts
+against the BASELINE planner in the same run (see bench_sensorless.py's docstring)."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "test")]
+
+from onejoc_ros.cell import default_cell  # noqa: E402
+from onejoc_ros.mechanics import push_function  # noqa: E402
+from onejoc_ros.mechanics.part import PartError, part_from_dict  # noqa: E402
+from onejoc_ros.mechanics.random_parts import random_parts  # noqa: E402
+from onejoc_ros.planning.sensorless import PlanningError, plan_sensorless, reason_category  # noqa: E402
+
+BASELINE = "ea27d85"     # the planner that refused Goldberg's unrestricted plan when a stage was not executable
+
+_CHILD = r"""
+import json, sys, time
+from onejoc_ros.mechanics.part import part_from_dict
+from onejoc_ros.planning.sensorless import PlanningError, plan_sensorless
+from onejoc_ros.cell import default_cell
+cell = default_cell(sensorless=True)
+for line in sys.stdin:
+    d = json.loads(line)
+    part = part_from_dict(d)
+    t0 = time.process_time()
+    try:
+        sp = plan_sensorless(part, cell)
+        out = {"name": d["name"], "planned": True, "stages": len(sp.stages)}
+    except PlanningError as exc:
+        out = {"name": d["name"], "planned": False, "why": str(exc)[:300]}
+    out["cpu_s"] = time.process_time() - t0
+    print(json.dumps(out), flush=True)
+"""
+
+
+def asymmetric_parts(seed: int, count: int) -> list[dict]:
+    """The first ``count`` random part descriptions of ``seed`` that load and have an asymmetric push function."""
+    out: list[dict] = []
+    for d in random_parts(seed, 20 * count):
+        try:
+            if push_function(part_from_dict(d)).symmetry_order != 1:
+                continue
+        except PartError:
+            continue
+        out.append(d)
+        if len(out) == count:
+            break
+    return out
+
+
+def baseline_run(parts: list[dict]) -> list[dict]:
+    """The BASELINE planner on the same descriptions (a subprocess on a `git archive` of that commit)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", BASELINE, "onejoc_ros", "config"],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        r = subprocess.run([sys.executable, "-c", _CHILD], input="".join(json.dumps(d) + "\n" for d in parts),
+                           capture_output=True, text=True, cwd=tmp, env={**os.environ, "PYTHONPATH": tmp})
+        if r.returncode:
+            raise RuntimeError(f"baseline run failed: {r.stderr[-2000:]}")
+        return [json.loads(line) for line in r.stdout.splitlines() if line.strip()]
+
+
+def plant_check(planned, cell) -> list[dict]:
+    """Every plan from every initial stable edge in the plant (the judge of test_crosscheck_sensorless)."""
+    from crosscheck_support import run_sensorless_plan
+    from test_crosscheck_sensorless import LANDING_X, arrival_theta, check_run
+    from onejoc_ros.mechanics.radius import stable_edges
+    from sim_bridge import part_from_dict as plant_part_from_dict
+    out = []
+    for j, (part, plan) in enumerate(planned):
+        shape = plant_part_from_dict({"name": part.name, "vertices": np.asarray(part.vertices).tolist(),
+                                      "center_of_mass": [float(x) for x in part.center_of_mass]})
+        for i in range(len(stable_edges(part))):
+            run = run_sensorless_plan(part.name, plan, cell, arrival_theta(part, i, 1 if (i + j) % 2 else -1),
+                                      LANDING_X[(i + j) % len(LANDING_X)], part=part, shape=shape)
+            problems = check_run(plan, part, run, i)
+            out.append({"part": part.name, "initial_edge": i, "ok": not problems, "problems": problems})
+            print(f"plant: {part.name} from edge {i}: {'ok' if not problems else '; '.join(problems)}", flush=True)
+    print(f"plant: {sum(r['ok'] for r in out)}/{len(out)} runs end on the predicted orientation")
+    return out
+
+
+def search_main(argv: list[str]) -> None:
+    ap = argparse.ArgumentParser(prog="bench_sensorless.py --search")
+    ap.add_argument("--search", type=int, nargs="?", const=40, default=40, metavar="N")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--plant", type=int, default=0, metavar="K")
+    ap.add_argument("--no-baseline", action="store_true")
+    a = ap.parse_args(argv)
+    cell = default_cell(sensorless=True)
+    parts = asymmetric_parts(a.seed, a.search)
+    base = {} if a.no_baseline else {r["name"]: r for r in baseline_run(parts)}
+    rows, refusals, binding, planned = [], {}, {}, []
+    print(f"{'part':>16} {'edges':>5} {'new':>16} {'cpu s':>7} {'baseline':>9} {'cpu s':>7}")
+    for d in parts:
+        part = part_from_dict(d)
+        row = {"name": d["name"], "stable_edges": len(push_function(part).steps)}
+        t0 = time.process_time()
+        try:
+            sp = plan_sensorless(part, cell)
+            row.update(planned=True, stages=len(sp.stages), unrestricted=sp.unrestricted_length,
+                       duration_s=sp.duration)
+            planned.append((part, sp))
+        except PlanningError as exc:
+            row.update(planned=False, why=str(exc)[:600], reasons=exc.reasons)
+            top = next(iter(exc.reasons), reason_category(str(exc)))
+            refusals[top] = refusals.get(top, 0) + 1
+            for k, v in exc.reasons.items():
+                binding[k] = binding.get(k, 0) + v
+        row["cpu_s"] = time.process_time() - t0
+        b = base.get(d["name"], {})
+        row.update(baseline_planned=b.get("planned"), baseline_stages=b.get("stages"), baseline_cpu_s=b.get("cpu_s"))
+        rows.append(row)
+        new = f"{row['stages']} (opt {row['unrestricted']})" if row["planned"] else "refused"
+        old = str(b.get("stages")) if b.get("planned") else ("refused" if b else "-")
+        print(f"{row['name']:>16} {row['stable_edges']:>5} {new:>16} {row['cpu_s']:>7.2f} {old:>9} "
+              f"{b.get('cpu_s', math.nan):>7.2f}", flush=True)
+    n = len(rows)
+    share = sum(r["planned"] for r in rows) / n
+    share_base = sum(bool(r["baseline_planned"]) for r in rows) / n if base else math.nan
+    longer = [f"{r['name']} {r['stages']} vs {r['unrestricted']}" for r in rows
+              if r["planned"] and r["stages"] > r["unrestricted"]]
+    med = statistics.median(r["cpu_s"] for r in rows)
+    base_cpu = [r["baseline_cpu_s"] for r in rows if r["baseline_cpu_s"] is not None]
+    med_base = statistics.median(base_cpu) if base_cpu else math.nan
+    both = [r for r in rows if r["planned"] and r["baseline_planned"]]
+    med_both = statistics.median(r["cpu_s"] for r in both) if both else math.nan
+    med_both_base = statistics.median(r["baseline_cpu_s"] for r in both) if both else math.nan
+    print(f"\nplanned in the default cell: new {share:.1%} ({sum(r['planned'] for r in rows)}/{n}), baseline "
+          f"{share_base:.1%}; longer than the unrestricted optimum: {len(longer)} {longer}")
+    print(f"CPU per part, median: new {med:.2f} s, baseline {med_base:.2f} s; on the {len(both)} parts both plan: "
+          f"new {med_both:.2f} s, baseline {med_both_base:.2f} s (x{med_both_base / med_both:.2f})")
+    print(f"refused parts by their most frequent reason: {refusals}")
+    print(f"all failed stage checks of the refused parts: {binding}")
+    plant_rows = plant_check(planned[:a.plant], cell) if a.plant else []
+    out = ROOT / "bench" / "results" / "sensorless_search.json"
+    out.write_text(json.dumps({
+        "seed": a.seed, "parts": n, "baseline": BASELINE, "share_planned": share,
+        "share_planned_baseline": share_base, "longer_than_unrestricted": longer, "median_cpu_s": med,
+        "median_cpu_s_baseline": med_base, "median_cpu_s_both_planned": med_both,
+        "median_cpu_s_both_planned_baseline": med_both_base, "refusals": refusals,
+        "refused_stage_checks": binding, "rows": rows, "plant": plant_rows}, indent=2, allow_nan=True) + "\n")
+    print(f"wrote {out}")
