@@ -1,18 +1,29 @@
-"""Part shapes for the simulated plant: polygon parsing, convex decomposition, mass properties.
+"""Part shapes for the simulated plant: validation, convex decomposition, mass properties.
 
 Independent of ``onejoc_ros.mechanics`` on purpose (shared/DESIGN.md, "The independent plant"): everything
-here is computed again from the vertices. Units: metres, kilograms, radians.
+here is computed again from the vertices, with well-kept libraries for the geometry (shapely for the
+simple-polygon test, pymunk's autogeometry for the convex hull and the convex decomposition, shapely's
+constrained Delaunay triangulation as the fallback decomposition). The plant accepts exactly the outlines the
+mechanics and the vision accept and refuses the same ones (docs/mechanics.md, "Shared validity rules"; the
+agreement is checked by test/test_valid_part_property.py). Units: metres, kilograms, radians.
 """
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
+import numpy as np
 import yaml
 
 Point = tuple[float, float]
+
+# the numbers of the shared validity rules (docs/mechanics.md "Shared validity rules")
+REL_TOL: float = 1e-9      # tolerance of every geometric test, times the part's size (bounding-box diagonal)
+MAX_COORD: float = 1e100   # m
+MIN_SIZE: float = 1e-100   # m
 
 
 class SimPartError(ValueError):
@@ -20,167 +31,212 @@ class SimPartError(ValueError):
 
 
 def signed_area(vertices: Sequence[Point]) -> float:
-    """Shoelace area, positive for counter-clockwise vertices."""
-    n = len(vertices)
-    return 0.5 * sum(vertices[i][0] * vertices[(i + 1) % n][1] - vertices[(i + 1) % n][0] * vertices[i][1]
-                     for i in range(n))
+    """Shoelace area, positive for counter-clockwise vertices (computed about the vertex mean)."""
+    v = np.asarray(vertices, dtype=float)
+    p = v - v.mean(axis=0)
+    return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]))
 
 
-def _cross(o: Point, a: Point, b: Point) -> float:
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+def _number(x: Any, what: str) -> float:
+    """One coordinate; booleans, mappings and non-numeric text are refused (rule 1)."""
+    if isinstance(x, (bool, np.bool_)):
+        raise SimPartError(f"{what} is a boolean ({x!r}), not a number")
+    if isinstance(x, (int, float, np.integer, np.floating)):
+        try:
+            return float(x)
+        except OverflowError:
+            raise SimPartError(f"{what} is too large") from None
+    if isinstance(x, str):
+        try:
+            return float(x.strip().replace("_", ""))
+        except ValueError:
+            raise SimPartError(f"{what} is {x!r}, not a number") from None
+    raise SimPartError(f"{what} is a {type(x).__name__}, not a number")
 
 
-def _segments_intersect(p1: Point, p2: Point, p3: Point, p4: Point) -> bool:
-    """Proper or touching intersection of segments p1p2 and p3p4."""
-    d1, d2 = _cross(p3, p4, p1), _cross(p3, p4, p2)
-    d3, d4 = _cross(p1, p2, p3), _cross(p1, p2, p4)
-    if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
-        return True
-
-    def on_segment(a: Point, b: Point, c: Point, d: float) -> bool:
-        return d == 0 and min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
-
-    return (on_segment(p3, p4, p1, d1) or on_segment(p3, p4, p2, d2)
-            or on_segment(p1, p2, p3, d3) or on_segment(p1, p2, p4, d4))
-
-
-def _check_simple(vertices: Sequence[Point]) -> None:
-    n = len(vertices)
-    for i in range(n):
-        a, b = vertices[i], vertices[(i + 1) % n]
-        for j in range(i + 1, n):
-            if j == i or (j + 1) % n == i or j == (i + 1) % n:
-                continue
-            if _segments_intersect(a, b, vertices[j], vertices[(j + 1) % n]):
-                raise SimPartError(f"polygon is not simple: edge {i} crosses edge {j}")
+def _pairs(raw: Any, what: str) -> np.ndarray:
+    if isinstance(raw, np.ndarray) and raw.dtype.kind in "fiu":
+        arr = np.array(raw, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise SimPartError(f"{what} must be a list of [x, y] pairs, got shape {arr.shape}")
+        return arr
+    if raw is None or isinstance(raw, (str, bytes, Mapping)) or not isinstance(raw, (Sequence, np.ndarray)):
+        raise SimPartError(f"{what} must be a list of [x, y] pairs")
+    out = np.empty((len(raw), 2))
+    for i, p in enumerate(raw):
+        if isinstance(p, (str, bytes, Mapping)) or not isinstance(p, (Sequence, np.ndarray)) or len(p) != 2:
+            raise SimPartError(f"vertex {i} must be [x, y], got {p!r}")
+        out[i] = (_number(p[0], f"vertex {i} x"), _number(p[1], f"vertex {i} y"))
+    return out
 
 
-def _drop_collinear(vertices: list[Point], tol: float) -> list[Point]:
+def _hull(points: np.ndarray, tol: float) -> np.ndarray:
+    """CCW convex hull (pymunk's QuickHull) without vertices within ``tol`` of the line of their neighbours."""
+    from pymunk.autogeometry import to_convex_hull
+    h = np.array([(p.x, p.y) for p in to_convex_hull([tuple(map(float, p)) for p in points], 0.0)][:-1])
     changed = True
-    while changed and len(vertices) > 3:
-        changed = False
-        for i in range(len(vertices)):
-            a, b, c = vertices[i - 1], vertices[i], vertices[(i + 1) % len(vertices)]
-            scale = max(math.dist(a, b), math.dist(b, c), 1e-300)
-            if abs(_cross(a, b, c)) <= tol * scale * scale:
-                del vertices[i]
-                changed = True
-                break
-    return vertices
+    while changed and len(h) > 3:           # pymunk keeps points a rounding error off the line: drop them
+        prev, nxt = np.roll(h, 1, axis=0), np.roll(h, -1, axis=0)
+        base = nxt - prev
+        cross = (h[:, 0] - prev[:, 0]) * base[:, 1] - (h[:, 1] - prev[:, 1]) * base[:, 0]
+        flat = np.flatnonzero(cross <= tol * np.hypot(base[:, 0], base[:, 1]))
+        changed = bool(flat.size)
+        if changed:
+            h = np.delete(h, flat[0], axis=0)
+    if signed_area(h) < 0:
+        h = h[::-1]
+    return h
 
 
-def convex_hull(points: Sequence[Point]) -> list[Point]:
-    """Andrew's monotone chain; CCW, no collinear points."""
-    pts = sorted(set((float(x), float(y)) for x, y in points))
-    if len(pts) <= 2:
-        return pts
-    lower: list[Point] = []
-    for p in pts:
-        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[Point] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return lower[:-1] + upper[:-1]
+def _is_convex(piece: np.ndarray, tol: float) -> bool:
+    prev, nxt = np.roll(piece, 1, axis=0), np.roll(piece, -1, axis=0)
+    e1, e2 = piece - prev, nxt - piece
+    cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    scale = np.maximum(np.hypot(e1[:, 0], e1[:, 1]), np.hypot(e2[:, 0], e2[:, 1]))
+    return bool(np.all(cross >= -tol * scale) and signed_area(piece) > 0)
 
 
-def _point_in_triangle(p: Point, a: Point, b: Point, c: Point) -> bool:
-    return _cross(a, b, p) >= 0 and _cross(b, c, p) >= 0 and _cross(c, a, p) >= 0
+def _pieces(v: np.ndarray, area: float, tol: float) -> list[list[Point]]:
+    """Convex CCW pieces whose union is the polygon: the polygon itself when convex, else pymunk's convex
+    decomposition, checked (convex pieces, areas summing to the polygon's, union equal to it), else shapely's
+    constrained Delaunay triangles (exact, always valid)."""
+    from shapely import constrained_delaunay_triangles
+    from shapely.geometry import Polygon
+    if len(_hull(v, tol)) == len(v):
+        return [[tuple(map(float, p)) for p in v]]
+    poly = Polygon(v)
+    try:
+        from pymunk.autogeometry import convex_decomposition
+        loop = [tuple(map(float, p)) for p in v] + [tuple(map(float, v[0]))]
+        raw = [np.array([(p.x, p.y) for p in piece][:-1]) for piece in convex_decomposition(loop, tol)]
+        from shapely import union_all
+        if raw and all(len(p) >= 3 and _is_convex(p, tol) for p in raw) and \
+                abs(sum(signed_area(p) for p in raw) - area) <= 1e-9 * area and \
+                union_all([Polygon(p) for p in raw]).symmetric_difference(poly).area <= 1e-9 * area:
+            return [[tuple(map(float, q)) for q in p] for p in raw]
+    except (AssertionError, ValueError):     # pymunk asserts on inputs it cannot handle
+        pass
+    out = []
+    for tri in constrained_delaunay_triangles(poly).geoms:
+        t = np.array(tri.exterior.coords[:-1])
+        if signed_area(t) < 0:
+            t = t[::-1]
+        out.append([tuple(map(float, q)) for q in t])
+    return out
 
 
-def ear_clip(vertices: Sequence[Point]) -> list[tuple[int, int, int]]:
-    """Triangulate a simple CCW polygon by ear clipping; returns vertex index triples (CCW)."""
-    idx = list(range(len(vertices)))
-    triangles: list[tuple[int, int, int]] = []
-    guard = 0
-    while len(idx) > 3:
-        guard += 1
-        if guard > 10 * len(vertices) ** 2:
-            raise SimPartError("ear clipping failed: polygon is degenerate")
-        for k in range(len(idx)):
-            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % len(idx)]
-            a, b, c = vertices[i0], vertices[i1], vertices[i2]
-            if _cross(a, b, c) <= 0:
-                continue  # reflex or flat corner: not an ear
-            if any(_point_in_triangle(vertices[j], a, b, c) for j in idx if j not in (i0, i1, i2)
-                   and vertices[j] not in (a, b, c)):
-                continue
-            triangles.append((i0, i1, i2))
-            del idx[k]
-            break
-        else:
-            raise SimPartError("ear clipping found no ear: polygon is not simple")
-    triangles.append((idx[0], idx[1], idx[2]))
-    return triangles
+def _fan_mean_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Signed integral of |p - c| over the triangles (c, a_i, b_i), positive when CCW (vectorised).
 
+    Derivation (docs/plant.md, "Mean distance"): with the edge a-b on a line at distance d from c, s the signed
+    abscissa along the edge from the foot of the perpendicular and rho = sqrt(d^2 + s^2) the distance to c,
+    the integral over the triangle is
 
-def _is_convex(poly: Sequence[Point]) -> bool:
-    n = len(poly)
-    return all(_cross(poly[i - 1], poly[i], poly[(i + 1) % n]) > -1e-18 for i in range(n))
+        d/6 [s rho]_{s_a}^{s_b} + d^3/6 [asinh(s/d)]_{s_a}^{s_b}.
 
-
-def convex_decomposition(vertices: Sequence[Point]) -> list[list[Point]]:
-    """Split a simple CCW polygon into convex CCW pieces (ear clipping, then Hertel-Mehlhorn merging)."""
-    if _is_convex(vertices):
-        return [list(vertices)]
-    pieces: list[list[int]] = [list(t) for t in ear_clip(vertices)]
-    merged = True
-    while merged:
-        merged = False
-        for i in range(len(pieces)):
-            for j in range(i + 1, len(pieces)):
-                union = _merge_along_shared_edge(pieces[i], pieces[j])
-                if union is not None and _is_convex([vertices[k] for k in union]):
-                    pieces[i] = union
-                    del pieces[j]
-                    merged = True
-                    break
-            if merged:
-                break
-    return [[vertices[k] for k in piece] for piece in pieces]
-
-
-def _merge_along_shared_edge(p: list[int], q: list[int]) -> list[int] | None:
-    """The union polygon (index list, CCW) of two CCW pieces sharing one edge, or None."""
-    for a in range(len(p)):
-        u, w = p[a], p[(a + 1) % len(p)]
-        for b in range(len(q)):
-            if q[b] == w and q[(b + 1) % len(q)] == u:
-                # walk p from w around to u, then q from u around to w (excluding shared endpoints once)
-                out = [p[(a + 1 + k) % len(p)] for k in range(len(p))]          # starts at w, ends at u
-                out += [q[(b + 2 + k) % len(q)] for k in range(len(q) - 2)]     # q's vertices after u up to w
-                return out
-    return None
-
-
-def _edge_mean_distance_term(c: Point, a: Point, b: Point) -> float:
-    """Signed integral of |p - c| over the triangle (c, a, b) (positive when CCW), in closed form.
-
-    In polar coordinates about c the edge's line is at perpendicular distance d and the integrand r gives
-    the integral of rho(t)^3 / 3 dt with rho = d / cos(t): d^3/3 * [F(t2) - F(t1)],
-    F(t) = (sec t tan t + ln(sec t + tan t)) / 2.
+    The textbook form d^3/3 [F(t)] with F(t) = (sec t tan t + ln(sec t + tan t))/2 is the same thing
+    (sec t = rho/d, tan t = s/d) but ln(sec t + tan t) cancels catastrophically when the edge points away from
+    c (t -> -pi/2, the L-shaped part's crash); asinh is odd and accurate for either sign, and
+    d^3 asinh(s/d) -> 0 as d -> 0.
     """
-    ax, ay = a[0] - c[0], a[1] - c[1]
-    bx, by = b[0] - c[0], b[1] - c[1]
-    cross = ax * by - ay * bx
-    ex, ey = bx - ax, by - ay
-    length = math.hypot(ex, ey)
-    if length == 0.0 or cross == 0.0:
-        return 0.0
-    d = abs(cross) / length
-    tx, ty = ex / length, ey / length
-    t1 = math.atan2(ax * tx + ay * ty, d)   # angle from the foot of the perpendicular
-    t2 = math.atan2(bx * tx + by * ty, d)
+    pa, pb = a - c, b - c
+    e = pb - pa
+    length = np.hypot(e[:, 0], e[:, 1])
+    cross = pa[:, 0] * pb[:, 1] - pa[:, 1] * pb[:, 0]
+    ok = (length > 0) & (cross != 0)
+    safe = np.where(ok, length, 1.0)
+    t = e / safe[:, None]
+    d = np.abs(cross) / safe
+    sa = np.einsum("ij,ij->i", pa, t)
+    sb = np.einsum("ij,ij->i", pb, t)
+    ra, rb = np.hypot(pa[:, 0], pa[:, 1]), np.hypot(pb[:, 0], pb[:, 1])
+    dd = np.where(ok, d, 1.0)
+    val = dd / 6.0 * (sb * rb - sa * ra) + dd ** 3 / 6.0 * (np.arcsinh(sb / dd) - np.arcsinh(sa / dd))
+    return np.where(ok, np.sign(cross) * val, 0.0)
 
-    def f(t: float) -> float:
-        sec = 1.0 / math.cos(t)
-        tan = math.tan(t)
-        return 0.5 * (sec * tan + math.log(sec + tan))
 
-    return math.copysign(d ** 3 / 3.0 * abs(f(t2) - f(t1)), cross)
+def mean_distance(vertices: Sequence[Point], point: Point) -> float:
+    """Mean distance of the polygon's area from ``point`` (m): (1/A) integral |p - point| dA."""
+    v = np.asarray(vertices, dtype=float)
+    c = np.asarray(point, dtype=float)
+    total = float(_fan_mean_distance(c, v, np.roll(v, -1, axis=0)).sum())
+    return total / signed_area(v)
+
+
+def validate_outline(vertices: Any, center_of_mass: Any = None, name: str = "part"
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, float]:
+    """Apply the shared validity rules (docs/mechanics.md) to an outline; SimPartError names the broken one.
+
+    Returns (CCW vertices, convex hull, centre of mass, area, area centroid, size)."""
+    tag = f"part {name!r}"
+    v = _pairs(vertices, "vertices")
+    bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
+    if bad.size:
+        raise SimPartError(f"{tag}: vertex {int(bad[0])} is not finite: {v[bad[0]].tolist()}")
+    if len(v) and np.abs(v).max() > MAX_COORD:
+        raise SimPartError(f"{tag}: coordinates beyond {MAX_COORD:g} m are not supported")
+    size = float(np.hypot(*(v.max(axis=0) - v.min(axis=0)))) if len(v) else 0.0
+    tol = REL_TOL * size
+    closed = len(v) >= 3 and size > 0 and math.dist(v[0], v[-1]) <= tol
+    if closed:
+        v = v[:-1]                           # a closed ring describes the same polygon
+    if len(v) < 3:
+        raise SimPartError(f"{tag}: a polygon needs at least 3 vertices, got {len(v)}")
+    if size == 0.0:
+        raise SimPartError(f"{tag}: all vertices are the same point (zero area)")
+    if size < MIN_SIZE:
+        raise SimPartError(f"{tag}: a part smaller than {MIN_SIZE:g} m is not supported")
+    from scipy.spatial import cKDTree
+    pairs = cKDTree(v).query_pairs(r=tol, output_type="ndarray")
+    if len(pairs):
+        i, j = sorted(int(k) for k in pairs[0])
+        raise SimPartError(f"{tag}: vertex {j} repeats vertex {i} {v[i].tolist()}")
+    if np.linalg.svd(v - v.mean(axis=0), compute_uv=False)[-1] <= tol:
+        raise SimPartError(f"{tag}: zero area (the vertices are collinear)")
+    prev, nxt = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
+    e1, e2, base = v - prev, nxt - v, nxt - prev
+    cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    on_line = np.abs(cross) / np.maximum(np.hypot(base[:, 0], base[:, 1]), tol) <= tol
+    spikes = np.flatnonzero(on_line & (np.einsum("ij,ij->i", e1, e2) < 0))
+    if spikes.size:
+        raise SimPartError(f"{tag}: vertex {int(spikes[0])} is a spike: the outline doubles back along a line")
+    from shapely.geometry import Polygon
+    from shapely.validation import explain_validity
+    poly = Polygon(v)
+    if not poly.is_valid:
+        raise SimPartError(f"{tag}: polygon is not simple ({explain_validity(poly)})")
+    area = signed_area(v)
+    if abs(area) <= tol * size:
+        raise SimPartError(f"{tag}: polygon has zero area")
+    if area < 0:
+        v = v[::-1].copy()                   # accept clockwise input
+        area = -area
+    o = v.mean(axis=0)
+    p = v - o
+    pn = np.roll(p, -1, axis=0)
+    w = p[:, 0] * pn[:, 1] - pn[:, 0] * p[:, 1]
+    centroid = o + np.array([((p[:, 0] + pn[:, 0]) * w).sum(), ((p[:, 1] + pn[:, 1]) * w).sum()]) / (6 * area)
+    hull = _hull(v, tol)
+    if center_of_mass is None:
+        com = centroid
+    else:
+        if isinstance(center_of_mass, (str, bytes, Mapping)) or not isinstance(center_of_mass,
+                                                                                (Sequence, np.ndarray)) \
+                or len(center_of_mass) != 2:
+            raise SimPartError(f"{tag}: center_of_mass must be [x, y]")
+        com = np.array([_number(center_of_mass[0], "center_of_mass x"),
+                        _number(center_of_mass[1], "center_of_mass y")])
+        if not np.isfinite(com).all():
+            raise SimPartError(f"{tag}: center_of_mass must be finite, got {com.tolist()}")
+    e = np.roll(hull, -1, axis=0) - hull
+    inward = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.hypot(e[:, 0], e[:, 1])[:, None]
+    depth = float(np.einsum("ij,ij->i", com - hull, inward).min())
+    if depth < -tol:
+        raise SimPartError(f"{tag}: center_of_mass {com.tolist()} is outside the part's convex hull")
+    if depth <= tol:
+        raise SimPartError(f"{tag}: center_of_mass {com.tolist()} lies on the boundary of the part's convex "
+                           "hull; it must be strictly inside")
+    return v, hull, com, float(area), centroid, size
 
 
 @dataclass(frozen=True)
@@ -188,7 +244,8 @@ class PartShape:
     """A flat part: simple polygon (CCW, metres, part frame) and centre of mass (default: area centroid).
 
     ``density`` is the areal density (kg/m^2); it only scales forces (support friction is mu*m*g) and
-    does not change the motion.
+    does not change the motion. Construction validates the outline (the shared validity rules) and raises
+    :class:`SimPartError` naming the problem.
     """
     name: str
     vertices: tuple[Point, ...]
@@ -205,56 +262,29 @@ class PartShape:
     pieces: tuple[tuple[Point, ...], ...] = field(init=False)
 
     def __post_init__(self) -> None:
-        verts = [(float(x), float(y)) for x, y in self.vertices]
-        if len(verts) < 3:
-            raise SimPartError(f"part {self.name!r}: a polygon needs at least 3 vertices, got {len(verts)}")
-        if not all(math.isfinite(v) for p in verts for v in p):
-            raise SimPartError(f"part {self.name!r}: vertices must be finite numbers")
-        if not (self.density > 0 and math.isfinite(self.density)):
+        if not (isinstance(self.density, (int, float)) and self.density > 0 and math.isfinite(self.density)):
             raise SimPartError(f"part {self.name!r}: density must be > 0, got {self.density}")
-        _check_simple(verts)
-        area = signed_area(verts)
-        if area == 0:
-            raise SimPartError(f"part {self.name!r}: polygon has zero area")
-        if area < 0:
-            verts.reverse()      # accept clockwise input
-            area = -area
-        size = max(math.dist(verts[0], v) for v in verts)
-        if len(verts) < 3:
-            raise SimPartError(f"part {self.name!r}: polygon is degenerate")
-        verts = _drop_collinear(verts, 1e-12)
-        cx = cy = 0.0
-        n = len(verts)
-        for i in range(n):
-            (x0, y0), (x1, y1) = verts[i], verts[(i + 1) % n]
-            w = x0 * y1 - x1 * y0
-            cx += (x0 + x1) * w
-            cy += (y0 + y1) * w
-        centroid = (cx / (6 * area), cy / (6 * area))
-        com = centroid if self.center_of_mass is None else (float(self.center_of_mass[0]),
-                                                             float(self.center_of_mass[1]))
-        if not all(math.isfinite(v) for v in com):
-            raise SimPartError(f"part {self.name!r}: center_of_mass must be finite")
-        if abs(com[0] - centroid[0]) > 2 * size or abs(com[1] - centroid[1]) > 2 * size:
-            raise SimPartError(f"part {self.name!r}: center_of_mass {com} is far outside the part")
-        # second moment of area about the origin, then about the centre of mass (uniform areal density)
-        jo = 0.0
-        for i in range(n):
-            (x0, y0), (x1, y1) = verts[i], verts[(i + 1) % n]
-            w = x0 * y1 - x1 * y0
-            jo += w * (x0 * x0 + x0 * x1 + x1 * x1 + y0 * y0 + y0 * y1 + y1 * y1)
-        jo /= 12.0
-        j_com = jo - 2 * (com[0] * centroid[0] + com[1] * centroid[1]) * area + (com[0] ** 2 + com[1] ** 2) * area
-        mean_r = sum(_edge_mean_distance_term(com, verts[i], verts[(i + 1) % n]) for i in range(n)) / area
-        object.__setattr__(self, "vertices", tuple(verts))
+        v, hull, com, area, centroid, size = validate_outline(self.vertices, self.center_of_mass, self.name)
+        # second moment of area about the vertex mean o, then about the centre of mass (parallel axes)
+        o = v.mean(axis=0)
+        p = v - o
+        pn = np.roll(p, -1, axis=0)
+        w = p[:, 0] * pn[:, 1] - pn[:, 0] * p[:, 1]
+        jo = float((w * (p[:, 0] ** 2 + p[:, 0] * pn[:, 0] + pn[:, 0] ** 2
+                         + p[:, 1] ** 2 + p[:, 1] * pn[:, 1] + pn[:, 1] ** 2)).sum()) / 12.0
+        co, go = com - o, centroid - o
+        j_com = jo - 2.0 * area * float(co @ go) + area * float(co @ co)
+        tol = REL_TOL * size
+        tup = tuple((float(x), float(y)) for x, y in v)
+        object.__setattr__(self, "vertices", tup)
         object.__setattr__(self, "area", area)
-        object.__setattr__(self, "centroid", centroid)
-        object.__setattr__(self, "com", com)
+        object.__setattr__(self, "centroid", (float(centroid[0]), float(centroid[1])))
+        object.__setattr__(self, "com", (float(com[0]), float(com[1])))
         object.__setattr__(self, "mass", self.density * area)
         object.__setattr__(self, "moment", self.density * j_com)
-        object.__setattr__(self, "mean_radius", mean_r)
-        object.__setattr__(self, "hull", tuple(convex_hull(verts)))
-        object.__setattr__(self, "pieces", tuple(tuple(p) for p in convex_decomposition(verts)))
+        object.__setattr__(self, "mean_radius", mean_distance(v, com))
+        object.__setattr__(self, "hull", tuple((float(x), float(y)) for x, y in hull))
+        object.__setattr__(self, "pieces", tuple(tuple(pc) for pc in _pieces(v, area, tol)))
 
     def radius(self, phi: float) -> float:
         """Support distance of the hull from the centre of mass in part-frame direction phi."""
@@ -267,34 +297,52 @@ class PartShape:
         return max(math.dist(self.com, v) for v in self.vertices)
 
 
-def part_from_dict(data: dict, density: float = 6.0) -> PartShape:
-    """A part from the mapping of a part YAML file (``name``, ``vertices``, optional ``center_of_mass``)."""
-    if not isinstance(data, dict):
+_FIELDS = ("name", "vertices", "center_of_mass")
+
+
+def _misspelt(key: str) -> str | None:
+    """The field an unknown key probably misspells (the same rule as every loader: docs/mechanics.md)."""
+    k = key.lower().replace("-", "_").replace(" ", "_")
+    close = difflib.get_close_matches(k, _FIELDS + ("centre_of_mass",), n=1, cutoff=0.75)
+    if close:
+        return "center_of_mass" if close[0] == "centre_of_mass" else close[0]
+    if k in ("com", "cog", "cm", "centroid", "center", "centre") or any(
+            stem in k for stem in ("of_mass", "centr", "center")):
+        return "center_of_mass"
+    return "vertices" if "vert" in k else None
+
+
+def part_from_dict(data: Mapping[str, Any], density: float = 6.0) -> PartShape:
+    """A part from the mapping of a part YAML file (``name``, ``vertices``, optional ``center_of_mass``, also
+    spelt ``centre_of_mass``). A key that looks like a misspelt field is an error (ignoring it would change the
+    part); unrelated keys are ignored."""
+    if not isinstance(data, Mapping):
         raise SimPartError("part description must be a mapping")
-    if "vertices" not in data:
+    d = {str(k): v for k, v in data.items()}
+    if "centre_of_mass" in d:
+        if "center_of_mass" in d:
+            raise SimPartError("part description has both 'center_of_mass' and 'centre_of_mass'")
+        d["center_of_mass"] = d.pop("centre_of_mass")
+    for k in sorted(set(d) - set(_FIELDS)):
+        guess = _misspelt(k)
+        if guess is not None:
+            raise SimPartError(f"unknown part field '{k}' (did you mean '{guess}'?)")
+    if "vertices" not in d:
         raise SimPartError("part description has no 'vertices'")
-    try:
-        verts = tuple((float(v[0]), float(v[1])) for v in data["vertices"])
-        if any(len(v) != 2 for v in data["vertices"]):
-            raise TypeError
-    except (TypeError, ValueError, IndexError) as exc:
-        raise SimPartError("part vertices must be a list of [x, y] numbers") from exc
-    com = data.get("center_of_mass")
-    if com is not None:
-        try:
-            com = (float(com[0]), float(com[1]))
-        except (TypeError, ValueError, IndexError) as exc:
-            raise SimPartError("part center_of_mass must be [x, y]") from exc
-    return PartShape(name=str(data.get("name", "part")), vertices=verts, center_of_mass=com, density=density)
+    name = d.get("name")
+    name = "part" if name is None or (isinstance(name, str) and not name.strip()) else str(name)
+    return PartShape(name=name, vertices=d["vertices"], center_of_mass=d.get("center_of_mass"), density=density)
 
 
 def load_part(path: str | Path, density: float = 6.0) -> PartShape:
     """Load a part YAML file (config/parts/*.yaml)."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_bytes().decode("utf-8-sig"))
     except OSError as exc:
         raise SimPartError(f"cannot read part file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise SimPartError(f"part file {path} is not UTF-8 text") from exc
     except yaml.YAMLError as exc:
         raise SimPartError(f"part file {path} is not valid YAML: {exc}") from exc
     return part_from_dict(data, density=density)

@@ -69,7 +69,7 @@ def test_period_tolerance_with_typed_coordinates():
     a = np.arange(6) * math.pi / 3
     hexagon = np.round(0.02 * np.stack([np.cos(a), np.sin(a)], axis=1), 6)   # typed to 1 um
     assert push_function(part_from_vertices(hexagon)).period == pytest.approx(math.pi / 3)
-    assert push_function(part_from_vertices(hexagon), period_tol=1e-9).period == pytest.approx(math.pi)
+    assert push_function(part_from_vertices(hexagon), symmetry_tol=1e-9).period == pytest.approx(math.pi)
     tri = [[0, 0], [0.03, 0], [0.015, 0.025980762]]
     assert push_function(part_from_vertices(tri)).period == pytest.approx(2 * math.pi / 3)
     tri_off = [[0, 0], [0.03, 0], [0.0151, 0.02598]]

@@ -8,7 +8,8 @@ from .angles import ANGLE_TOL, TWO_PI, angle_diff, wrap_to_2pi, wrap_to_pi
 from .part import (REL_TOL, Part, PartError, convex_hull, load_part, part_from_dict, part_from_msg,
                    part_from_vertices, part_to_dict)
 from .pressure import LinearPressure, PressureError, linear_pressure, support_pressure
-from .push import PERIOD_TOL, PushFunction, PushStep, push_function
+from .push import PushFunction, PushStep, push_function
+from .symmetry import SYMMETRY_REL_TOL, SYMMETRY_TOL, symmetry_tolerance
 from .friction import (CatchResult, FrictionError, PushCheck, catch, contact_direction, min_contact_radii,
                        min_contact_radius, push_check, push_is_stable, push_is_stable_over, rotation_center)
 from .radius import (METASTABLE_REL_TOL, Edge, edge_for_direction, metastable_edges, radius,
@@ -23,12 +24,12 @@ __all__ = [
     "min_contact_radius", "push_check", "push_is_stable", "push_is_stable_over", "rotation_center",
     "StopContact", "TiltError", "balance_position", "edge_coordinates", "stop_contact", "stop_contact_radius",
     "stop_push_check", "stop_push_feasible", "tilt_limit", "tilt_limits",
-    "ANGLE_TOL", "Edge", "METASTABLE_REL_TOL", "PERIOD_TOL", "Part", "PartError", "PushFunction", "PushStep",
+    "ANGLE_TOL", "Edge", "METASTABLE_REL_TOL", "Part", "PartError", "PushFunction", "PushStep",
     "REL_TOL", "TWO_PI", "angle_diff", "convex_hull", "edge_for_direction", "load_part", "metastable_edges",
     "part_from_dict", "part_from_msg", "part_from_vertices", "part_to_dict", "push_function", "radius",
     "radius_derivative", "radius_extrema", "radius_structure", "resting_edges", "stable_edges", "wrap_to_2pi",
     "wrap_to_pi",
     "LinearPressure", "PressureError", "linear_pressure", "support_pressure",
-    "stop_push",
+    "stop_push", "SYMMETRY_REL_TOL", "SYMMETRY_TOL", "symmetry_tolerance",
 ]
 __all__ += [_n for _n in stop_push.__all__ if _n not in __all__]

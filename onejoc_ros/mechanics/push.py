@@ -21,12 +21,14 @@ p(phi) - phi is the signed rotation of the part during the push. It lies in (lo 
 usual parts (every basin half-width below pi, e.g. any part with two or more stable edges whose basins
 are below pi wide on each side) it is in (-pi, pi).
 
-Period T: the smallest T = 2pi/k (k a divisor of the number of steps n) such that some T-periodic step
-function has every ``lo`` and every ``orientation`` within ``PERIOD_TOL`` of the actual ones: for each
-step i, its k copies i + m n/k, shifted back by m T, agree within 2 ``PERIOD_TOL`` (1e-4 rad, 0.006 deg: a
-regular polygon of 4 cm whose coordinates are typed to 1 um keeps its symmetry, as do coordinates computed
-in floating point; an asymmetry of 0.1 % of a side, about 1e-3 rad, breaks it). Then
-p(phi + T) = p(phi) + T up to 2 ``PERIOD_TOL``.
+Period T: the smallest T = 2pi/k (k a divisor of the number of steps n) such that some exactly T-periodic
+step function lies within the project's one symmetry tolerance (mechanics.symmetry.SYMMETRY_TOL, a length:
+10 um) of the actual one, measured as the displacement it implies at the part: a step boundary ``lo`` is the
+direction of the hull vertex at distance r_j from the centre of mass that makes the maximum of r, so an angle
+error e moves that vertex by r_j e; an ``orientation`` is the normal of a stable edge of length l, and an
+angle error e moves its ends by l e / 2. For each step i, its k copies i + m n/k, shifted back by m T, must
+lie within the tolerance of their mean, in those units. Then p(phi + T) = p(phi) + T up to that
+tolerance. Vision judges the outline's own symmetry with the same tolerance (vision.outline.symmetry_order).
 
 Sensorless stage with push angle alpha (DESIGN.md): phi -> p(phi - alpha).
 """
@@ -40,8 +42,7 @@ import numpy as np
 from .angles import TWO_PI, wrap_to_2pi
 from .part import Part
 from .radius import radius_structure, stable_edges
-
-PERIOD_TOL: float = 1e-4  # rad
+from .symmetry import orbit_spread, symmetry_tolerance
 
 
 @dataclass(frozen=True)
@@ -122,14 +123,15 @@ class PushFunction:
         raise IndexError(f"no stable edge {edge_index}")
 
 
-def _period(los: np.ndarray, orients: np.ndarray, tol: float) -> float:
-    """Smallest T = 2pi/k such that a T-periodic step structure lies within ``tol`` of the actual one.
+def _period(los: np.ndarray, orients: np.ndarray, lo_arm: np.ndarray, orient_arm: np.ndarray,
+            tol: float) -> float:
+    """Smallest T = 2pi/k such that a T-periodic step structure lies within ``tol`` (m) of the actual one.
 
     With s = n/k steps per period, step i + m*s (m = 0..k-1) is the m-th copy of step i: the values
-    lo[i + m s] - m T (and the same for the orientations) must all lie within ``tol`` of one common value,
-    i.e. their spread is at most 2 tol. (Comparing only neighbouring copies would let a deviation of up to
-    tol per copy accumulate into k tol / 2 around the circle, and a slowly distorted 1000-gon would be
-    called 1000-fold symmetric.)"""
+    lo[i + m s] - m T (and the same for the orientations) must all lie within ``tol`` / arm of their mean, the
+    arm converting the angle into a displacement at the part (``lo_arm``: distance of the vertex making the
+    maximum; ``orient_arm``: half the stable edge's length). Comparing every copy with the mean of all (not
+    only neighbouring copies) keeps small deviations from accumulating into a large one around the turn."""
     n = len(los)
     for k in range(n, 1, -1):
         if n % k:
@@ -138,37 +140,43 @@ def _period(los: np.ndarray, orients: np.ndarray, tol: float) -> float:
         T = TWO_PI / k
         shift = T * np.arange(k)[:, None]
         # row m, column i: copy m of step i, brought back by m T (lo + 2pi continues the sequence)
-        lo_c = los.reshape(k, s) - shift
-        or_c = orients.reshape(k, s) - shift
-        if (np.all(np.ptp(lo_c, axis=0) <= 2 * tol) and np.all(np.ptp(or_c, axis=0) <= 2 * tol)):
+        lo_dev = orbit_spread(los.reshape(k, s) - shift)[None, :] * lo_arm.reshape(k, s)
+        or_dev = orbit_spread(orients.reshape(k, s) - shift)[None, :] * orient_arm.reshape(k, s)
+        if np.all(lo_dev <= tol) and np.all(or_dev <= tol):
             return T
     return TWO_PI
 
 
-def push_function(part: Part, period_tol: float = PERIOD_TOL) -> PushFunction:
-    """The push function of ``part`` (cached on the part for the default tolerance)."""
-    if period_tol == PERIOD_TOL:
+def push_function(part: Part, symmetry_tol: float | None = None) -> PushFunction:
+    """The push function of ``part`` (cached on the part for the default tolerance). ``symmetry_tol`` (m):
+    the tolerance of the period, default :func:`onejoc_ros.mechanics.symmetry.symmetry_tolerance` of the part's
+    size (the one the whole project uses)."""
+    default = symmetry_tol is None
+    if default:
         cached = part.__dict__.get("_push_function")
         if cached is not None:
             return cached
+        symmetry_tol = symmetry_tolerance(part.size)
     rs = radius_structure(part)
     mins = rs.normals[rs.minima_hull_edges]
     maxs = rs.maxima  # maxs[k]: the maximum CCW after min k
     n = len(mins)
     lo = wrap_to_2pi(np.roll(maxs, 1))
+    lo_arm = np.roll(rs.vertex_radii[rs.maxima_vertex], 1)
+    orient_arm = 0.5 * (rs.s1 - rs.s0)[rs.minima_hull_edges]
     orient = lo + wrap_to_2pi(mins - lo)
     order = np.argsort(lo, kind="stable")
-    lo, orient = lo[order], orient[order]
+    lo, orient, lo_arm, orient_arm = lo[order], orient[order], lo_arm[order], orient_arm[order]
     hi = np.append(lo[1:], lo[0] + TWO_PI)
     # guard against rounding placing an orientation on a boundary
     orient = np.minimum(np.maximum(orient, np.nextafter(lo, np.inf)), np.nextafter(hi, -np.inf))
     steps = tuple(PushStep(lo=float(lo[k]), hi=float(hi[k]), orientation=float(orient[k]),
                            edge_index=int(order[k])) for k in range(n))
-    period = _period(lo, orient, period_tol)
+    period = _period(lo, orient, lo_arm, orient_arm, float(symmetry_tol))
     so = mins.copy()
     so.setflags(write=False)
     pf = PushFunction(steps=steps, period=period, stable_orientations=so)
-    if period_tol == PERIOD_TOL:
+    if default:
         object.__setattr__(part, "_push_function", pf)
     return pf
 
@@ -181,4 +189,4 @@ def stable_orientations_modulo_period(part: Part) -> np.ndarray:
     return np.arange(n // k) if n % k == 0 else np.arange(n)
 
 
-__all__ = ["PERIOD_TOL", "PushFunction", "PushStep", "push_function", "stable_orientations_modulo_period"]
+__all__ = ["PushFunction", "PushStep", "push_function", "stable_orientations_modulo_period"]

@@ -2,10 +2,15 @@
 
 A camera sees only the silhouette, so the orientation of a part is known only up to the rotations that map
 its outline onto itself. Those rotations all fix the area centroid; the smallest one, 2*pi/order, is the
-*symmetry angle*. It is computed exactly from the polygon: straight-through vertices (on the segment between
-their neighbours) do not change the outline and are dropped first; then a rotation by 2*pi/k about the
-centroid must map vertex i onto vertex i + n/k (rotations keep the CCW order), which is checked within a
-tolerance relative to the part's size. Reflections are not considered (flat parts lie one side up).
+*symmetry angle*. It is computed from the polygon: straight-through vertices (within the tolerance of the
+segment between their neighbours) do not change the outline and are dropped first; then a rotation by
+2*pi/k about the centroid must map vertex i onto vertex i + n/k (rotations keep the CCW order) within the
+project's one symmetry tolerance (:mod:`onejoc_ros.mechanics.symmetry`, 10 um: far below a pixel, far above
+the rounding of typed coordinates), the one the mechanics use for the period of the push function.
+Reflections are not considered (flat parts lie one side up).
+
+Which outlines are valid is decided by the mechanics' loader (:func:`onejoc_ros.mechanics.part.part_from_dict`,
+the shared validity rules of docs/mechanics.md); vision refuses the same ones with :class:`OutlineError`.
 """
 from __future__ import annotations
 
@@ -16,9 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from onejoc_ros.mechanics.part import Part, load_part, part_from_vertices
-
-SYMMETRY_REL_TOL: float = 1e-6   # vertex match tolerance, relative to the part size (YAML rounding)
+from onejoc_ros.mechanics.part import Part, load_part, part_from_dict, part_from_vertices
+from onejoc_ros.mechanics.symmetry import outline_symmetry_order, symmetry_tolerance
 
 
 class OutlineError(ValueError):
@@ -54,23 +58,15 @@ def drop_straight_vertices(vertices: np.ndarray, tol: float) -> np.ndarray:
     return v
 
 
-def symmetry_order(vertices: np.ndarray, rel_tol: float = SYMMETRY_REL_TOL) -> int:
-    """The order k of the outline's rotational symmetry (1: none) about its area centroid."""
+def symmetry_order(vertices: np.ndarray, tol: float | None = None) -> int:
+    """The order k of the outline's rotational symmetry (1: none) about its area centroid, within ``tol`` (m;
+    default: the project's symmetry tolerance for the part's size)."""
     v = np.asarray(vertices, dtype=float)
     size = float(np.hypot(*(v.max(axis=0) - v.min(axis=0))))
-    tol = rel_tol * size
+    tol = symmetry_tolerance(size) if tol is None else float(tol)
     v = drop_straight_vertices(v, tol)
     _, c = _area_centroid(v)
-    rel = v - c
-    n = len(v)
-    for k in range(n, 1, -1):           # the largest order is the smallest rotation
-        if n % k:
-            continue
-        a = 2.0 * math.pi / k
-        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
-        if np.all(np.hypot(*(rel @ rot.T - np.roll(rel, -n // k, axis=0)).T) <= tol):
-            return k
-    return 1
+    return outline_symmetry_order(v, c, tol)
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,12 +105,21 @@ def outline_from_part(part: Part | Any, name: str | None = None) -> PartOutline:
         raw = getattr(part, "vertices", part)
         try:
             part = part_from_vertices(np.asarray(raw, dtype=float), name=name or getattr(part, "name", "part"))
-        except ValueError as exc:
+        except (TypeError, ValueError) as exc:
             raise OutlineError(str(exc)) from exc
     v = np.array(part.vertices, dtype=float)
     area, centroid = _area_centroid(v)
     return PartOutline(name=name or part.name, vertices=v, centroid=centroid, area=area,
                        order=symmetry_order(v))
+
+
+def outline_from_dict(d: Any) -> PartOutline:
+    """A :class:`PartOutline` from a part description mapping (``name``, ``vertices``, optional
+    ``center_of_mass``): the mechanics' validity rules decide, an invalid one is an :class:`OutlineError`."""
+    try:
+        return outline_from_part(part_from_dict(d))
+    except ValueError as exc:
+        raise OutlineError(str(exc)) from exc
 
 
 def load_outline(path: str | Path) -> PartOutline:
@@ -125,5 +130,5 @@ def load_outline(path: str | Path) -> PartOutline:
         raise OutlineError(str(exc)) from exc
 
 
-__all__ = ["OutlineError", "PartOutline", "SYMMETRY_REL_TOL", "drop_straight_vertices", "load_outline",
+__all__ = ["OutlineError", "PartOutline", "drop_straight_vertices", "load_outline", "outline_from_dict",
            "outline_from_part", "symmetry_order"]

@@ -40,6 +40,9 @@ from onejoc_ros.vision.camera import CameraModel
 from onejoc_ros.vision.outline import PartOutline, drop_straight_vertices
 
 
+_MIN_EDGE_POINTS = 6     # the Gauss-Newton step needs at least this many weighted edge points
+
+
 class VisionError(ValueError):
     """Bad input to vision (an image of the wrong shape or type, a bad configuration)."""
 
@@ -341,6 +344,12 @@ class PoseEstimator:
                 RejectReason.SHAPE_MISMATCH, f"blob area {area:.0f} px against {self._area_px:.0f} px for part "
                 f"{self.outline.name!r} (boundary offset {offset:+.1f} px)", 1))
         centroid_px = np.array([mom["m10"] / area + c0, mom["m01"] / area + r0])
+        if len(self._samples.points) < _MIN_EDGE_POINTS:
+            # a part thinner than the profile windows (or tiny): no edge can be read without crossing another
+            return VisionResult(rejection=Rejection(
+                RejectReason.NO_FIT, f"the outline of {self.outline.name!r} has {len(self._samples.points)} edge "
+                f"points whose +-{cfg.edge_halfwidth_px:g} px profiles stay clear of its other edges (at least "
+                f"{_MIN_EDGE_POINTS} are needed): the part is too thin or too small for this camera", 1))
         candidates = self._coarse(blob, (c0, r0), centroid_px)
         gray_f = gray.astype(np.float32, copy=False)
         c_belt = cam.pixel_to_belt(centroid_px)
@@ -415,6 +424,9 @@ class PoseEstimator:
         """:meth:`_measure` for model points, outward normals and tangents already in the belt frame (any
         mix of poses: the coarse candidates are screened in one call)."""
         cfg, cam = self.config, self.camera
+        if len(p) == 0:               # nothing to read (cv2.remap refuses an empty map)
+            empty = np.zeros((0, 2))
+            return p, nb, empty, np.zeros(0, dtype=bool), (np.zeros(0) if with_bias else None)
         pix = cam.belt_to_pixel(p)
         ti = cam.belt_direction_to_pixel(tb)
         ni = np.c_[ti[:, 1], -ti[:, 0]]
