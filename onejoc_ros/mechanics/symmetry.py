@@ -7,8 +7,8 @@ exported and computed with rounding, so "onto itself" needs a tolerance. There i
 
 the largest displacement of a vertex (or of the point of the part that defines a push-function step) that
 still counts as "the same". Why 10 um (docs/mechanics.md, "Symmetry tolerance"): it is 50 times below the
-camera's pixel (0.5 mm) and about 10 times below the pose estimator's sub-pixel accuracy, so vision cannot
-tell orientations apart that differ by less; on a 20-80 mm part it is an angle of 2.5e-4..1e-3 rad, below
+camera's pixel (0.5 mm) and at the level of the pose estimator's error (7 um mean, 51 um max), so vision
+cannot tell apart configurations that differ by less; on a 20-80 mm part it is an angle of 2.5e-4..1e-3 rad, below
 the servo's resolution (2 pi / 4096 = 1.5e-3 rad), so the fence cannot act on the difference either; and it
 is 10 times above the rounding of coordinates typed to 1 um (at most 0.71 um per vertex, about as much for
 the centroid computed from them), so a regular polygon in a drawing keeps its symmetry. The relative cap
