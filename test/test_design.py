@@ -156,3 +156,12 @@ def test_design_refuses_a_mode_and_an_empty_range():
     with pytest.raises(D.DesignError, match="empty range"):
         D.design(part, default_cell(True), "sensorless", knobs=[knob("stop_height", 0.02, 0.02)])
     assert math.isclose(D.lane()[0], 0.10) and math.isclose(D.lane()[1], 0.22)
+
+
+def test_the_knobs_a_refusal_names_are_searched_first():
+    knobs = D.knobs_for("sensorless")
+    order = [k.name for k in D.knob_order(knobs, "fence too short: the part on edge 0 occupies 0.07 m")]
+    assert order[0] == "fence_length" and sorted(order) == sorted(k.name for k in knobs)
+    order = [k.name for k in D.knob_order(knobs, "no tilt keeps the part flat on its edge")]
+    assert order[:2] == ["stop_height", "tilt_speed"]
+    assert D.knob_order(knobs, "something else entirely") == knobs

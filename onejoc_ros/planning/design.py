@@ -121,6 +121,34 @@ KNOBS: tuple[Knob, ...] = (
 )
 
 
+# Words of a refusal and the knobs that act on them: with a budget (max_evaluations, stop_at_first) the knobs the
+# refusal names are searched first; without one, the order changes nothing but the order of the search.
+REASON_KNOBS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("fence too short", ("fence_length",)),
+    ("fence's end", ("fence_length",)),
+    ("not on the fence", ("fence_length",)),
+    ("minimum stable-push radius", ("fence_length", "push_speed")),
+    ("stable push", ("push_speed", "fence_length")),
+    ("tilt", ("stop_height", "tilt_speed")),
+    ("stop", ("stop_height",)),
+    ("returning fence", ("stop_height", "push_speed", "belt_speed")),
+    ("speed", ("push_speed", "tilt_speed", "max_speed")),
+    ("pivot", ("belt_speed", "fence_length")),
+    ("turn", ("max_speed", "push_speed", "belt_speed")),
+    ("jog", ("belt_speed", "push_speed")),
+)
+
+
+def knob_order(knobs: Sequence[Knob], reason: str) -> tuple[Knob, ...]:
+    """``knobs`` with those named by the refusal's words (:data:`REASON_KNOBS`) first, in the order named."""
+    named: list[str] = []
+    for words, names in REASON_KNOBS:
+        if words in reason:
+            named += [n for n in names if n not in named]
+    rank = {n: i for i, n in enumerate(named)}
+    return tuple(sorted(knobs, key=lambda k: rank.get(k.name, len(rank))))
+
+
 def knobs_for(mode: str) -> tuple[Knob, ...]:
     _check_mode(mode)
     return tuple(k for k in KNOBS if mode in k.modes)
@@ -355,6 +383,7 @@ def design(part: Part, cell: Cell, mode: str, cases: Sequence[Case] | None = Non
         verdict.evaluations = budget.used
         return verdict
     failed = list(ev.failed_cases)
+    knobs = knob_order(knobs, " ".join([ev.reason] + [r for _, r in refused]))
 
     def works(c: Cell) -> Evaluation | None:
         nonlocal failed
@@ -530,5 +559,5 @@ def _summary_lines(mode: str, plans: Sequence[Any]) -> list[str]:
 
 
 __all__ = ["BISECTIONS", "Case", "Change", "DesignError", "Evaluation", "Fix", "GRID_STEPS", "KNOBS", "Knob",
-           "MODES", "Verdict", "all_failures", "design", "evaluate", "knobs_for", "lane", "lane_cases",
+           "MODES", "REASON_KNOBS", "Verdict", "all_failures", "design", "evaluate", "knob_order", "knobs_for", "lane", "lane_cases",
            "verdict_text", "verdict_to_dict"]
