@@ -108,6 +108,11 @@ def test_sensor_based_start_off_a_short_fence_gets_a_longer_fence(tmp_path):
     plan = plan_feed(part, fix.cell, cases[0].start, goal_edge=1)
     assert plan.primitives[-1].edge_after == pytest.approx(plan.goal_edge)
     assert len(fix.evaluation.plans) == 1
+    text = D.verdict_text(v)
+    assert "refused 1 of 1 cases" in text and "fence.length 200.0 mm ->" in text and "plans: 1 case(s)" in text
+    d = json.loads(json.dumps(D.verdict_to_dict(v), allow_nan=False))
+    assert d["answer"] == "fixable" and d["refused"][0]["start_edge"] == 0
+    assert d["fixes"][0]["changes"][0]["field"] == "fence.length" and d["fixes"][0]["plan"]["plans"] == 1
 
 
 def test_a_feasible_part_says_feasible_with_its_plan(capsys):
