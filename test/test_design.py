@@ -108,6 +108,11 @@ def test_sensor_based_start_off_a_short_fence_gets_a_longer_fence(tmp_path):
     plan = plan_feed(part, fix.cell, cases[0].start, goal_edge=1)
     assert plan.primitives[-1].edge_after == pytest.approx(plan.goal_edge)
     assert len(fix.evaluation.plans) == 1
+    text = D.verdict_text(v)
+    assert "refused 1 of 1 cases" in text and "fence.length 200.0 mm ->" in text and "plans: 1 case(s)" in text
+    d = json.loads(json.dumps(D.verdict_to_dict(v), allow_nan=False))
+    assert d["answer"] == "fixable" and d["refused"][0]["start_edge"] == 0
+    assert d["fixes"][0]["changes"][0]["field"] == "fence.length" and d["fixes"][0]["plan"]["plans"] == 1
 
 
 def test_a_feasible_part_says_feasible_with_its_plan(capsys):
@@ -156,3 +161,12 @@ def test_design_refuses_a_mode_and_an_empty_range():
     with pytest.raises(D.DesignError, match="empty range"):
         D.design(part, default_cell(True), "sensorless", knobs=[knob("stop_height", 0.02, 0.02)])
     assert math.isclose(D.lane()[0], 0.10) and math.isclose(D.lane()[1], 0.22)
+
+
+def test_the_knobs_a_refusal_names_are_searched_first():
+    knobs = D.knobs_for("sensorless")
+    order = [k.name for k in D.knob_order(knobs, "fence too short: the part on edge 0 occupies 0.07 m")]
+    assert order[0] == "fence_length" and sorted(order) == sorted(k.name for k in knobs)
+    order = [k.name for k in D.knob_order(knobs, "no tilt keeps the part flat on its edge")]
+    assert order[:2] == ["stop_height", "tilt_speed"]
+    assert D.knob_order(knobs, "something else entirely") == knobs
