@@ -217,8 +217,9 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     frames = plans = 0
     plan_wall = vision_wall = 0.0
     result = None
+    end = math.inf               # like onejoc-feed: 0.3 s after the result (the chain still holds the fence)
     tick = 0
-    while result is None:
+    while world.time < end - 1e-9:
         t = world.time
         if tick % 2 == 0:            # 100 Hz: the executor's command, then the driver's control cycle
             t = round(t / COMMAND_PERIOD) * COMMAND_PERIOD
@@ -278,10 +279,9 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                 logs.append(f"{t:8.3f} {out.level}: {out.text}")
             elif isinstance(out, Done):
                 result = out.result
+                feed_time, end = world.time - t_goal, world.time + 0.3
         if not core.busy and result is None:      # pragma: no cover - a core always ends with Done
             raise RuntimeError("the feed core stopped without a result")
-    feed_time = world.time - t_goal
-    world.advance(0.3)                             # like onejoc-feed: the part at rest, then the ground truth
     _sample_trace(world, trace)
 
     rec = FeedRecord(index=index, initial_pose=(spawn.x, spawn.y, spawn.theta), outcome=result.outcome,
