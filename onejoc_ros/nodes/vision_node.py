@@ -19,7 +19,10 @@ Publishes
   ``settle_angle_tolerance``), per frame with a pose; false on frames without one;
 - ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): on every change of state and every
   ``diagnostics_period``: OK with a pose or an empty belt, WARN with the reason a frame was ignored
-  (several_blobs, at_border, shape_mismatch, no_fit, low_confidence, no_camera_info, bad_image), with counts.
+  (several_blobs, at_border, shape_mismatch, no_fit, low_confidence, no_camera_info, bad_image), with counts;
+  and a second status ``vision_node: belt speed``: the speed measured from a freely drifting part's poses
+  (:mod:`onejoc_ros.vision.belt_speed`), WARN when it is off the cell's ``belt.speed`` by more than
+  ``belt_speed.tolerance`` (5 %).
 
 The light-barrier arrival signal ``part/arrival`` is the plant's, not this node's.
 """
@@ -134,6 +137,7 @@ class VisionNode(Node):
                                   float_range=(0.0, 1.0))
         self.diag_period = d("diagnostics_period", 1.0, "diagnostics at least this often, s",
                              float_range=(0.05, 3600.0))
+        self._declare_belt_speed(d)
         try:
             self.outline = load_outline(resolve_config_path(part_file))
         except (OutlineError, FileNotFoundError) as exc:
@@ -236,6 +240,7 @@ class VisionNode(Node):
         settled = self.settle.update(PoseSample(pose.centroid[0], pose.centroid[1], pose.theta, pose.symmetry,
                                                 stamp))
         self.settled_pub.publish(Bool(data=bool(settled)))
+        self.belt_monitor.update(stamp, pose.centroid[0], pose.centroid[1])
         self._state("pose", f"x {pose.x:.4f} m, y {pose.y:.4f} m, theta {math.degrees(pose.theta):.2f} deg, "
                             f"confidence {pose.confidence:.2f}")
 
@@ -266,8 +271,42 @@ class VisionNode(Node):
                                   message=state if state in ("pose", "starting") else f"frame ignored: {state}",
                                   values=values)
         self.diag_pub.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
-                                              status=[status]))
+                                              status=[status] + self._belt_speed_status()))
         self._published_state = self.last_state
+
+    # -- belt speed (onejoc_ros/vision/belt_speed.py) -----------------------------------------------------------
+    def _declare_belt_speed(self, d) -> None:
+        from onejoc_ros.vision.belt_speed import BeltSpeedMonitor
+        expected = d("belt_speed.expected", 0.0, "the belt speed the planners assume, m/s; 0: the cell file's",
+                     float_range=(0.0, 10.0))
+        cell_file = d("belt_speed.cell_file", "cell_sensor_based.yaml", "cell whose belt.speed is expected "
+                      "(when belt_speed.expected is 0); empty: no belt-speed check")
+        self.belt_tolerance = d("belt_speed.tolerance", 0.05, "warn when the measured belt speed is off by more "
+                                "than this share", float_range=(0.001, 1.0))
+        if expected <= 0 and cell_file:
+            from onejoc_ros.cell import CellError, load_cell
+            try:
+                expected = load_cell(resolve_config_path(cell_file)).belt.speed
+            except (CellError, OSError, ValueError) as exc:
+                raise ValueError(f"vision_node: belt_speed.cell_file {cell_file!r}: {exc}") from exc
+        self.belt_expected = float(expected)
+        self.belt_monitor = BeltSpeedMonitor()
+
+    def _belt_speed_status(self) -> list:
+        from onejoc_ros.vision.belt_speed import belt_speed_check
+        if self.belt_expected <= 0:
+            return []
+        est = self.belt_monitor.last
+        ok, message = belt_speed_check(est, self.belt_expected, self.belt_tolerance)
+        values = [KeyValue(key="expected", value=f"{self.belt_expected:.5f}")]
+        if est is not None:
+            values += [KeyValue(key="measured", value=f"{est.speed:.5f}"),
+                       KeyValue(key="standard_error", value=f"{est.standard_error:.6f}"),
+                       KeyValue(key="cross_speed", value=f"{est.cross_speed:.5f}"),
+                       KeyValue(key="poses", value=str(est.samples))]
+        return [DiagnosticStatus(level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN,
+                                 name="vision_node: belt speed", hardware_id="camera", message=message,
+                                 values=values)]
 
 
 def main(args: list[str] | None = None) -> int:
