@@ -111,6 +111,18 @@ def test_extrinsics_from_a_board_on_the_belt(seed, tmp_path):
     assert params["camera.height"] == pytest.approx(cfg.mount_height, abs=1e-3)
 
 
+def test_the_whole_chain_calibrated_intrinsics_then_the_pose_over_the_belt(views):
+    """Intrinsics from the 8 tilted views, then the camera over the belt from them: within 1 mm and 0.1 deg."""
+    intr = calibrate_intrinsics(views[1], SPEC)
+    cfg = CameraConfig(fx=LENS.fx, fy=LENS.fy, cx=LENS.cx, cy=LENS.cy, distortion=LENS.distortion, x=0.15,
+                       y=0.11, mount_height=0.47, yaw=math.radians(-4.0))
+    r, t = board_on_belt(cfg, 0.07, 0.07, math.radians(-10.0))
+    img = render_board(cfg, BOARD, r, t, np.random.default_rng(9))
+    ext = estimate_extrinsics(img, SPEC, intr.k, intr.d, 0.07, 0.07, math.radians(-10.0))
+    assert math.hypot(ext.x - cfg.x, ext.y - cfg.y) < 1e-3 and abs(ext.height - cfg.mount_height) < 1e-3
+    assert abs(math.degrees(ext.yaw - cfg.yaw)) < 0.1
+
+
 def test_a_tilted_camera_is_reported(tmp_path):
     cfg = CameraConfig()
     r, t = board_on_belt(cfg, 0.08, 0.05, 0.0)
