@@ -161,3 +161,23 @@ def test_pose_within_tolerance_over_the_whole_view_only_with_undistortion(d):
     assert e[:, 0].max() < 0.1e-3 and math.degrees(e[:, 1].max()) < 0.2, e
     n = np.array(naive_errors)
     assert (n[:, 0] > 0.5e-3).sum() >= 4, n          # the corner poses fail without undistortion
+
+
+@pytest.mark.parametrize("d", [BARREL, PINCUSHION])
+def test_a_part_cut_by_the_real_image_edge_stays_at_border(d):
+    """Where the undistorted box reaches beyond the real view, the remap smears the edge pixels outward: a
+    part cut by the real image edge (side middles and corners) touches the box's edge and is at_border."""
+    from onejoc_ros.vision.outline import load_outline
+    from onejoc_ros.vision.pose import RejectReason
+    from onejoc_ros.stack.description import resolve_config_path
+    sim = sim_camera(d)
+    info = sim.info()
+    und = Undistorter.from_camera_info(info.k, info.d, info.width, info.height)
+    outline = load_outline(resolve_config_path("parts/rectangle.yaml"))
+    est = PoseEstimator(outline, und.camera(info.x, info.y, info.mount_height, info.yaw))
+    for pixel in ([0, 240], [639, 240], [320, 0], [320, 479], [0, 0], [639, 479]):
+        centre = sim.unproject(np.array([pixel], dtype=float))[0]
+        poly = part_polygon(outline.vertices, 0.0, 0.0, 0.3)
+        img = sim.render([poly - poly.mean(axis=0) + centre])
+        r = est.estimate(und(img))
+        assert not r.ok and r.reason is RejectReason.AT_BORDER, (pixel, r)
