@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from .camera import distort_normalised, undistort_normalised
+from .camera import distort_normalised, pixel_rays
 from .config import CameraConfig
 
 
@@ -60,18 +59,6 @@ def board_on_belt(cfg: CameraConfig, x: float, y: float, yaw: float) -> tuple[np
     c, s = math.cos(yaw), math.sin(yaw)
     rb = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return rc @ rb, rc @ np.array([x, y, 0.0]) + tc
-
-
-@lru_cache(maxsize=4)
-def _rays(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
-          d: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised ray (x, y, 1) of every pixel centre, the distortion undone (once per camera)."""
-    vv, uu = np.mgrid[0:height, 0:width].astype(float)
-    xd, yd = (uu - cx) / fx, (vv - cy) / fy
-    x, y = undistort_normalised(xd, yd, d) if any(d) else (xd, yd)
-    x.setflags(write=False)
-    y.setflags(write=False)
-    return x, y
 
 
 def random_board_views(rng: np.random.Generator, cfg: CameraConfig, board: Checkerboard, count: int,
@@ -119,7 +106,7 @@ def render_board(cfg: CameraConfig, board: Checkerboard, rotation: np.ndarray, t
     """The camera image (uint8, height x width) of ``board`` at pose (R, t) board -> camera."""
     r = np.asarray(rotation, dtype=float).reshape(3, 3)
     t = np.asarray(translation, dtype=float).reshape(3)
-    x, y = _rays(cfg.width, cfg.height, cfg.fx, cfg.fy, cfg.cx, cfg.cy, tuple(float(v) for v in cfg.distortion))
+    x, y = pixel_rays(cfg.width, cfg.height, cfg.fx, cfg.fy, cfg.cx, cfg.cy, tuple(float(v) for v in cfg.distortion))
     n = r[:, 2]
     denom = n[0] * x + n[1] * y + n[2]
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Iterable, Sequence
 
 import cv2
@@ -61,6 +62,19 @@ def undistort_normalised(xd: np.ndarray, yd: np.ndarray, d: Sequence[float],
     fx, fy = distort_normalised(x, y, d)
     if max(float(np.abs(fx - xd).max(initial=0.0)), float(np.abs(fy - yd).max(initial=0.0))) > 1e-9:
         raise ValueError("sim camera distortion cannot be inverted over the image (it folds the view)")
+    return x, y
+
+
+@lru_cache(maxsize=4)
+def pixel_rays(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+               d: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The normalised ray (x, y, 1) of every pixel centre (height x width each), the distortion undone; computed
+    once per camera (read-only arrays)."""
+    vv, uu = np.mgrid[0:height, 0:width].astype(float)
+    xd, yd = (uu - cx) / fx, (vv - cy) / fy
+    x, y = undistort_normalised(xd, yd, d) if any(d) else (xd, yd)
+    x.setflags(write=False)
+    y.setflags(write=False)
     return x, y
 
 
@@ -192,8 +206,7 @@ class CameraModel:
         px), computed once."""
         if self._ideal is None:
             c = self.config
-            vv, uu = np.mgrid[0:c.height, 0:c.width].astype(float)
-            x, y = undistort_normalised((uu - c.cx) / c.fx, (vv - c.cy) / c.fy, self._d)
+            x, y = pixel_rays(c.width, c.height, c.fx, c.fy, c.cx, c.cy, self._d)
             iu, iv = c.cx + c.fx * x, c.cy + c.fy * y
             du_u, du_v = np.gradient(iu, axis=1), np.gradient(iu, axis=0)
             dv_u, dv_v = np.gradient(iv, axis=1), np.gradient(iv, axis=0)
