@@ -951,9 +951,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Emulated Dynamixel XM430-W350 on a pseudo-terminal")
     parser.add_argument("--id", type=int, default=1, help="servo ID (default 1)")
     parser.add_argument("--position", type=float, default=math.pi, help="initial shaft angle, rad (default pi)")
+    parser.add_argument("--hard-stops", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                        help="mechanical end stops of the shaft, rad (homing practice)")
+    parser.add_argument("--check-baud", action="store_true",
+                        help="ignore bytes sent at another baud rate than the Baud Rate register's")
+    parser.add_argument("--model", type=int, default=MODEL_NUMBER_XM430_W350, help="Model Number to report")
     args = parser.parse_args(argv)
     try:
-        emu = DynamixelEmulator((args.id,), initial_positions_rad=(args.position,), clock="wall").start()
+        emu = DynamixelEmulator((args.id,), initial_positions_rad=(args.position,), clock="wall",
+                                hard_stops_rad=None if args.hard_stops is None else tuple(args.hard_stops),
+                                check_baud=args.check_baud, model_number=args.model).start()
     except ValueError as exc:
         print(f"error: {exc}")
         return 2
