@@ -34,6 +34,7 @@ setup(
             "planner_node = onejoc_ros.nodes.planner_node:main",
             "executor_node = onejoc_ros.nodes.executor_node:main",
             "fence_driver_node = onejoc_ros.nodes.fence_driver_node:main",
+            "recorder_node = onejoc_ros.nodes.recorder_node:main",
             # the simulated plant, its own process
             "sim_bridge = sim_bridge.bridge:main",
         ],

@@ -181,6 +181,26 @@ def load_stack(path: str | Path) -> StackDescription:
     return stack_from_dict(data, path.resolve().parent, path.resolve())
 
 
+def with_recorder(stack: StackDescription, output: str | Path, topics: Sequence[str] = (),
+                  image_period: float | None = None) -> StackDescription:
+    """A copy of ``stack`` with a ``recorder`` node (``recorder_node``, not required) writing a rosbag2 bag in
+    MCAP storage into ``output``; ``topics``: the topics to record (default: the recorder's feed topics)."""
+    if "recorder" in stack.node_names:
+        raise StackError(f"stack {stack.name!r} has a node named 'recorder' already")
+    params: dict[str, Any] = {}
+    for n in stack.nodes:   # the common parameters (use_sim_time) as the other nodes have them
+        if n.executable not in ("sim_bridge", "planner_node") and "use_sim_time" in n.parameters:
+            params["use_sim_time"] = n.parameters["use_sim_time"]
+            break
+    params["output"] = str(Path(output).resolve())
+    if topics:
+        params["topics"] = [str(t) for t in topics]
+    if image_period is not None:
+        params["image_period"] = float(image_period)
+    spec = NodeSpec("recorder", "recorder_node", parameters=params, required=False)
+    return replace(stack, nodes=stack.nodes + (spec,))
+
+
 def parse_override(text: str) -> tuple[str, str, Any]:
     """``node.param=value`` (value in YAML syntax) -> (node, param, value). ``*.param=value``: every node."""
     if "=" not in text:
@@ -218,4 +238,4 @@ def resolve_config_path(path: str | Path) -> Path:
 
 
 __all__ = ["CONFIG_DIR", "NodeSpec", "StackDescription", "StackError", "load_stack", "parse_override",
-           "resolve_config_path", "stack_from_dict"]
+           "resolve_config_path", "stack_from_dict", "with_recorder"]

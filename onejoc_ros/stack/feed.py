@@ -322,6 +322,7 @@ class FeedJob:
     stack_file: str | None = None
     startup_timeout: float = 90.0     # s (wall) for the stack to come up
     echo: bool = True                 # print per-part lines and the summary
+    record: str | None = None         # bag folder: record the feed's topics (rosbag2, MCAP); "" = <out>/bag
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -361,6 +362,14 @@ class FeedJob:
     def run(self) -> dict:
         stack = self.stack()
         self.out.mkdir(parents=True, exist_ok=True)
+        if self.record is not None:
+            from onejoc_ros.stack.description import with_recorder
+            bag = Path(self.record) if self.record else self.out / "bag"
+            k = 1
+            while (bag.parent / (bag.name + (f"_{k}" if k > 1 else ""))).exists():
+                k += 1   # a bag is written new: the first free name bag, bag_2, ...
+            self.bag = bag.parent / (bag.name + (f"_{k}" if k > 1 else ""))
+            stack = with_recorder(stack, self.bag)
         env: dict[str, str] = {"ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE",
                                                                                 "LOCALHOST")}
         with contextlib.ExitStack() as stack_ctx:
@@ -559,11 +568,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=120.0, help="simulated s allowed per part (default 120)")
     p.add_argument("--stack", default=None, help="stack description (default config/stack_sim*.yaml by mode)")
     p.add_argument("--verbose", action="store_true", help="echo every node's log")
+    p.add_argument("--record", nargs="?", const="", default=None, metavar="BAG_DIR",
+                   help="record the feed's topics into a rosbag2 bag in MCAP storage (default OUT/bag)")
     args = p.parse_args(argv)
     try:
         job = FeedJob(mode=args.mode, parts=args.parts, seed=args.seed, part_file=args.part, out=Path(args.out),
-                      rtf=args.rtf, timeout=args.timeout, verbose=args.verbose, stack_file=args.stack)
+                      rtf=args.rtf, timeout=args.timeout, verbose=args.verbose, stack_file=args.stack,
+                      record=args.record)
         summary = job.run()
+        if args.record is not None:
+            print(f"onejoc-feed: bag {job.bag} (rosbag2, MCAP storage)")
     except (FeedJobError, StackError) as exc:
         print(f"onejoc-feed: {exc}", file=sys.stderr)
         return 2

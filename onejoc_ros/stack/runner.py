@@ -281,9 +281,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--log-dir", help="also write each node's output to DIR/<name>.log")
     parser.add_argument("--quiet", action="store_true", help="do not echo node output (log files only)")
     parser.add_argument("--dry-run", action="store_true", help="print the commands and exit")
+    parser.add_argument("--record", metavar="BAG_DIR", default=None,
+                        help="also record the stack's topics into a rosbag2 bag (MCAP) in BAG_DIR (must not exist)")
     args = parser.parse_args(argv)
     try:
         stack = build_stack(args.stack, args.set, _names(args.only), _names(args.without))
+        if args.record:
+            from onejoc_ros.stack.description import with_recorder
+            if Path(args.record).exists():
+                raise StackError(f"--record {args.record}: the folder exists already (a bag is written new)")
+            stack = with_recorder(stack, args.record)
         runner = StackRunner(stack, log_dir=args.log_dir, echo=not args.quiet)
         if args.dry_run:
             for name, cmd in runner.commands():

@@ -1,0 +1,126 @@
+"""recorder_node: records the stack's topics into a rosbag2 bag in MCAP storage (``recording/bag.py``).
+
+What ``ros2 bag record`` does, on the PyPI wheels that have no rosbag2: every 0.5 s (steady clock) it looks at
+the graph and subscribes, with raw (serialized CDR) subscriptions, to each wanted topic as soon as it has a
+publisher, with the publishers' reliability and durability (best effort if any publisher is best effort, so it
+matches every one). Messages are stamped with the node's clock: the simulated time under ``use_sim_time``
+(messages before the first /clock are not recorded). The bag is finished (MCAP summary, ``metadata.yaml``)
+when the node is destroyed (SIGINT from the stack runner).
+
+Parameters: ``output`` (bag folder, must not exist), ``topics`` (names; default :data:`DEFAULT_TOPICS`),
+``all_topics`` (record every topic with a known type instead), ``image_period`` (s: at most one
+``sensor_msgs/Image`` per topic per period; 0 = every image; default 1.0, a 640x480 frame is 300 kB).
+"""
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from onejoc_ros.nodes.parameters import declare, run_node
+
+DEFAULT_TOPICS: tuple[str, ...] = (
+    "/camera/image_raw", "/camera/camera_info", "/part/pose", "/part/present", "/part/settled", "/part/arrival",
+    "/fence/command", "/joint_states", "/sim/ground_truth", "/sim/fence/state", "/viz/markers", "/executor/plan",
+    "/execute_feed/_action/feedback", "/execute_feed/_action/status", "/plan_feed/_action/feedback",
+    "/plan_feed/_action/status", "/plan_sensorless/_action/status", "/diagnostics", "/clock",
+)
+
+
+def message_class(msgtype: str) -> Any:
+    """The rclpy message class of a type name ``pkg/msg/Name`` or ``pkg/action/Name_FeedbackMessage``."""
+    pkg, kind, name = msgtype.split("/")
+    module = importlib.import_module(f"{pkg}.{kind}")
+    if kind == "action":
+        for suffix, attr in (("_FeedbackMessage", "FeedbackMessage"), ("_Goal", "Goal"), ("_Result", "Result"),
+                             ("_Feedback", "Feedback")):
+            if name.endswith(suffix):
+                return getattr(getattr(module, name[: -len(suffix)]).Impl, attr)
+        raise ValueError(f"unsupported action type {msgtype}")
+    return getattr(module, name)
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(kwargs.pop("node_name", "recorder"), **kwargs)
+        from onejoc_ros.recording.bag import BagWriter
+        output = declare(self, "output", "bag", "bag folder to write (must not exist)")
+        self.declare_parameter("topics", list(DEFAULT_TOPICS))
+        self.wanted = {self.resolve_topic_name(t) for t in self.get_parameter("topics").value}
+        self.all_topics = declare(self, "all_topics", False, "record every topic with a known type")
+        self.image_period = declare(self, "image_period", 1.0, "s between recorded images per topic (0: all)",
+                                    float_range=(0.0, 3600.0))
+        self.bag = BagWriter(output)
+        self._subs: dict[str, Any] = {}
+        self._last_image: dict[str, int] = {}
+        self._unknown: set[str] = set()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.5, self._discover, clock=self._steady)
+        self._discover()
+        self.get_logger().info(f"recording into {output} (MCAP)")
+
+    def _qos(self, topic: str) -> QoSProfile:
+        infos = self.get_publishers_info_by_topic(topic)
+        best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+        latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+        return QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else
+                          ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not types or (not self.all_topics and topic not in self.wanted):
+                continue
+            if not self.count_publishers(topic):
+                continue
+            msgtype = types[0]
+            if not self.bag.known(msgtype):
+                if topic not in self._unknown:
+                    self._unknown.add(topic)
+                    self.get_logger().warning(f"not recording {topic}: no definition of {msgtype}")
+                continue
+            try:
+                cls = message_class(msgtype)
+            except (ImportError, AttributeError, ValueError) as exc:
+                if topic not in self._unknown:
+                    self._unknown.add(topic)
+                    self.get_logger().warning(f"not recording {topic}: {exc}")
+                continue
+            self.bag.add_topic(topic, msgtype)
+            image = msgtype == "sensor_msgs/msg/Image"
+            self._subs[topic] = self.create_subscription(
+                cls, topic, lambda data, t=topic, im=image: self._on_message(t, data, im), self._qos(topic),
+                raw=True)
+
+    def _on_message(self, topic: str, data: bytes, image: bool) -> None:
+        now = self.get_clock().now().nanoseconds
+        if now <= 0:       # simulated time not started yet
+            return
+        if image and self.image_period > 0:
+            last = self._last_image.get(topic)
+            if last is not None and now - last < self.image_period * 1e9:
+                return
+            self._last_image[topic] = now
+        self.bag.write(topic, now, data)
+
+    def destroy_node(self) -> None:
+        if not self.bag.closed:
+            self.bag.close()
+            total = sum(self.bag.counts.values())
+            print(f"recorder: wrote {self.bag.path}: {total} messages on {len(self.bag.counts)} topics", flush=True)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RecorderNode, args=args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+
+__all__ = ["DEFAULT_TOPICS", "RecorderNode", "main", "message_class", "rclpy"]

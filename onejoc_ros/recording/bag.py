@@ -1,0 +1,112 @@
+"""rosbag2 bags in MCAP storage (rosbags), with the project's own message definitions. No ROS import.
+
+:class:`BagWriter` writes serialized (CDR) messages as received from rclpy into ``<dir>/<dir>_0.mcap`` with
+``<dir>/metadata.yaml`` (rosbag2 format version 9), the form ``ros2 bag info`` / ``ros2 bag play`` and
+Foxglove read. Message definitions: the ROS 2 Jazzy store of rosbags (std, geometry, sensor, visualization,
+diagnostic, action, rosgraph messages) plus every ``onejoc_interfaces`` message and action of this
+repository (:func:`project_typestore`: the ``.msg`` files as they are; each ``.action`` as its
+``_Goal``, ``_Result``, ``_Feedback`` and ``_FeedbackMessage`` (goal id + feedback), the types of an
+action's feedback topic).
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Iterable
+
+INTERFACES = Path(__file__).resolve().parents[2] / "onejoc_interfaces"
+PACKAGE = "onejoc_interfaces"
+
+
+class BagError(ValueError):
+    """A bag that cannot be written (existing folder, unknown type, ...)."""
+
+
+def _sections(text: str) -> list[str]:
+    return re.split(r"^---\s*$", text, flags=re.MULTILINE)
+
+
+def interface_definitions(root: Path = INTERFACES) -> dict[str, str]:
+    """``pkg/msg/Name`` -> .msg text for the package's messages and its actions' derived messages."""
+    out: dict[str, str] = {}
+    for f in sorted((root / "msg").glob("*.msg")):
+        out[f"{PACKAGE}/msg/{f.stem}"] = f.read_text()
+    for f in sorted((root / "action").glob("*.action")):
+        parts = _sections(f.read_text())
+        if len(parts) != 3:
+            raise BagError(f"{f}: an action needs goal, result and feedback sections")
+        base = f"{PACKAGE}/action/{f.stem}"
+        for suffix, text in zip(("_Goal", "_Result", "_Feedback"), parts):
+            out[base + suffix] = text
+        # the feedback message's field type is named as a msg (rosbags' definition writer wants "/msg/" in a
+        # field's type); the schema text decodes the same, its top-level name stays the action's
+        out[f"{PACKAGE}/msg/{f.stem}_Feedback"] = parts[2]
+        out[base + "_FeedbackMessage"] = f"unique_identifier_msgs/UUID goal_id\n{PACKAGE}/{f.stem}_Feedback feedback\n"
+    return out
+
+
+def project_typestore():
+    """The rosbags typestore of ROS 2 Jazzy with the project's interfaces registered."""
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict = {}
+    for name, text in interface_definitions().items():
+        # a field type of the same package without "msg/" (e.g. "Primitive[]"): rosbags resolves it in pkg/msg
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+class BagWriter:
+    """A rosbag2 bag (MCAP storage) being written: ``add_topic`` then ``write`` serialized messages."""
+
+    def __init__(self, path: str | Path):
+        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"bag folder {self.path} exists already (rosbag2 writes new bags only)")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.typestore = project_typestore()
+        try:
+            self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+            self._writer.open()
+        except WriterError as exc:
+            raise BagError(str(exc)) from exc
+        self._connections: dict[str, object] = {}
+        self.counts: dict[str, int] = {}
+        self.closed = False
+
+    def known(self, msgtype: str) -> bool:
+        return msgtype in self.typestore.fielddefs
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        if topic in self._connections:
+            return
+        if not self.known(msgtype):
+            raise BagError(f"no message definition for {msgtype} (topic {topic})")
+        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+        self.counts[topic] = 0
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        if self.closed:
+            return
+        self._writer.write(self._connections[topic], int(stamp_ns), data)
+        self.counts[topic] += 1
+
+    def topics(self) -> Iterable[str]:
+        return tuple(self._connections)
+
+    def close(self) -> None:
+        """Finish the MCAP file and write metadata.yaml (idempotent)."""
+        if not self.closed:
+            self.closed = True
+            self._writer.close()
+
+    def __enter__(self) -> "BagWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+__all__ = ["BagError", "BagWriter", "interface_definitions", "project_typestore"]
