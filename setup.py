@@ -35,6 +35,7 @@ setup(
             "executor_node = onejoc_ros.nodes.executor_node:main",
             "fence_driver_node = onejoc_ros.nodes.fence_driver_node:main",
             "recorder_node = onejoc_ros.nodes.recorder_node:main",
+            "viz_node = onejoc_ros.nodes.viz_node:main",
             # the simulated plant, its own process
             "sim_bridge = sim_bridge.bridge:main",
         ],

@@ -201,6 +201,18 @@ def with_recorder(stack: StackDescription, output: str | Path, topics: Sequence[
     return replace(stack, nodes=stack.nodes + (spec,))
 
 
+def with_viz(stack: StackDescription) -> StackDescription:
+    """A copy of ``stack`` with ``viz_node`` (markers on viz/markers, not required), given the executor's cell
+    and part files."""
+    if "viz_node" in stack.node_names:
+        return stack
+    ex = next((n for n in stack.nodes if n.executable == "executor_node"), None)
+    params: dict[str, Any] = {}
+    if ex is not None:
+        params = {k: ex.parameters[k] for k in ("cell_file", "part_file", "use_sim_time") if k in ex.parameters}
+    return replace(stack, nodes=stack.nodes + (NodeSpec("viz_node", "viz_node", parameters=params, required=False),))
+
+
 def parse_override(text: str) -> tuple[str, str, Any]:
     """``node.param=value`` (value in YAML syntax) -> (node, param, value). ``*.param=value``: every node."""
     if "=" not in text:
@@ -238,4 +250,4 @@ def resolve_config_path(path: str | Path) -> Path:
 
 
 __all__ = ["CONFIG_DIR", "NodeSpec", "StackDescription", "StackError", "load_stack", "parse_override",
-           "resolve_config_path", "stack_from_dict", "with_recorder"]
+           "resolve_config_path", "stack_from_dict", "with_recorder", "with_viz"]

@@ -363,13 +363,13 @@ class FeedJob:
         stack = self.stack()
         self.out.mkdir(parents=True, exist_ok=True)
         if self.record is not None:
-            from onejoc_ros.stack.description import with_recorder
+            from onejoc_ros.stack.description import with_recorder, with_viz
             bag = Path(self.record) if self.record else self.out / "bag"
             k = 1
             while (bag.parent / (bag.name + (f"_{k}" if k > 1 else ""))).exists():
                 k += 1   # a bag is written new: the first free name bag, bag_2, ...
             self.bag = bag.parent / (bag.name + (f"_{k}" if k > 1 else ""))
-            stack = with_recorder(stack, self.bag)
+            stack = with_recorder(with_viz(stack), self.bag)   # the bag holds the markers too
         env: dict[str, str] = {"ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE",
                                                                                 "LOCALHOST")}
         with contextlib.ExitStack() as stack_ctx:

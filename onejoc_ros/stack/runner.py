@@ -283,9 +283,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--dry-run", action="store_true", help="print the commands and exit")
     parser.add_argument("--record", metavar="BAG_DIR", default=None,
                         help="also record the stack's topics into a rosbag2 bag (MCAP) in BAG_DIR (must not exist)")
+    parser.add_argument("--viz", action="store_true", help="also start viz_node (markers on viz/markers)")
     args = parser.parse_args(argv)
     try:
         stack = build_stack(args.stack, args.set, _names(args.only), _names(args.without))
+        if args.viz:
+            from onejoc_ros.stack.description import with_viz
+            stack = with_viz(stack)
         if args.record:
             from onejoc_ros.stack.description import with_recorder
             if Path(args.record).exists():

@@ -1,0 +1,115 @@
+"""Markers: the shapes (pure) and viz_node publishing them on viz/markers from the stack's topics."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from onejoc_ros.cell import default_cell
+from onejoc_ros.mechanics import load_part, part_from_dict
+from onejoc_ros.mechanics.random_parts import random_part
+from onejoc_ros.viz import markers as M
+
+from ros_helpers import REPO_ROOT, make_executor, spin_until
+
+
+def test_fence_and_sweep_shapes_follow_the_cell_for_any_angle():
+    rng = np.random.default_rng(3)
+    for sensorless in (False, True):
+        cell = default_cell(sensorless=sensorless)
+        for q in rng.uniform(cell.fence.angle_min, cell.fence.angle_max, 20):
+            seg = M.fence_segment(cell, q)
+            assert math.dist(*seg) == pytest.approx(cell.fence.length)
+            # both ends on the fence line through the pivot at angle q
+            for p in seg:
+                assert abs(-math.sin(q) * p[0] + math.cos(q) * p[1]) < 1e-12
+            names = [s.ns for s in M.fence_shapes(cell, q)]
+            assert names == (["fence", "stops"] if sensorless else ["fence"])
+        a = sorted(rng.uniform(cell.fence.angle_min, cell.fence.angle_max, 2))
+        sweep = M.sweep_shape(cell, [a[0], 0.5 * (a[0] + a[1]), a[1]])
+        assert sweep is not None and len(sweep.points) % 3 == 0
+        # every sweep point lies within the fence's reach, at angles inside [a0, a1] for the end pivot
+        r = np.hypot(*sweep.points.T)
+        assert r.max() <= cell.fence.length * (0.5 if sensorless else 1.0) + 1e-12
+        if not sensorless:
+            ang = np.arctan2(sweep.points[r > 1e-9, 1], sweep.points[r > 1e-9, 0])
+            assert ang.min() >= a[0] - 1e-9 and ang.max() <= a[1] + 1e-9
+    assert M.sweep_shape(default_cell(), [0.2, 0.2]) is None
+
+
+def test_part_outline_is_the_part_at_its_pose_closed():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        part = part_from_dict(random_part(rng))
+        pose = (rng.uniform(0, 0.3), rng.uniform(0, 0.3), rng.uniform(-math.pi, math.pi))
+        s = M.part_outline(part, pose, "part_vision")
+        assert np.allclose(s.points[:-1], part.transformed(*pose)) and np.allclose(s.points[0], s.points[-1])
+
+
+def test_viz_node_publishes_the_cell_part_plan_and_state(ros_context, make_node):
+    from onejoc_interfaces.action import ExecuteFeed
+    from onejoc_interfaces.msg import PartPose, Plan as PlanMsg
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from onejoc_ros.nodes.conversions import plan_to_msg
+    from onejoc_ros.nodes.viz_node import VizNode
+    from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive
+    from onejoc_ros.planning.primitives import FeedContext
+
+    viz = VizNode(context=ros_context, parameter_overrides=[Parameter("rate", value=20.0)])
+    src = make_node("viz_source")
+    got: list = []
+    src.create_subscription(MarkerArray, "viz/markers", got.append, 10)
+    joint = src.create_publisher(JointState, "joint_states", 10)
+    pose_pub = src.create_publisher(PartPose, "part/pose", qos_profile_sensor_data)
+    truth_pub = src.create_publisher(PartPose, "sim/ground_truth", 10)
+    plan_pub = src.create_publisher(PlanMsg, "executor/plan", QoSProfile(
+        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    fb_pub = src.create_publisher(ExecuteFeed.Impl.FeedbackMessage, "execute_feed/_action/feedback", 10)
+    part = load_part(REPO_ROOT / "config" / "parts" / "right_triangle.yaml")
+    ctx = FeedContext(part, default_cell())
+    e = ctx.edges[1]
+    plan = Plan("sensor_based", part.name, (Primitive(
+        "turn", {"theta_plus": 0.6}, (FenceMotion.move(0.6), FenceMotion.move(0.0)), edge_before=ctx.edges[0].normal,
+        edge_after=e.normal, radius_before=0.12, radius_after=0.15, duration=2.0),))
+    executor = make_executor(ros_context, [viz, src])
+    try:
+        spin_until(executor, lambda: joint.get_subscription_count() > 0 and plan_pub.get_subscription_count() > 0
+                   and fb_pub.get_subscription_count() > 0 and pose_pub.get_subscription_count() > 0
+                   and truth_pub.get_subscription_count() > 0, 20.0, "viz_node subscribed")
+        joint.publish(JointState(name=["fence"], position=[0.3], velocity=[0.0]))
+        pose_pub.publish(PartPose(x=0.15, y=0.05, theta=0.2))
+        truth_pub.publish(PartPose(x=0.151, y=0.05, theta=0.21))
+        plan_pub.publish(plan_to_msg(plan, part))
+        fb = ExecuteFeed.Impl.FeedbackMessage()
+        fb.feedback.part_index, fb.feedback.primitive_count, fb.feedback.primitive_type = 1, 1, "turn"
+        fb.feedback.progress = 0.5
+        fb_pub.publish(fb)
+
+        def complete():
+            if not got:
+                return False
+            ns = {m.ns for m in got[-1].markers}
+            return {"belt", "fence", "part_vision", "part_truth", "plan_poses", "fence_sweep", "state"} <= ns and \
+                "turn" in next(m.text for m in got[-1].markers if m.ns == "state")
+        spin_until(executor, complete, 20.0, "a marker array with every namespace")
+    finally:
+        executor.shutdown()
+        viz.destroy_node()
+    arr = got[-1]
+    assert arr.markers[0].action == Marker.DELETEALL
+    by_ns = {m.ns: m for m in arr.markers[1:]}
+    assert all(m.header.frame_id == "belt" for m in arr.markers[1:])
+    fence = [(p.x, p.y) for p in by_ns["fence"].points]
+    assert np.allclose(fence, M.fence_segment(default_cell(), 0.3))
+    outline = np.array([(p.x, p.y) for p in by_ns["part_vision"].points])
+    assert np.allclose(outline[:-1], part.transformed(0.15, 0.05, 0.2))
+    predicted = np.array([(p.x, p.y) for p in by_ns["plan_poses"].points])
+    assert np.allclose(predicted[:-1], part.transformed(*ctx.pose(1, 0.15, 0.0)))
+    assert by_ns["part_truth"].color.r > 0.9 and by_ns["part_vision"].color.g > 0.5   # two colours
+    text = by_ns["state"].text
+    assert "part 2: primitive 1/1 turn 50%" in text and "fence 17.2 deg" in text
