@@ -29,6 +29,7 @@ setup(
             "onejoc-stack = onejoc_ros.stack.runner:main",
             "onejoc-feed = onejoc_ros.stack.feed:main",
             "onejoc-part = onejoc_ros.cad.cli:main",
+            "onejoc-ros = onejoc_ros.introspect.cli:main",
             # nodes, started the `ros2 run onejoc_ros <executable>` way
             "vision_node = onejoc_ros.nodes.vision_node:main",
             "planner_node = onejoc_ros.nodes.planner_node:main",

@@ -113,3 +113,62 @@ def test_viz_node_publishes_the_cell_part_plan_and_state(ros_context, make_node)
     assert by_ns["part_truth"].color.r > 0.9 and by_ns["part_vision"].color.g > 0.5   # two colours
     text = by_ns["state"].text
     assert "part 2: primitive 1/1 turn 50%" in text and "fence 17.2 deg" in text
+
+
+def test_render_bag_draws_markers_image_and_plots(tmp_path):
+    """A bag written with the recorder's writer (messages serialized by rosbags), rendered as the Foxglove layout."""
+    import matplotlib.image as mpimg
+
+    from onejoc_ros.recording.bag import BagWriter
+    from onejoc_ros.viz.render_bag import main as render_main, read_bag
+    bag = tmp_path / "bag"
+    w = BagWriter(bag)
+    S = w.typestore.types
+    T = S["builtin_interfaces/msg/Time"]
+    H = S["std_msgs/msg/Header"]
+    cell = default_cell()
+    shapes = [M.belt_shape(cell)] + M.fence_shapes(cell, 0.4) + [M.text_shape("part 1: primitive 1/2 turn 50%")]
+    P, C = S["geometry_msgs/msg/Point"], S["std_msgs/msg/ColorRGBA"]
+    Pose, Q, V = S["geometry_msgs/msg/Pose"], S["geometry_msgs/msg/Quaternion"], S["geometry_msgs/msg/Vector3"]
+    Mk, D = S["visualization_msgs/msg/Marker"], S["builtin_interfaces/msg/Duration"]
+    kinds = {"line_strip": 4, "line_list": 5, "triangle_list": 11, "text": 9}
+
+    def marker(s, i):
+        pos = P(x=float(s.points[0][0]), y=float(s.points[0][1]), z=0.0) if s.kind == "text" else P(x=0.0, y=0.0, z=0.0)
+        return Mk(header=H(stamp=T(sec=1, nanosec=0), frame_id="belt"), ns=s.ns, id=i, type=kinds[s.kind], action=0,
+                  pose=Pose(position=pos, orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0)),
+                  scale=V(x=s.width, y=s.width, z=s.width), color=C(r=s.color[0], g=s.color[1], b=s.color[2],
+                                                                     a=s.color[3]),
+                  lifetime=D(sec=0, nanosec=0), frame_locked=False,
+                  points=[] if s.kind == "text" else [P(x=float(x), y=float(y), z=0.0) for x, y in s.points],
+                  colors=[], texture_resource="", texture=S["sensor_msgs/msg/CompressedImage"](
+                      header=H(stamp=T(sec=0, nanosec=0), frame_id=""), format="", data=np.zeros(0, np.uint8)),
+                  uv_coordinates=[], text=s.text, mesh_resource="",
+                  mesh_file=S["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+                  mesh_use_embedded_materials=False)
+    arr = S["visualization_msgs/msg/MarkerArray"](markers=[marker(s, i) for i, s in enumerate(shapes)])
+    for topic, msgtype in (("/viz/markers", "visualization_msgs/msg/MarkerArray"),
+                           ("/joint_states", "sensor_msgs/msg/JointState"),
+                           ("/part/pose", "onejoc_interfaces/msg/PartPose"),
+                           ("/camera/image_raw", "sensor_msgs/msg/Image")):
+        w.add_topic(topic, msgtype)
+    ser = w.typestore.serialize_cdr
+    for k in range(10):
+        t = int(1e9 + k * 1e8)
+        w.write("/viz/markers", t, ser(arr, "visualization_msgs/msg/MarkerArray"))
+        w.write("/joint_states", t, ser(S["sensor_msgs/msg/JointState"](
+            header=H(stamp=T(sec=1, nanosec=0), frame_id=""), name=["fence"], position=np.array([0.04 * k]),
+            velocity=np.array([0.0]), effort=np.zeros(0)), "sensor_msgs/msg/JointState"))
+        w.write("/part/pose", t, ser(S["onejoc_interfaces/msg/PartPose"](
+            header=H(stamp=T(sec=1, nanosec=0), frame_id="belt"), part_name="tri", x=0.1, y=0.01 * k, theta=0.0,
+            confidence=1.0, symmetry=6.28), "onejoc_interfaces/msg/PartPose"))
+    w.write("/camera/image_raw", int(1e9), ser(S["sensor_msgs/msg/Image"](
+        header=H(stamp=T(sec=1, nanosec=0), frame_id="camera"), height=4, width=6, encoding="mono8", is_bigendian=0,
+        step=6, data=np.arange(24, dtype=np.uint8)), "sensor_msgs/msg/Image"))
+    w.close()
+    data = read_bag(bag, ["/joint_states", "/part/pose"])
+    assert [m.position[0] for _, m in data["/joint_states"]] == pytest.approx([0.04 * k for k in range(10)])
+    out = tmp_path / "view.png"
+    assert render_main([str(bag), "-o", str(out)]) == 0
+    assert mpimg.imread(out).shape[1] > 800
+    assert render_main([str(tmp_path / "missing_bag"), "-o", str(out)]) == 2
