@@ -32,11 +32,14 @@ setup(
             "onejoc-campaign = onejoc_ros.execution.campaign:main",
             "onejoc-hw = onejoc_ros.hw_check:main",
             "onejoc-part = onejoc_ros.cad.cli:main",
+            "onejoc-ros = onejoc_ros.introspect.cli:main",
             # nodes, started the `ros2 run onejoc_ros <executable>` way
             "vision_node = onejoc_ros.nodes.vision_node:main",
             "planner_node = onejoc_ros.nodes.planner_node:main",
             "executor_node = onejoc_ros.nodes.executor_node:main",
             "fence_driver_node = onejoc_ros.nodes.fence_driver_node:main",
+            "recorder_node = onejoc_ros.nodes.recorder_node:main",
+            "viz_node = onejoc_ros.nodes.viz_node:main",
             # the simulated plant, its own process
             "sim_bridge = sim_bridge.bridge:main",
         ],
