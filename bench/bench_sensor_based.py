@@ -16,7 +16,12 @@ is given):
   fastest ``LAYER_STATES`` 1 mm radius bins. ``nlp_vs_grid`` = optimum / grid - 1 (< 0: the optimiser is
   better); ``grid_resolution_time_s``: what one grid step of one angle costs (push and drop of 3 deg).
 
+Cold planning (issue 13.4): the first plan of an unseen random part (3-8 stable edges) in a fresh process, and
+a second plan of it from another lane start, CPU seconds, with ``--baseline DIR`` (a checkout of an older
+commit) the same cases on both side by side; bench/results/sensor_based_cold.json.
+
     ./run python bench/bench_sensor_based.py      # prints the table, writes bench/results/sensor_based.json
+    ./run python bench/bench_sensor_based.py --cold-only --baseline /tmp/old   # the cold section only
 """
 from __future__ import annotations
 
@@ -43,6 +48,7 @@ LAYER_STATES = 12
 WARM_RUNS = 3
 NLP_SEQUENCES = 6          # the optimiser's best over the first sequences by lower bound (plan_feed's loop)
 RESULTS = ROOT / "bench" / "results" / "sensor_based.json"
+COLD_RESULTS = ROOT / "bench" / "results" / "sensor_based_cold.json"
 UNREACHABLE = "default goal radius is not reachable"
 
 
@@ -156,7 +162,94 @@ def timed_plan(part, cell, start, goal):
     return plan, err, time.perf_counter() - w0, time.process_time() - c0
 
 
+# ------------------------------------------------------------------------------------------------ cold planning
+
+COLD_WORKER = r"""
+import json, math, sys, time
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from onejoc_ros.cell import default_cell
+from onejoc_ros.mechanics.part import part_from_dict
+from onejoc_ros.planning import primitives as P
+from onejoc_ros.planning import sensor_based as S
+desc = json.loads(sys.argv[2]); starts = json.loads(sys.argv[3])
+cell = default_cell(); part = part_from_dict(desc)
+out = []
+for edge, x, goal in starts:
+    pose = P.FeedContext(part, cell).pose(edge, x, 0.0)
+    w0, c0 = time.perf_counter(), time.process_time()
+    try:
+        plan = S.plan_feed(part, cell, pose, goal_edge=goal); d = plan.duration
+    except S.PlanningError as exc:
+        d = None
+    out.append({"cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - w0, "duration_s": d})
+print("RESULT " + json.dumps(out))
+"""
+
+
+def cold_planning(baseline: str | None, count: int, seed: int) -> dict:
+    """First plan of an unseen part (a fresh process: no cache of any kind) and a second plan of the same part
+    from another lane start (warm: what the part and cell alone decide is cached), CPU seconds, for random
+    parts with 3-8 stable edges; with ``baseline`` (a checkout of an older commit) the same cases run on it
+    in the same run, side by side."""
+    import subprocess
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    from onejoc_ros.mechanics.radius import stable_edges
+    rng = np.random.default_rng(seed)
+    rows = []
+    for desc in random_parts(seed, 10 * count, kinds=("convex", "trapezoid", "house", "l_shape", "regular", "star")):
+        k = len(stable_edges(part_from_dict(desc)))
+        if not 3 <= k <= 8:
+            continue
+        starts = [(int(rng.integers(k)), float(rng.uniform(0.11, 0.21)), int(rng.integers(k))) for _ in range(2)]
+        row = {"part": desc["name"], "stable_edges": k}
+        for label, root in (("new", str(ROOT)), ("baseline", baseline)):
+            if root is None:
+                continue
+            res = subprocess.run([sys.executable, "-c", COLD_WORKER, root, json.dumps(desc), json.dumps(starts)],
+                                 capture_output=True, text=True)
+            line = next((ln for ln in res.stdout.splitlines() if ln.startswith("RESULT ")), None)
+            if line is None:
+                row[label] = {"error": res.stderr[-300:]}
+                continue
+            cold, warm = json.loads(line[7:])
+            row[label] = {"cold_cpu_s": cold["cpu_s"], "warm_cpu_s": warm["cpu_s"], "cold_wall_s": cold["wall_s"],
+                          "warm_wall_s": warm["wall_s"], "durations_s": [cold["duration_s"], warm["duration_s"]]}
+        rows.append(row)
+        print(f"{desc['name']:<16} k {k}  " + "  ".join(
+            f"{lab}: cold {row[lab].get('cold_cpu_s', math.nan):6.2f} s warm {row[lab].get('warm_cpu_s', math.nan):6.2f} s"
+            f" plans {row[lab].get('durations_s')}" for lab in ("new", "baseline") if lab in row), flush=True)
+        if len(rows) >= count:
+            break
+    summary = {}
+    for lab in ("new", "baseline"):
+        vals = [r[lab] for r in rows if lab in r and "cold_cpu_s" in r[lab]]
+        if vals:
+            summary[lab] = {"median_cold_cpu_s": statistics.median(v["cold_cpu_s"] for v in vals),
+                            "median_warm_cpu_s": statistics.median(v["warm_cpu_s"] for v in vals),
+                            "median_cold_wall_s": statistics.median(v["cold_wall_s"] for v in vals),
+                            "median_warm_wall_s": statistics.median(v["warm_wall_s"] for v in vals), "parts": len(vals)}
+    if "new" in summary and "baseline" in summary:
+        summary["cold_speedup"] = summary["baseline"]["median_cold_cpu_s"] / summary["new"]["median_cold_cpu_s"]
+        summary["warm_speedup"] = summary["baseline"]["median_warm_cpu_s"] / summary["new"]["median_warm_cpu_s"]
+    print(json.dumps(summary, indent=2))
+    return {"summary": summary, "rows": rows}
+
+
 def main() -> int:
+    import argparse
+    ap = argparse.ArgumentParser(description="sensor-based planner benchmark")
+    ap.add_argument("--cold-only", action="store_true", help="only the cold/warm planning section")
+    ap.add_argument("--baseline", default=None, help="a checkout of an older commit to time side by side")
+    ap.add_argument("--cold-parts", type=int, default=8)
+    args = ap.parse_args()
+    cold = cold_planning(args.baseline, args.cold_parts, 41)
+    COLD_RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    COLD_RESULTS.write_text(json.dumps(cold, indent=2))
+    print(f"wrote {COLD_RESULTS}")
+    if args.cold_only:
+        return 0
     cell = default_cell()
     rows = []
     for part in parts():

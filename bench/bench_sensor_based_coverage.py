@@ -125,9 +125,17 @@ def main() -> int:
                 row.update(planned=False, category=ref.category, geometric=ref.geometric,
                            quantities=dict(ref.quantities), message=msg[:400])
             rows.append(row)
+            _write(args, rows, plant_rows)       # after every start: a partial run keeps its rows
             print(f"{desc['name']:<16} k {ctx0.k:>2} {edge}->{goal} x {x:.3f}  cpu {cpu:6.2f} s  "
                   + (f"plan {plan.duration:6.2f} s  check {'ok' if row['checked'] else 'FAIL'}" if plan is not None
                      else f"refused [{ref.category}] {msg[:90]}"), flush=True)
+    summary = _write(args, rows, plant_rows)
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _write(args, rows, plant_rows) -> dict:
     n = len(rows)
     planned = sum(r["planned"] for r in rows)
     cats = collections.Counter(r["category"] for r in rows if not r["planned"])
@@ -143,12 +151,10 @@ def main() -> int:
         "plant_runs": len(plant_rows), "plant_ok": sum(r["ok"] for r in plant_rows),
         "seed": args.seed, "parts": args.parts, "starts_per_part": args.starts, "lane_m": LANE,
     }
-    print(json.dumps(summary, indent=2))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"summary": summary, "rows": rows, "plant": plant_rows}, indent=2))
-    print(f"wrote {out}")
-    return 0
+    return summary
 
 
 if __name__ == "__main__":

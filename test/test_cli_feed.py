@@ -78,3 +78,15 @@ def test_feed_bad_input_exits_2_with_one_line(args, words):
     assert words in r.stderr
     if "usage" not in r.stderr:
         assert len(lines) == 1
+
+
+def test_feed_refusal_is_printed_as_data_with_json(tmp_path):
+    """A refusal with --json: exit 2, the error line on stderr, the refusal (category, numbers) on stdout."""
+    narrow = tmp_path / "narrow_belt.yaml"
+    narrow.write_text((ROOT / "config/cell_sensor_based.yaml").read_text().replace("x_max: 0.35", "x_max: 0.025"))
+    r = run(str(ROOT / "config/parts/rectangle.yaml"), "--start", "0.1", "0.0", "0.0", "--cell", str(narrow),
+            "--json")
+    assert r.returncode == 2 and "no stable push is possible" in r.stderr
+    out = json.loads(r.stdout)
+    assert out["refused"] and out["category"] == "cell_too_small" and out["geometric"]
+    assert out["quantities"]["belt_width"] == pytest.approx(0.025)

@@ -205,3 +205,26 @@ def test_trapezoid_min_radius_is_monotone_and_stable_beyond():
         # uniform (known) pressure <= the worst case over pressures on the part <= the disc worst case
         ru, rp = min_contact_radius(p, e, 20.0, 0.3), min_contact_radius(p, e, 20.0, 0.3, "any_on_part")
         assert ru <= rp * (1 + 1e-6) + 1e-9
+
+
+def test_vectorised_push_margins_equal_push_check_on_random_parts():
+    """push_margins (arrays of radii and fence angles; the planner's push-radius tables) is push_check's margin,
+    on seeded random outlines, also with the coarse quadrature where the rotation centre is outside the part."""
+    from onejoc_ros.mechanics.friction import coarse_quadrature, push_margins
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    rng = np.random.default_rng(5)
+    for desc in random_parts(21, 4, kinds=("convex", "l_shape", "star", "house")):
+        part = part_from_dict(desc)
+        for e in stable_edges(part):
+            radii = e.foot_margins[0] + rng.uniform(0.0, 0.25, 5)
+            qs = rng.uniform(-1.4, 1.4, 5)
+            got = push_margins(part, e, radii, 10.0, 0.3, qs)
+            ref = [push_check(part, e, float(r), 10.0, 0.3, fence_angle=float(q)).margin for r, q in zip(radii, qs)]
+            assert np.allclose(got, ref, atol=1e-10, rtol=0)
+            grid = push_margins(part, e, radii[:, None], 10.0, 0.3, qs[None, :])
+            assert grid.shape == (5, 5) and np.allclose(np.diag(grid), got, atol=1e-12, rtol=0)
+            # the rotation centre (-cos q, sin q) v / omega is 0.1 m from the pivot: outside a part beyond 0.2 m
+            far = radii + 0.2
+            coarse = push_margins(part, e, far, 10.0, 0.3, qs, quadrature=coarse_quadrature(part))
+            assert np.allclose(coarse, push_margins(part, e, far, 10.0, 0.3, qs), atol=1e-6, rtol=0)

@@ -4,7 +4,9 @@ The sensor-based plan (sensor_based.plan_feed) as a table, or with ``--json`` on
 ``primitives`` (each: ``type`` in stable_push, turn, jog_in, jog_out, convergent_turn; ``parameters`` in
 rad / m; ``edge_before``, ``edge_after`` outward normal angles, rad; ``radius_before``, ``radius_after``, m;
 ``fence_angles`` visited, rad; ``start_time``, ``duration``, s), ``goal_edge`` (index), ``goal_edge_normal``
-(rad), ``goal_radius`` (m), ``duration`` (s), ``notes``. Bad input: exit 2 with one line naming the problem.
+(rad), ``goal_radius`` (m), ``duration`` (s), ``notes``. Bad input: exit 2 with one line naming the problem; a
+refusal with ``--json`` also prints ``{"refused": true, "category", "geometric", "quantities", "message"}``
+(sensor_based.Refusal) on stdout.
 """
 from __future__ import annotations
 
@@ -88,7 +90,16 @@ def run(args: argparse.Namespace) -> int:
         fail(f"--start must be finite numbers, got {args.start}")
     if args.goal_radius is not None and not (math.isfinite(args.goal_radius) and args.goal_radius > 0):
         fail(f"--goal-radius must be a positive number of metres, got {args.goal_radius}")
-    plan = plan_feed(part, cell, tuple(args.start), goal_edge=args.goal_edge, goal_radius=args.goal_radius)
+    from onejoc_ros.planning.sensor_based import PlanningError
+    try:
+        plan = plan_feed(part, cell, tuple(args.start), goal_edge=args.goal_edge, goal_radius=args.goal_radius)
+    except PlanningError as exc:
+        if args.json:     # the refusal as data on stdout (the error line on stderr, exit 2, as every refusal)
+            ref = exc.refusal
+            print(json.dumps({"refused": True, "category": ref.category, "geometric": ref.geometric,
+                              "quantities": {k: float(v) for k, v in ref.quantities.items()},
+                              "message": str(exc)}, indent=2))
+        raise
     edges = stable_edges(part)
     goal_index = min(range(len(edges)), key=lambda i: abs(math.remainder(edges[i].normal - plan.goal_edge,
                                                                              2 * math.pi)))

@@ -217,20 +217,27 @@ class FeedContext:
         (RMIN_SPEED_FRACTIONS of the push speed): slow pushes at steep angles slip (docs "Stable push")."""
         return all(self.push_stable(edge, radius, q, f * self.w_push) > 0 for f in RMIN_SPEED_FRACTIONS)
 
-    def _rmin_at(self, edge: int, q: float, lower: float | None = None) -> float:
-        """Smallest radius in [m0, L - m1] with a stable push at fence angle q (bisection, RMIN_TOL; the
-        scalar reference of the vectorised table, ``_compute_table``)."""
+    def _rmin_at(self, edge: int, q: float, lower: float | None = None, coarse: bool = False) -> float:
+        """Smallest radius in [m0, L - m1] with a stable push at fence angle q (bisection, RMIN_TOL; started
+        from ``lower`` when the push is unstable there). ``coarse``: the push tests on the coarse quadrature
+        (``_push_ok_many``)."""
         m0, m1 = self.edges[edge].foot_margins
         lo, hi = m0, max(self.L - m1, m0)
-        if not self._push_ok(edge, hi, q):
+        if coarse:
+            def ok(r: float) -> bool:
+                return bool(self._push_ok_many(edge, np.asarray(r), np.asarray(q), True))
+        else:
+            def ok(r: float) -> bool:
+                return self._push_ok(edge, r, q)
+        if not ok(hi):
             return math.inf
-        if lower is not None and lower > lo and lower < hi and not self._push_ok(edge, lower, q):
+        if lower is not None and lower > lo and lower < hi and not ok(lower):
             lo = lower
-        elif self._push_ok(edge, lo, q):
+        elif ok(lo):
             return lo
         while hi - lo > RMIN_TOL:
             mid = 0.5 * (lo + hi)
-            if self._push_ok(edge, mid, q):
+            if ok(mid):
                 hi = mid
             else:
                 lo = mid
@@ -250,26 +257,22 @@ class FeedContext:
         return ok
 
     def _compute_table(self, edge: int, qs: np.ndarray) -> np.ndarray:
-        """Minimum stable-push radius at every grid angle ``qs``, all nodes at once: a vectorised bisection
-        (RMIN_TOL) on the coarse quadrature, the result confirmed with the default one (stepped up by RMIN_TOL
-        where it is not stable: the conservative side). inf where the push is unstable on the whole fence;
-        taken to grow with |q| away from 0 (a node beyond an inf one is inf), as the scalar version did."""
-        m0, m1 = self.edges[edge].foot_margins
-        lo0, hi0 = m0, max(self.L - m1, m0)
+        """Minimum stable-push radius at every grid angle ``qs``: from the node nearest 0 outward, each node's
+        bisection started from its inner neighbour's value (the minimum radius grows with |q| away from 0; a
+        node beyond an unstable one is unstable), the push tests on the coarse quadrature; the results are then
+        confirmed with the default quadrature in one vectorised test (stepped up by RMIN_TOL where not stable:
+        the conservative side; it does not happen on the config or random parts, the quadratures agree to
+        about 1e-12 of the margin)."""
         n = len(qs)
         vals = np.full(n, math.inf)
-        ok_hi = self._push_ok_many(edge, np.full(n, hi0), qs, True)
-        ok_lo = self._push_ok_many(edge, np.full(n, lo0), qs, True)
-        vals[ok_hi & ok_lo] = lo0
-        act = np.flatnonzero(ok_hi & ~ok_lo)
-        lo, hi = np.full(len(act), lo0), np.full(len(act), hi0)
-        qa = qs[act]
-        while len(act) and float(np.max(hi - lo)) > RMIN_TOL:
-            mid = 0.5 * (lo + hi)
-            ok = self._push_ok_many(edge, mid, qa, True)
-            hi = np.where(ok, mid, hi)
-            lo = np.where(ok, lo, mid)
-        vals[act] = hi
+        i0 = int(np.argmin(np.abs(qs)))
+        order = [i0] + list(range(i0 + 1, n)) + list(range(i0 - 1, -1, -1))
+        for i in order:
+            inner = None if i == i0 else vals[i - 1 if i > i0 else i + 1]
+            if inner is not None and not math.isfinite(inner):
+                continue
+            vals[i] = self._rmin_at(edge, float(qs[i]), None if inner is None else float(inner), coarse=True)
+        hi0 = max(self.L - self.edges[edge].foot_margins[1], self.edges[edge].foot_margins[0])
         fin = np.flatnonzero(np.isfinite(vals))
         for _ in range(8):
             if not len(fin):
@@ -280,13 +283,6 @@ class FeedContext:
             fin = fin[bad]
             vals[fin] = np.where(vals[fin] + RMIN_TOL <= hi0, vals[fin] + RMIN_TOL, math.inf)
             fin = fin[np.isfinite(vals[fin])]
-        i0 = int(np.argmin(np.abs(qs)))
-        for i in range(i0 + 1, n):
-            if not math.isfinite(vals[i - 1]):
-                vals[i] = math.inf
-        for i in range(i0 - 1, -1, -1):
-            if not math.isfinite(vals[i + 1]):
-                vals[i] = math.inf
         return vals
 
     def _node(self, edge: int, i: int) -> float:

@@ -31,7 +31,7 @@ from onejoc_ros.mechanics.part import Part
 from onejoc_ros.planning.plan import Plan, timed
 from onejoc_ros.planning.primitives import (BALANCE_MARGIN, FENCE_END_MARGIN, FeedContext, Prediction,
                                             PrimitiveInfeasible, RestState, convergent_turn, jog_in, jog_out,
-                                            stable_push, to_primitive, turn)
+                                            settle_hold, stable_push, to_primitive, turn)
 from onejoc_ros.planning.trajectory import move_time
 
 POSE_ANGLE_TOL = math.radians(3.0)   # rad, sensed orientation vs the nearest stable edge
@@ -64,11 +64,13 @@ REFUSAL_CATEGORIES: dict[str, str] = {
     "near_fence_end": "the part rests so near the fence's end that no catch lands it on the fence",
     "rotation_out_of_reach": "the rotation to the goal edge needs a catch beyond the cell's fence angle range",
     "push_radius": "every turn that reaches the next edge needs a stable push at a radius the fence does not have",
+    "catch_off_fence": "every catch steep enough to reach the next edge lands, or slides while it settles, "
+                       "beyond the fence's end",
     # not geometric: the search found nothing (a planner gap)
     "search_exhausted": "the search found no feasible parameters (no geometric reason identified)",
 }
 GEOMETRIC_REFUSALS = frozenset({"cell_too_small", "near_pivot", "near_fence_end", "rotation_out_of_reach",
-                                "push_radius"})
+                                "push_radius", "catch_off_fence"})
 
 
 @dataclass(frozen=True)
@@ -983,45 +985,83 @@ def _reach_refusal(ctx: FeedContext, a: int, goal: int) -> Refusal:
                                              "friction_angle": ctx.friction_angle})
 
 
-def diagnose(ctx: FeedContext, state: RestState, goal: int) -> Refusal:
-    """The geometric reason (with numbers) why no plan from ``state`` to ``goal`` exists, when there is one the
-    models show directly; else ``search_exhausted``.
+def _step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]] | None:
+    """Why no turn or convergent turn can take edge a to edge b in this cell, from any radius (a necessary
+    condition of the models, with numbers), or None when none of these bounds excludes it.
 
-    push_radius: every step sequence has a step a -> b whose push up to the smallest theta_plus that can reach
-    b (the needed rotation less the steepest catch's extra rotation |angle_min| - atan mu) needs a contact
-    radius beyond the edge's reach on the fence (L - m1 - 1 mm); the minimum stable-push radius R_a(q) grows
-    with |q|, so no larger theta_plus does better (docs "Stable push")."""
+    The effective catch rotation is theta_plus + max(0, |theta_minus| - atan mu) >= N (the needed rotation,
+    catch margin included). A push up to theta_plus needs r >= R_a(theta_plus) (the minimum stable-push radius,
+    growing with |q|) and r <= L - m1 - 1 mm. A catch at theta_minus steeper than the friction angle must land
+    on the fence: the part falls straight down the belt (x fixed), the fence at theta_minus spans x in
+    [0, L cos theta_minus], and the part's lowest x at the release (its hull at radius R_a(theta_plus), which
+    only grows with r) must be within that span. Over theta_plus on a 1 deg grid (with theta_minus the least
+    steep that reaches N): "push_radius" when no theta_plus has a stable push on the fence, "catch_off_fence"
+    when every one that has lands beyond the fence's end."""
+    need = _needed_rotation(ctx, a, b)
+    mu = ctx.friction_angle
+    m1 = ctx.margins_of(a)[1]
+    r_max = ctx.L - m1 - FENCE_END_MARGIN
+    extra_max = max(-ctx.q_min - mu, 0.0)
+    tp_lo = max(need - extra_max, 1e-3)
+    if tp_lo > ctx.q_max:
+        return ("rotation_out_of_reach", {"edge": a, "next_edge": b, "needed_rotation": need,
+                                          "max_rotation": _max_effective_rotation(ctx)})
+    tps = np.arange(tp_lo, ctx.q_max + 1e-9, math.radians(1.0))
+    best_push = math.inf
+    best_catch: tuple[float, float, float, float] | None = None   # (excess, theta_plus, x part, x fence)
+    for tp in (float(t) for t in tps):
+        r = ctx.push_radius_needed(a, 0.0, tp)
+        if not r <= r_max:
+            best_push = min(best_push, r)
+            continue
+        tm = -(max(need - tp, 0.0) + mu) if need > tp else 0.0
+        if tm >= -mu:
+            return None                       # a catch within the friction angle: no landing bound here
+        x_part = float(np.min(ctx.world_hull(a, max(r, ctx.margins_of(a)[0]), float(tp))[:, 0]))
+        # where the lowest point lands on the fence, and how far the part slides down it during the
+        # shortest hold (settle_hold of the roll onto b) at the slide speed of the stationary steep fence
+        s_land = x_part / math.cos(tm)
+        phi_c = ctx.edges[a].normal - (float(tp) - tm)
+        nb = ctx.edges[b].normal
+        nb += TWO_PI * round((phi_c - nb) / TWO_PI)
+        slide = max(ctx.slide_speed(tm), 0.0) * settle_hold(ctx, abs(nb - phi_c))
+        excess = s_land + slide - (ctx.L - FENCE_END_MARGIN)
+        if excess <= 0:
+            return None
+        if best_catch is None or excess < best_catch[0]:
+            best_catch = (excess, float(tp), s_land, slide, tm)
+    if best_catch is None:
+        return ("push_radius", {"edge": a, "next_edge": b, "theta_plus": tp_lo, "needed_rotation": need,
+                                "min_stable_push_radius": ctx.push_radius_needed(a, 0.0, tp_lo),
+                                "max_radius_on_fence": r_max, "fence_length": ctx.L})
+    _, tp, s_land, slide, tm = best_catch
+    return ("catch_off_fence", {"edge": a, "next_edge": b, "theta_plus": tp, "theta_minus": tm,
+                                "needed_rotation": need, "landing_abscissa": s_land, "min_slide": slide,
+                                "fence_length": ctx.L})
+
+
+def diagnose(ctx: FeedContext, state: RestState, goal: int) -> Refusal:
+    """The geometric reason (with numbers) why no plan from ``state`` to ``goal`` exists, when the models'
+    necessary conditions show one (``_step_block``: every step sequence has a step that no turn or convergent
+    turn can make from any radius); else ``search_exhausted``."""
     seqs = edge_sequences(ctx, state.edge, goal, dense=True)
     if not seqs:
         return _reach_refusal(ctx, state.edge, goal)
-    extra = max(-ctx.q_min - ctx.friction_angle, 0.0)
-    worst: tuple[float, float, int, int, float] | None = None    # (excess, need, a, b, theta_plus) per sequence
-    blocked_all = True
+    cache: dict[tuple[int, int], tuple[str, dict[str, float]] | None] = {}
+    first = None
     for seq in seqs:
         blocked = None
         for st in seq:
-            a, b = st.edges
-            tp = max(_needed_rotation(ctx, a, b) - extra, 1e-3)
-            need = ctx.push_radius_needed(a, 0.0, tp)
-            m1 = ctx.margins_of(a)[1]
-            r_max = ctx.L - m1 - FENCE_END_MARGIN
-            if tp > ctx.q_max or not need <= r_max:
-                ex = (need - r_max) if math.isfinite(need) else math.inf
-                blocked = (ex, need, a, b, tp)
+            key = st.edges
+            if key not in cache:
+                cache[key] = _step_block(ctx, *key)
+            if cache[key] is not None:
+                blocked = cache[key]
                 break
         if blocked is None:
-            blocked_all = False
-            break
-        if worst is None or blocked[0] < worst[0]:
-            worst = blocked
-    if blocked_all and worst is not None:
-        _, need, a, b, tp = worst
-        m1 = ctx.margins_of(a)[1]
-        return Refusal("push_radius", {"edge": a, "next_edge": b, "theta_plus": tp,
-                                       "min_stable_push_radius": need,
-                                       "max_radius_on_fence": ctx.L - m1 - FENCE_END_MARGIN,
-                                       "fence_length": ctx.L})
-    return Refusal("search_exhausted", {"sequences": len(seqs)})
+            return Refusal("search_exhausted", {"sequences": len(seqs)})
+        first = first or blocked
+    return Refusal(first[0], first[1])
 
 
 def _diagnosis_text(r: Refusal | None) -> str:
@@ -1035,6 +1075,16 @@ def _diagnosis_text(r: Refusal | None) -> str:
                 f"push up to at least {math.degrees(q['theta_plus']):.1f} deg needs a minimum stable-push radius "
                 f"{need_s}, beyond the {q['max_radius_on_fence']:.4f} m the edge reaches on the "
                 f"{q['fence_length']:g} m fence")
+    if r.category == "catch_off_fence":
+        return (f": every sequence needs a step from edge {int(q['edge'])} to edge {int(q['next_edge'])} "
+                f"({math.degrees(q['needed_rotation']):.1f} deg of catch rotation); the best, a push to "
+                f"{math.degrees(q['theta_plus']):.1f} deg at the minimum stable-push radius and a catch at "
+                f"{math.degrees(q['theta_minus']):.1f} deg, lands the part at {q['landing_abscissa']:.4f} m "
+                f"along the fence, and it slides at least {q['min_slide']:.4f} m further down the steep fence "
+                f"while it settles: beyond the {q['fence_length']:g} m fence")
+    if r.category == "rotation_out_of_reach":
+        return (f": the step from edge {int(q.get('edge', -1))} needs {math.degrees(q['needed_rotation']):.1f} deg "
+                f"of rotation, the cell at most {math.degrees(q['max_rotation']):.1f} deg")
     return f": {r.description}"
 
 
@@ -1113,7 +1163,7 @@ def plan_with_context(ctx: FeedContext, start: Sequence[float], goal_edge: int |
     try:
         return _plan(ctx, start, goal_edge, goal_radius, start_fence_angle, progress, check, False)
     except PlanningError as exc:
-        if (goal_radius is not None or "too close to the pivot" in str(exc)
+        if (goal_radius is not None or exc.refusal.geometric or "too close to the pivot" in str(exc)
                 or "too close to the fence's end" in str(exc) or "infeasible" not in str(exc)):
             raise
         plan = _plan(ctx, start, goal_edge, None, start_fence_angle, progress, check, True)
