@@ -94,53 +94,46 @@ def test_config_part_plan_succeeds_in_the_plant(name, edge):
     assert not problems, "; ".join(problems)
 
 
-def _random_part(rng: np.random.Generator):
-    """A random convex part of 5-7 vertices, 35-60 mm (the config parts' size), centre of mass at its centroid."""
-    from onejoc_ros.mechanics.part import part_from_vertices
-    from onejoc_ros.mechanics import convex_hull
-    while True:
-        n = int(rng.integers(5, 8))
-        ang = np.sort(rng.uniform(0, 2 * math.pi, n))
-        rad = rng.uniform(0.6, 1.0, n)
-        a, b = rng.uniform(0.018, 0.03), rng.uniform(0.012, 0.022)
-        pts = np.c_[a * rad * np.cos(ang), b * rad * np.sin(ang)]
-        hull = convex_hull(pts, 1e-9)
-        if len(hull) < 3:
-            continue
-        try:
-            return part_from_vertices(hull, name=f"random_{n}")
-        except ValueError:
-            continue
-
-
-def _accepted_random_parts(count: int, seed: int = 11, tries: int = 40):
-    rng = np.random.default_rng(seed)
+def _accepted_random_parts(count: int, seed: int = 11, max_edges: int = 4):
+    """The first ``count`` seeded random parts (mechanics.random_parts, all kinds; asymmetric push function, at
+    most ``max_edges`` stable edges to bound the plant time) that the planner plans, with their plans."""
+    from onejoc_ros.mechanics.part import PartError, part_from_dict as model_part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
     out = []
-    for _ in range(tries):
-        part = _random_part(rng)
+    for d in random_parts(seed, 40 * count):
+        try:
+            part = model_part_from_dict(d)
+            pf = push_function(part)
+        except PartError:
+            continue
+        if pf.symmetry_order != 1 or len(pf.steps) > max_edges:
+            continue
         try:
             plan = plan_sensorless(part, CELL)
         except PlanningError:
             continue
-        out.append((part, plan))
+        out.append((d, part, plan))
         if len(out) == count:
             break
     return out
 
 
 def test_random_accepted_parts_succeed_in_the_plant():
+    """Random parts the search plans, every initial stable edge, in the plant (the bench runs more:
+    bench/bench_sensorless.py --search --plant K)."""
     parts = _accepted_random_parts(2)
     assert len(parts) == 2, "the planner accepted fewer than two of the random parts"
     failures = []
-    for j, (part, plan) in enumerate(parts):
-        shape = part_from_dict({"name": part.name, "vertices": np.asarray(part.vertices).tolist()})
+    for j, (d, part, plan) in enumerate(parts):
+        shape = part_from_dict(d)
         edges = stable_edges(part)
-        for i in (0, len(edges) - 1):            # two initial edges per part (plant time)
-            run = run_sensorless_plan(part.name, plan, CELL, arrival_theta(part, i, 1 if i else -1),
+        for i in range(len(edges)):
+            run = run_sensorless_plan(part.name, plan, CELL, arrival_theta(part, i, 1 if (i + j) % 2 else -1),
                                       LANDING_X[(i + j) % len(LANDING_X)], part=part, shape=shape)
             problems = check_run(plan, part, run, i)
             print(f"{part.name} ({len(part.vertices)} vertices, {len(edges)} stable edges) from edge {i}: "
-                  f"{len(plan.stages)} stages, plant edge {run.edge}, {'ok' if not problems else problems}")
+                  f"{len(plan.stages)} stages (unrestricted {plan.unrestricted_length}), plant edge {run.edge}, "
+                  f"{'ok' if not problems else problems}")
             failures += [f"{part.name} from edge {i}: {p}" for p in problems]
     assert not failures, "; ".join(failures)
 

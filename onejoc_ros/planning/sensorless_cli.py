@@ -4,7 +4,8 @@ Table (default) or one JSON object: ``stages`` (each ``tilt`` and ``push_angle``
 ``edges_after`` outward normals in rad, plus ``stop_side``, ``push_speed``, ``margin``, ``regime``,
 ``speed_window``, ``tilt_speed``, ``rotation``, ``interval``), ``final_orientation``
 (contact direction in the part frame, rad; a list when the part is oriented only up to symmetry), ``period``,
-``duration`` (s), ``timeline`` and the plan's ``primitives``. A stage with push angle a maps phi to p(phi - a).
+``duration`` (s), ``unrestricted_stages`` (Goldberg's optimum without the cell's limits; the plan is the shortest
+the cell can execute, longer when it must), ``notes``, ``timeline`` and the plan's ``primitives``. A stage with push angle a maps phi to p(phi - a).
 Bad input or an infeasible cell: exit 2 with one line naming the problem.
 """
 from __future__ import annotations
@@ -28,7 +29,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(_strict(out), allow_nan=False))   # strict JSON: unset values (nan) become null
         return 0
     deg = math.degrees
-    print(f"sensorless plan for {part.name!r} in cell {cell.name!r}: {len(sp.stages)} stage(s), "
+    longer = (f" (the unrestricted optimum is {sp.unrestricted_length}: the shortest the cell can execute)"
+              if len(sp.stages) > sp.unrestricted_length >= 0 else "")
+    print(f"sensorless plan for {part.name!r} in cell {cell.name!r}: {len(sp.stages)} stage(s){longer}, "
           f"{'unique orientation' if sp.unique else f'oriented up to symmetry (period {deg(sp.period):.2f} deg)'}")
     print(f"{'stage':>5} {'regime':>9} {'tilt deg':>9} {'tilt w':>7} {'push deg':>9} {'stop':>5} {'push w':>7} "
           f"{'stable w':>11}  edges before -> after (deg)")
