@@ -219,9 +219,13 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
     dyn = math.isfinite(accel_scale) and s.a is not None
     acc = s.a if s.a is not None else np.zeros_like(s.w)
     held0 = None
+    # the held margin at the stop, vectorised over the push and the start of the return (a part is let go within
+    # the first return samples; later ones are computed when needed)
+    m = n if s.phase is None else min(n, int(np.count_nonzero(s.phase == 0)) + 12)
     if abs(du) <= 1e-12:
-        held0 = SP.held_margin(pof, s.q, s.w, belt_speed, uk,
-                               SP.inertial_wrench(pof, s.q, s.w, acc, accel_scale, uk) if dyn else None)
+        held0 = SP.held_margin(pof, s.q[:m], s.w[:m], belt_speed, np.broadcast_to(uk, s.q.shape)[:m],
+                               SP.inertial_wrench(pof, s.q[:m], s.w[:m], acc[:m], accel_scale,
+                                                  np.broadcast_to(uk, s.q.shape)[:m]) if dyn else None)
     detached = -1
     # per-sample scalars (the vectorised mechanics functions cost more in call overhead than in arithmetic
     # for one sample): inertial_wrench, carried_acceleration, kinematically_free and relative_velocity of c
@@ -242,7 +246,7 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
             if dyn:
                 al, d_c = av[k], cu - uk_rel
                 inertia = np.array([-al * hc - w * w * d_c, al * d_c - w * w * hc, al * k2s]) / accel_scale
-            if abs(du) <= 1e-12 and (held_list[k] if held_list is not None else
+            if abs(du) <= 1e-12 and (held_list[k] if held_list is not None and k < m else
                                      SP.held_margin(pof, q, w, belt_speed, uk_rel, inertia)[0]) > 0:
                 mode = "held"
             else:
