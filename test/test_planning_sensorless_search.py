@@ -116,7 +116,8 @@ def test_refusal_says_which_constraint_binds_with_counts():
 
 
 def test_reason_categories_cover_the_stage_reasons():
-    assert SL.reason_category("outboard: tilt: stop too low: the part on edge 2 tips over") == "stop too low (tilt limit)"
+    assert SL.reason_category("outboard: tilt: stop too low: the part on edge 2 tips over") == \
+        "stop too low (tilt limit)"
     assert SL.reason_category("outboard: no push speed in [0.05, 3.0] rad/s works: at 3.00 rad/s, edge 1: the "
                               "returning fence hits the released part at q = 35.0 deg") == \
         "the returning fence hits the released part"

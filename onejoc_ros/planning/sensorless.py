@@ -29,12 +29,11 @@ import numpy as np
 
 from onejoc_ros.cell import Cell, default_cell
 from onejoc_ros.mechanics import stop_push as SP
-from onejoc_ros.mechanics.angles import ANGLE_TOL
+from onejoc_ros.mechanics.angles import ANGLE_TOL, TWO_PI, wrap_to_2pi
 from onejoc_ros.mechanics.part import Part
 from onejoc_ros.mechanics.push import push_function
 from onejoc_ros.mechanics.radius import radius_derivative, stable_edges
 from onejoc_ros.mechanics.tilt import tilt_limit as mechanics_tilt_limit
-from onejoc_ros.mechanics.angles import TWO_PI, wrap_to_2pi
 from onejoc_ros.planning.backchain import (AlphaPiece, BackchainPlan, BackchainStage, _arc, _level, _one_period,
                                            alpha_pieces, backchain_widths, piece_centre, spread_of)
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, timed
