@@ -61,17 +61,30 @@ def asymmetric_parts(seed: int, count: int) -> list[dict]:
     return out
 
 
-def baseline_run(parts: list[dict]) -> list[dict]:
-    """The BASELINE planner on the same descriptions (a subprocess on a `git archive` of that commit)."""
-    with tempfile.TemporaryDirectory() as tmp:
+class Baseline:
+    """The BASELINE planner in a subprocess on a `git archive` of that commit: one part description in, one result
+    line out (so the two planners alternate part by part and a partial run still compares them)."""
+
+    def __init__(self):
+        self.tmp = tempfile.TemporaryDirectory()
         archive = subprocess.run(["git", "-C", str(ROOT), "archive", BASELINE, "onejoc_ros", "config"],
                                  capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        r = subprocess.run([sys.executable, "-c", _CHILD], input="".join(json.dumps(d) + "\n" for d in parts),
-                           capture_output=True, text=True, cwd=tmp, env={**os.environ, "PYTHONPATH": tmp})
-        if r.returncode:
-            raise RuntimeError(f"baseline run failed: {r.stderr[-2000:]}")
-        return [json.loads(line) for line in r.stdout.splitlines() if line.strip()]
+        subprocess.run(["tar", "-x", "-C", self.tmp.name], input=archive, check=True)
+        self.proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     text=True, cwd=self.tmp.name, env={**os.environ, "PYTHONPATH": self.tmp.name})
+
+    def plan(self, d: dict) -> dict:
+        self.proc.stdin.write(json.dumps(d) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError("the baseline planner process died")
+        return json.loads(line)
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait()
+        self.tmp.cleanup()
 
 
 def plant_check(planned, cell) -> list[dict]:
@@ -100,10 +113,11 @@ def search_main(argv: list[str]) -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--plant", type=int, default=0, metavar="K")
     ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--out", default="sensorless_search.json", help="file name in bench/results/")
     a = ap.parse_args(argv)
     cell = default_cell(sensorless=True)
     parts = asymmetric_parts(a.seed, a.search)
-    base = {} if a.no_baseline else {r["name"]: r for r in baseline_run(parts)}
+    baseline = None if a.no_baseline else Baseline()
     rows, refusals, binding, planned = [], {}, {}, []
     print(f"{'part':>16} {'edges':>5} {'new':>16} {'cpu s':>7} {'baseline':>9} {'cpu s':>7}")
     for d in parts:
@@ -122,13 +136,23 @@ def search_main(argv: list[str]) -> None:
             for k, v in exc.reasons.items():
                 binding[k] = binding.get(k, 0) + v
         row["cpu_s"] = time.process_time() - t0
-        b = base.get(d["name"], {})
+        b = baseline.plan(d) if baseline is not None else {}
         row.update(baseline_planned=b.get("planned"), baseline_stages=b.get("stages"), baseline_cpu_s=b.get("cpu_s"))
         rows.append(row)
         new = f"{row['stages']} (opt {row['unrestricted']})" if row["planned"] else "refused"
         old = str(b.get("stages")) if b.get("planned") else ("refused" if b else "-")
         print(f"{row['name']:>16} {row['stable_edges']:>5} {new:>16} {row['cpu_s']:>7.2f} {old:>9} "
               f"{b.get('cpu_s', math.nan):>7.2f}", flush=True)
+        summarise(rows, refusals, binding, [], a, write_only=True)
+    if baseline is not None:
+        baseline.close()
+    plant_rows = plant_check(planned[:a.plant], cell) if a.plant else []
+    summarise(rows, refusals, binding, plant_rows, a)
+
+
+def summarise(rows, refusals, binding, plant_rows, a, write_only: bool = False) -> None:
+    """Print the summary (unless ``write_only``) and write bench/results/sensorless_search.json."""
+    base = any(r["baseline_planned"] is not None for r in rows)
     n = len(rows)
     share = sum(r["planned"] for r in rows) / n
     share_base = sum(bool(r["baseline_planned"]) for r in rows) / n if base else math.nan
@@ -140,18 +164,19 @@ def search_main(argv: list[str]) -> None:
     both = [r for r in rows if r["planned"] and r["baseline_planned"]]
     med_both = statistics.median(r["cpu_s"] for r in both) if both else math.nan
     med_both_base = statistics.median(r["baseline_cpu_s"] for r in both) if both else math.nan
+    out = ROOT / "bench" / "results" / a.out
+    out.write_text(json.dumps({
+        "seed": a.seed, "parts": n, "complete": not write_only, "baseline": BASELINE, "share_planned": share,
+        "share_planned_baseline": share_base, "longer_than_unrestricted": longer, "median_cpu_s": med,
+        "median_cpu_s_baseline": med_base, "median_cpu_s_both_planned": med_both,
+        "median_cpu_s_both_planned_baseline": med_both_base, "refusals": refusals,
+        "refused_stage_checks": binding, "rows": rows, "plant": plant_rows}, indent=2, allow_nan=True) + "\n")
+    if write_only:
+        return
     print(f"\nplanned in the default cell: new {share:.1%} ({sum(r['planned'] for r in rows)}/{n}), baseline "
           f"{share_base:.1%}; longer than the unrestricted optimum: {len(longer)} {longer}")
     print(f"CPU per part, median: new {med:.2f} s, baseline {med_base:.2f} s; on the {len(both)} parts both plan: "
           f"new {med_both:.2f} s, baseline {med_both_base:.2f} s (x{med_both_base / med_both:.2f})")
     print(f"refused parts by their most frequent reason: {refusals}")
     print(f"all failed stage checks of the refused parts: {binding}")
-    plant_rows = plant_check(planned[:a.plant], cell) if a.plant else []
-    out = ROOT / "bench" / "results" / "sensorless_search.json"
-    out.write_text(json.dumps({
-        "seed": a.seed, "parts": n, "baseline": BASELINE, "share_planned": share,
-        "share_planned_baseline": share_base, "longer_than_unrestricted": longer, "median_cpu_s": med,
-        "median_cpu_s_baseline": med_base, "median_cpu_s_both_planned": med_both,
-        "median_cpu_s_both_planned_baseline": med_both_base, "refusals": refusals,
-        "refused_stage_checks": binding, "rows": rows, "plant": plant_rows}, indent=2, allow_nan=True) + "\n")
     print(f"wrote {out}")
