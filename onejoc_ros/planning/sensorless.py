@@ -593,32 +593,43 @@ class _Planner:
         except PlanningError as exc:
             return f"{regime}: {exc}"
         # the push speed (docs/sensorless.md §3b): the slowest grid speed whose neighbours on the grid, a factor
-        # SPEED_MARGIN slower and faster, are stable too; scanned from the slowest up, it stops at the first
-        # contiguous run of 2 k + 1 stable speeds (k grid steps make the margin): the middle one is the push speed,
-        # the run's ends are the verified stable window around it
+        # SPEED_MARGIN slower and faster, are stable too: the middle of the slowest run of 2 k + 1 consecutive stable
+        # grid speeds (k grid steps make the margin). Every such run holds exactly one index that is a multiple of
+        # its length, so only those are scanned first (slowest up); at the first stable one the runs through it are
+        # checked slowest first: the same run as a scan of every speed, at a fraction of the checks
         steps = max(1, math.ceil(math.log(SPEED_MARGIN) / math.log(1.0 / SPEED_FACTOR) - 1e-9))
-        first_why, last_why = "", ""
+        width = 2 * steps + 1
+        grid = list(reversed(push_speeds(fe.push_speed)))
+        done: dict[int, object] = {}
+
+        def check(k: int):
+            if k not in done:
+                done[k] = self._push_ok(indices, side, tilt.beta, alpha, piece, grid[k])
+            return done[k]
+
         run: list[tuple[float, tuple]] = []
-        partial: list[tuple[float, tuple]] = []      # the first stable run too short for the margin
-        for speed in reversed(push_speeds(fe.push_speed)):
-            res = self._push_ok(indices, side, tilt.beta, alpha, piece, speed)
-            if isinstance(res, str):
-                last_why = f"at {speed:.2f} rad/s, {res}"
-                first_why = first_why or last_why
-                partial = partial or run
-                run = []
+        for e in range(0, len(grid), width):
+            if isinstance(check(e), str):
                 continue
-            run.append((speed, res))
-            if len(run) == 2 * steps + 1:
+            for j in range(max(0, e - width + 1), e + 1):
+                if j + width > len(grid):
+                    break
+                if all(not isinstance(check(k), str) for k in range(j, j + width)):
+                    run = [(grid[k], done[k]) for k in range(j, j + width)]
+                    break
+            if run:
                 break
-        run = run or partial
         if not run:
-            detail = first_why if last_why == first_why else f"{first_why}; {last_why}"
+            fails = [(grid[k], r) for k, r in sorted(done.items()) if isinstance(r, str)]
+            stable = [grid[k] for k, r in sorted(done.items()) if not isinstance(r, str)]
+            if stable:
+                return (f"{regime}: the stable push speeds {min(stable):.2f}..{max(stable):.2f} rad/s leave no margin "
+                        f"of x{SPEED_MARGIN} from their ends")
+            detail = f"at {fails[0][0]:.2f} rad/s, {fails[0][1]}"
+            if len(fails) > 1 and fails[-1][1] != fails[0][1]:
+                detail += f"; at {fails[-1][0]:.2f} rad/s, {fails[-1][1]}"
             return f"{regime}: no push speed in [{MIN_PUSH_SPEED}, {fe.push_speed}] rad/s works: {detail}"
         lo, hi = run[0][0], run[-1][0]
-        if len(run) < 2 * steps + 1:
-            return (f"{regime}: the stable push speeds {lo:.2f}..{hi:.2f} rad/s leave no margin of x{SPEED_MARGIN} "
-                    f"from their ends")
         speed, (rotation, drift, roll) = run[steps]
         return StageMotion(regime, alpha, side, tilt, speed, (lo, hi), rotation, drift, roll)
 
