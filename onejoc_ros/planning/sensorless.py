@@ -29,12 +29,11 @@ import numpy as np
 
 from onejoc_ros.cell import Cell, default_cell
 from onejoc_ros.mechanics import stop_push as SP
-from onejoc_ros.mechanics.angles import ANGLE_TOL
+from onejoc_ros.mechanics.angles import ANGLE_TOL, TWO_PI, wrap_to_2pi
 from onejoc_ros.mechanics.part import Part
 from onejoc_ros.mechanics.push import push_function
 from onejoc_ros.mechanics.radius import radius_derivative, stable_edges
 from onejoc_ros.mechanics.tilt import tilt_limit as mechanics_tilt_limit
-from onejoc_ros.mechanics.angles import TWO_PI, wrap_to_2pi
 from onejoc_ros.planning.backchain import (AlphaPiece, BackchainPlan, BackchainStage, _arc, _level, _one_period,
                                            alpha_pieces, backchain_widths, piece_centre, spread_of)
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, timed
@@ -219,9 +218,13 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
     dyn = math.isfinite(accel_scale) and s.a is not None
     acc = s.a if s.a is not None else np.zeros_like(s.w)
     held0 = None
+    # the held margin at the stop, vectorised over the push and the start of the return (a part is let go within
+    # the first return samples; later ones are computed when needed)
+    m = n if s.phase is None else min(n, int(np.count_nonzero(s.phase == 0)) + 12)
     if abs(du) <= 1e-12:
-        held0 = SP.held_margin(pof, s.q, s.w, belt_speed, uk,
-                               SP.inertial_wrench(pof, s.q, s.w, acc, accel_scale, uk) if dyn else None)
+        held0 = SP.held_margin(pof, s.q[:m], s.w[:m], belt_speed, np.broadcast_to(uk, s.q.shape)[:m],
+                               SP.inertial_wrench(pof, s.q[:m], s.w[:m], acc[:m], accel_scale,
+                                                  np.broadcast_to(uk, s.q.shape)[:m]) if dyn else None)
     detached = -1
     # per-sample scalars (the vectorised mechanics functions cost more in call overhead than in arithmetic
     # for one sample): inertial_wrench, carried_acceleration, kinematically_free and relative_velocity of c
@@ -242,7 +245,7 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
             if dyn:
                 al, d_c = av[k], cu - uk_rel
                 inertia = np.array([-al * hc - w * w * d_c, al * d_c - w * w * hc, al * k2s]) / accel_scale
-            if abs(du) <= 1e-12 and (held_list[k] if held_list is not None else
+            if abs(du) <= 1e-12 and (held_list[k] if held_list is not None and k < m else
                                      SP.held_margin(pof, q, w, belt_speed, uk_rel, inertia)[0]) > 0:
                 mode = "held"
             else:
@@ -590,32 +593,43 @@ class _Planner:
         except PlanningError as exc:
             return f"{regime}: {exc}"
         # the push speed (docs/sensorless.md §3b): the slowest grid speed whose neighbours on the grid, a factor
-        # SPEED_MARGIN slower and faster, are stable too; scanned from the slowest up, it stops at the first
-        # contiguous run of 2 k + 1 stable speeds (k grid steps make the margin): the middle one is the push speed,
-        # the run's ends are the verified stable window around it
+        # SPEED_MARGIN slower and faster, are stable too: the middle of the slowest run of 2 k + 1 consecutive stable
+        # grid speeds (k grid steps make the margin). Every such run holds exactly one index that is a multiple of
+        # its length, so only those are scanned first (slowest up); at the first stable one the runs through it are
+        # checked slowest first: the same run as a scan of every speed, at a fraction of the checks
         steps = max(1, math.ceil(math.log(SPEED_MARGIN) / math.log(1.0 / SPEED_FACTOR) - 1e-9))
-        first_why, last_why = "", ""
+        width = 2 * steps + 1
+        grid = list(reversed(push_speeds(fe.push_speed)))
+        done: dict[int, object] = {}
+
+        def check(k: int):
+            if k not in done:
+                done[k] = self._push_ok(indices, side, tilt.beta, alpha, piece, grid[k])
+            return done[k]
+
         run: list[tuple[float, tuple]] = []
-        partial: list[tuple[float, tuple]] = []      # the first stable run too short for the margin
-        for speed in reversed(push_speeds(fe.push_speed)):
-            res = self._push_ok(indices, side, tilt.beta, alpha, piece, speed)
-            if isinstance(res, str):
-                last_why = f"at {speed:.2f} rad/s, {res}"
-                first_why = first_why or last_why
-                partial = partial or run
-                run = []
+        for e in range(0, len(grid), width):
+            if isinstance(check(e), str):
                 continue
-            run.append((speed, res))
-            if len(run) == 2 * steps + 1:
+            for j in range(max(0, e - width + 1), e + 1):
+                if j + width > len(grid):
+                    break
+                if all(not isinstance(check(k), str) for k in range(j, j + width)):
+                    run = [(grid[k], done[k]) for k in range(j, j + width)]
+                    break
+            if run:
                 break
-        run = run or partial
         if not run:
-            detail = first_why if last_why == first_why else f"{first_why}; {last_why}"
+            fails = [(grid[k], r) for k, r in sorted(done.items()) if isinstance(r, str)]
+            stable = [grid[k] for k, r in sorted(done.items()) if not isinstance(r, str)]
+            if stable:
+                return (f"{regime}: the stable push speeds {min(stable):.2f}..{max(stable):.2f} rad/s leave no margin "
+                        f"of x{SPEED_MARGIN} from their ends")
+            detail = f"at {fails[0][0]:.2f} rad/s, {fails[0][1]}"
+            if len(fails) > 1 and fails[-1][1] != fails[0][1]:
+                detail += f"; at {fails[-1][0]:.2f} rad/s, {fails[-1][1]}"
             return f"{regime}: no push speed in [{MIN_PUSH_SPEED}, {fe.push_speed}] rad/s works: {detail}"
         lo, hi = run[0][0], run[-1][0]
-        if len(run) < 2 * steps + 1:
-            return (f"{regime}: the stable push speeds {lo:.2f}..{hi:.2f} rad/s leave no margin of x{SPEED_MARGIN} "
-                    f"from their ends")
         speed, (rotation, drift, roll) = run[steps]
         return StageMotion(regime, alpha, side, tilt, speed, (lo, hi), rotation, drift, roll)
 
