@@ -5,7 +5,10 @@
     real_time_factor: 3.0        # simulated s per wall s (0: as fast as possible). Measured on 2 shared cores
                                  # (docs/stack.md): the fence lags the command stream by 10 ms at x1, 40 ms at
                                  # x3 and 95 ms at x5 of simulated time; x3 keeps plans on time
-    clock_period: 0.005          # s of simulated time per step and per /clock message
+    clock_period: 0.01           # s of simulated time per step, /clock and sim/fence/state message: one tick per
+                                 # 100 Hz cycle of the driver and the executor (5 ms ticks cost every use_sim_time
+                                 # node twice the wake-ups for nothing: bench/bench_stack.py); the physics sub-steps
+                                 # at the sim file's time_step (2 ms) either way
     ground_truth_rate: 50.0      # Hz (simulated) of sim/ground_truth
     diagnostics_period: 1.0      # s (wall)
     max_lag: 0.25                # s (wall) the stepping may fall behind before it stops catching up

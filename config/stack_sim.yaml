@@ -23,6 +23,8 @@ nodes:
   - name: vision_node
     executable: vision_node
     parameters:
+      use_sim_time: false       # it needs no clock: poses carry their image's stamp (sim time); no /clock
+                                # subscription (100 wake-ups per simulated s, bench/bench_stack.py)
       part_file: parts/right_triangle.yaml
       camera.x: 0.16            # the camera's pose over the belt (config/sim_sensor_based.yaml camera.*)
       camera.y: 0.10

@@ -63,6 +63,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from onejoc_ros.cell import CellError, load_cell
+from onejoc_ros.nodes.parameters import profiled
 from sim_bridge.config import SimConfigError, load_sim_config, replace
 from sim_bridge.fence import SetpointTimeline
 from sim_bridge.parts import PartShape, SimPartError, load_part
@@ -516,7 +517,7 @@ def main(args: list[str] | None = None) -> int:
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        node.run(executor)
+        profiled("sim_bridge", lambda: node.run(executor))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

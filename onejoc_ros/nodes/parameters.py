@@ -38,6 +38,25 @@ def declare(node: Any, name: str, default: Any, description: str, *, float_range
     return value
 
 
+def profiled(name: str, fn: Callable[[], Any]) -> Any:
+    """Run ``fn()``; with ``ONEJOC_PROFILE_DIR`` set, under cProfile, its statistics written to
+    ``$ONEJOC_PROFILE_DIR/<name>.prof`` when it returns (bench/bench_stack.py --profile reads them)."""
+    import os
+
+    folder = os.environ.get("ONEJOC_PROFILE_DIR")
+    if not folder:
+        return fn()
+    import cProfile
+    from pathlib import Path
+
+    profile = cProfile.Profile()
+    try:
+        return profile.runcall(fn)
+    finally:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        profile.dump_stats(str(Path(folder) / f"{name}.prof"))
+
+
 def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | None = None) -> int:
     """The Jazzy main() idiom; a node that cannot configure itself exits 2 with one line naming the problem.
 
@@ -63,7 +82,7 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 0 else SingleThreadedExecutor()
         executor.add_node(node)
         try:
-            executor.spin()
+            profiled(node.get_name(), executor.spin)
         except RCLError:
             # a signal's handler can shut the context down between the executor's check and its next wait
             # set ("the given context is not valid"): a normal shutdown, not an error to print
@@ -78,4 +97,4 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
     return 0
 
 
-__all__ = ["declare", "run_node"]
+__all__ = ["declare", "profiled", "run_node"]

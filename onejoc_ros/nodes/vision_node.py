@@ -161,6 +161,7 @@ class VisionNode(Node):
         self.last_state = ("starting", "waiting for camera frames")
         self.last_ms = 0.0
         self._published_state: tuple[str, str] | None = None
+        self._last_stamp = None          # the latest image's stamp: the time of what the diagnostics describe
         self.create_timer(self.diag_period, self._publish_diagnostics)
         self.get_logger().info(f"looking for part {self.outline.name!r} (symmetry order {self.outline.order}), "
                                f"camera at ({self.cam_x}, {self.cam_y}) m, {self.cam_h} m high, yaw {self.cam_yaw}")
@@ -189,6 +190,7 @@ class VisionNode(Node):
 
     def _on_image(self, msg: Image) -> None:
         self.frames += 1
+        self._last_stamp = msg.header.stamp
         if self.estimator is None:
             self._ignore("no_camera_info", "no camera/camera_info received yet", msg.header)
             return
@@ -256,8 +258,10 @@ class VisionNode(Node):
         status = DiagnosticStatus(level=level, name="vision_node: part pose", hardware_id="camera",
                                   message=state if state in ("pose", "starting") else f"frame ignored: {state}",
                                   values=values)
-        self.diag_pub.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
-                                              status=[status]))
+        # stamped with the latest frame's time (the camera's clock: simulated time in simulation, also when this
+        # node itself runs without use_sim_time), else the node's clock
+        stamp = self._last_stamp if self._last_stamp is not None else self.get_clock().now().to_msg()
+        self.diag_pub.publish(DiagnosticArray(header=Header(stamp=stamp), status=[status]))
         self._published_state = self.last_state
 
 

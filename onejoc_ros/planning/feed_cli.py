@@ -76,18 +76,21 @@ def _param_text(name: str, value: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    # the arguments are checked before anything is imported: a bad input is answered at once, and the
+    # planner (scipy.optimize, about 1 s of imports on a loaded machine) is imported only to plan
+    if not all(math.isfinite(v) for v in args.start):
+        fail(f"--start must be finite numbers, got {args.start}")
+    if args.goal_radius is not None and not (math.isfinite(args.goal_radius) and args.goal_radius > 0):
+        fail(f"--goal-radius must be a positive number of metres, got {args.goal_radius}")
     from onejoc_ros.cell import default_cell, load_cell
     from onejoc_ros.mechanics.radius import stable_edges
-    from onejoc_ros.planning.sensor_based import plan_feed
 
     part = load_part_arg(args)
     cell = load_cell(args.cell) if args.cell else default_cell()
     if cell.sensorless:
         fail(f"cell {cell.name!r} is a sensorless cell (fence.pivot 'center'); feed needs fence.pivot 'end'")
-    if not all(math.isfinite(v) for v in args.start):
-        fail(f"--start must be finite numbers, got {args.start}")
-    if args.goal_radius is not None and not (math.isfinite(args.goal_radius) and args.goal_radius > 0):
-        fail(f"--goal-radius must be a positive number of metres, got {args.goal_radius}")
+    from onejoc_ros.planning.sensor_based import plan_feed
+
     plan = plan_feed(part, cell, tuple(args.start), goal_edge=args.goal_edge, goal_radius=args.goal_radius)
     edges = stable_edges(part)
     goal_index = min(range(len(edges)), key=lambda i: abs(math.remainder(edges[i].normal - plan.goal_edge,
