@@ -50,3 +50,27 @@ def test_homing_on_start_and_by_service_keeps_the_zero_across_restarts(ros_conte
         for m in made:
             m.close()
         emu.stop()
+
+
+def test_a_failed_homing_on_start_is_not_retried_on_its_own(ros_context, make_node, tmp_path):
+    """No hard stop where the parameters say: the search ends after the range plus 0.1 rad, the driver stays
+    disconnected and says so, and does not search again by itself (it would drive further each time)."""
+    emu = DynamixelEmulator((1,), clock="wall", initial_positions_rad=(math.pi,)).start()   # no stop at all
+    h = None
+    try:
+        h = Harness(ros_context, make_node, {
+            "backend": "dynamixel", "port": emu.port_name, "servo_id": 1, "joint_zero": math.pi,
+            "joint_direction": 1, "latency_timer": 0.1, "cell_file": "", **CELL, "diagnostics_period": 0.1,
+            "connect_retry_period": 0.2, "homing.on_start": True, "homing.stop_angle": STOP, "homing.speed": 1.0,
+            "homing.state_file": str(tmp_path / "home.yaml")})
+        h.wait(lambda: any("call fence/home to try again" in d.get("message", "") for d in h.diag),
+               "the homing failure in the diagnostics")
+        after = emu.present_angle_rad
+        assert abs(after - (math.pi - (0.8 - STOP + 0.1))) < 0.02   # the range end to the stop, plus 0.1 rad
+        h.wait(lambda: len(h.diag) > 10, "more diagnostics")
+        assert abs(emu.present_angle_rad - after) < 1e-6 and not (tmp_path / "home.yaml").exists()
+        assert not h.joints
+    finally:
+        if h is not None:
+            h.close()
+        emu.stop()

@@ -126,15 +126,32 @@ def home_to_hard_stop(bus: RegisterBus, config: HomingConfig, clock: Callable[[]
         bus.write_register(ADDR_PROFILE_VELOCITY, 4, max(1, int(round(c.speed / RAD_S_PER_VELOCITY_UNIT))),
                            "profile velocity")
         bus.write_register(ADDR_TORQUE_ENABLE, 1, 1, "torque on")
-        start = bus.read_register(ADDR_PRESENT_POSITION, 4, "read of present position", signed=True)
+        def position() -> int:
+            return bus.read_register(ADDR_PRESENT_POSITION, 4, "read of present position", signed=True)
+
+        start = position()
+        for _ in range(5):             # two reads that agree: a late answer on a loaded bus is not the start
+            again = position()
+            if abs(again - start) <= c.stall_ticks:
+                break
+            start = again
+        else:
+            raise HomingError("the present position does not read the same twice at rest: check the bus")
         travel_ticks = int(math.ceil(c.max_travel / RAD_PER_TICK))
+        # the most the shaft can move between two polls; a read beyond it is a stale answer and is read again
+        max_step = int(math.ceil(4.0 * c.speed * c.poll / RAD_PER_TICK)) + 10
         bus.write_register(ADDR_GOAL_POSITION, 4, start + c.direction * travel_ticks, "goal beyond the stop")
         t0 = clock()
         still_since, last = t0, start
         while True:
             sleep(c.poll)
             t = clock()
-            pos = bus.read_register(ADDR_PRESENT_POSITION, 4, "read of present position", signed=True)
+            pos = position()
+            if abs(pos - last) > max_step:
+                pos = position()
+                if abs(pos - last) > max_step:
+                    raise HomingError(f"the fence jumped by {abs(pos - last)} ticks in {c.poll:.2f} s while homing at "
+                                      f"{c.speed} rad/s: check the bus and the horn")
             cur = bus.read_register(ADDR_PRESENT_CURRENT, 2, "read of present current", signed=True)
             if abs(pos - last) > c.stall_ticks:
                 still_since, last = t, pos
@@ -143,7 +160,8 @@ def home_to_hard_stop(bus: RegisterBus, config: HomingConfig, clock: Callable[[]
                 break
             if abs(pos - start) >= travel_ticks - c.stall_ticks:
                 raise HomingError(f"no hard stop within {math.degrees(c.max_travel):.0f} deg of travel "
-                                  f"(direction {c.direction:+d}): check homing.direction and the stop")
+                                  f"(servo direction {c.direction:+d}): check the hard stop is there and the "
+                                  f"stop angle and joint direction are right")
             if t - t0 > c.timeout:
                 raise HomingError(f"no stall within {c.timeout:.0f} s (moved {abs(pos - start)} ticks)")
         stop = pos

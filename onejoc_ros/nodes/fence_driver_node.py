@@ -230,9 +230,13 @@ class FenceDriverNode(Node):
             return
         self._last_connect_attempt = t
         if self.homing_on_start and self.homed_zero_ticks is None and self.backend_name == "dynamixel":
-            ok, message = self._home()
-            if not ok:
-                self._connect_error = message
+            # one attempt only: retrying a failed search on its own would drive the fence further each time
+            if self._homing_error is None:
+                ok, message = self._home()
+                if not ok:
+                    self._homing_error = message
+            if self._homing_error is not None:
+                self._connect_error = f"{self._homing_error}; call fence/home to try again"
                 return
         try:
             backend = self._make_backend()
@@ -349,6 +353,7 @@ class FenceDriverNode(Node):
         self.homing_current = d("homing.current", 0.3, "homing push, share of the servo's Current Limit",
                                 float_range=(0.05, 1.0))
         self.homed_zero_ticks: float | None = None
+        self._homing_error: str | None = None
         if self.homing_state_file and self.backend_name == "dynamixel":
             state = load_home_state(self.homing_state_file, self.servo_id, self.joint_direction)
             if state is not None:
@@ -371,9 +376,12 @@ class FenceDriverNode(Node):
         if backend is None:
             return False, self._connect_error
         try:
+            # the search reaches from the far end of the range to the stop, and no further
+            far = self.limits.angle_max if below else self.limits.angle_min
             cfg = HomingConfig(stop_angle=stop, joint_direction=self.joint_direction,
                                direction=-self.joint_direction if below else self.joint_direction,
-                               speed=self.homing_speed, current=self.homing_current, backoff=abs(park - stop))
+                               speed=self.homing_speed, current=self.homing_current, backoff=abs(park - stop),
+                               max_travel=abs(far - stop) + 0.1, timeout=abs(far - stop) / self.homing_speed + 10.0)
             backend.open()
             result = home_to_hard_stop(backend, cfg)
         except (FenceBackendError, ValueError) as exc:
@@ -382,6 +390,7 @@ class FenceDriverNode(Node):
         finally:
             backend.close()
         self.homed_zero_ticks = result.joint_zero_ticks
+        self._homing_error = None
         if self.homing_state_file:
             save_home_state(self.homing_state_file, self.servo_id, result, cfg)
         message = (f"homed: stop at tick {result.stop_ticks}, joint zero {result.joint_zero_ticks:.1f} ticks "
