@@ -125,7 +125,7 @@ def build_report(part_path: str | Path, cell_path: str | Path | None = None) -> 
         rep.sensor_based_error = " ".join(str(exc).split())
     rep.design = design_verdict(part_path)
     deg = math.degrees
-    rep.summary.append(f"part {part.name}: {len(part.vertices)} vertices, area {part.area * 1e6:.5g} mm^2, "
+    rep.summary.append(f"part {part.name}: {len(part.vertices)} vertices, outline area {part.area * 1e6:.5g} mm^2, "
                        f"{len(edges)} stable edge(s), push-function period {deg(pf.period):.1f} deg")
     if rep.sensorless is not None:
         sp = rep.sensorless
