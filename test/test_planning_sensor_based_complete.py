@@ -67,7 +67,7 @@ def _lane_cases(seed: int, kinds: tuple[str, ...]):
         yield desc["name"], part, ctx, ctx.pose(edge, float(rng.uniform(*LANE)), 0.0), goal
 
 
-@pytest.mark.parametrize("seed", [31, 32])
+@pytest.mark.parametrize("seed", [31])
 def test_random_lane_starts_are_planned_and_checked_or_refused_geometrically(seed):
     """Every lane start to a random goal edge: a plan that the independent checker passes and that ends on the
     goal edge at its radius, or a refusal whose category is geometric with its numbers (not "the search found

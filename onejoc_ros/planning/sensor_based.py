@@ -66,11 +66,13 @@ REFUSAL_CATEGORIES: dict[str, str] = {
     "push_radius": "every turn that reaches the next edge needs a stable push at a radius the fence does not have",
     "catch_off_fence": "every catch steep enough to reach the next edge lands, or slides while it settles, "
                        "beyond the fence's end",
+    "catch_balance": "every catch that reaches the next edge leaves the part unbalanced on it, and its basin is too "
+                     "narrow for a convergent turn",
     # not geometric: the search found nothing (a planner gap)
     "search_exhausted": "the search found no feasible parameters (no geometric reason identified)",
 }
 GEOMETRIC_REFUSALS = frozenset({"cell_too_small", "near_pivot", "near_fence_end", "rotation_out_of_reach",
-                                "push_radius", "catch_off_fence"})
+                                "push_radius", "catch_off_fence", "catch_balance"})
 
 
 @dataclass(frozen=True)
@@ -986,17 +988,23 @@ def _reach_refusal(ctx: FeedContext, a: int, goal: int) -> Refusal:
 
 
 def _step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]] | None:
-    """Why no turn or convergent turn can take edge a to edge b in this cell, from any radius (a necessary
-    condition of the models, with numbers), or None when none of these bounds excludes it.
+    """Why no turn or convergent turn can take edge a to edge b in this cell, from any radius (necessary
+    conditions of the models, with numbers), or None when these bounds exclude neither.
 
-    The effective catch rotation is theta_plus + max(0, |theta_minus| - atan mu) >= N (the needed rotation,
-    catch margin included). A push up to theta_plus needs r >= R_a(theta_plus) (the minimum stable-push radius,
-    growing with |q|) and r <= L - m1 - 1 mm. A catch at theta_minus steeper than the friction angle must land
-    on the fence: the part falls straight down the belt (x fixed), the fence at theta_minus spans x in
-    [0, L cos theta_minus], and the part's lowest x at the release (its hull at radius R_a(theta_plus), which
-    only grows with r) must be within that span. Over theta_plus on a 1 deg grid (with theta_minus the least
-    steep that reaches N): "push_radius" when no theta_plus has a stable push on the fence, "catch_off_fence"
-    when every one that has lands beyond the fence's end."""
+    The effective catch rotation is theta_plus + max(0, abs(theta_minus) - atan mu) >= N (the needed rotation,
+    catch margin included). A push up to theta_plus needs R_a(theta_plus) <= r <= L - m1 - 1 mm (R_a grows with
+    abs(q)). For each theta_plus on a 1 deg grid with such a radius, theta_minus is the least steep catch that
+    reaches N (0 when theta_plus alone does), and
+    - a turn's part must balance on b at theta_minus (``balance_margin`` >= 1 mm; beyond the friction angle it
+      is the same for every catch, within it the best over [-atan mu, 0] is taken);
+    - a convergent turn needs b's basin at least atan mu + 2 x the catch margin wide (its catch direction
+      sweeps atan mu while the fence returns to 0);
+    - a catch steeper than the friction angle must land on the fence and stay on it: the part falls straight
+      down the belt (x fixed; its lowest x at the release is smallest at r = R_a(theta_plus)), lands at
+      s = x / cos theta_minus and slides down the fence at v (sin abs(q) - mu cos q) for at least the settle
+      hold of its roll onto b: s + slide <= L - 1 mm.
+    Categories: "push_radius" (no theta_plus has a stable push on the fence), "catch_balance" (every catch
+    that reaches b leaves it unbalanced and no convergent turn fits b's basin), "catch_off_fence"."""
     need = _needed_rotation(ctx, a, b)
     mu = ctx.friction_angle
     m1 = ctx.margins_of(a)[1]
@@ -1006,34 +1014,60 @@ def _step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]
     if tp_lo > ctx.q_max:
         return ("rotation_out_of_reach", {"edge": a, "next_edge": b, "needed_rotation": need,
                                           "max_rotation": _max_effective_rotation(ctx)})
+    lo_b, hi_b = ctx.pf.basin(b)
+    basin_width = hi_b - lo_b
+    convergent_fits = basin_width >= mu + 2 * ctx.catch_margin
     tps = np.arange(tp_lo, ctx.q_max + 1e-9, math.radians(1.0))
-    best_push = math.inf
-    best_catch: tuple[float, float, float, float] | None = None   # (excess, theta_plus, x part, x fence)
+    stable_any = False
+    best_catch: tuple[float, float, float, float, float] | None = None   # (excess, theta_plus, s, slide, tm)
+    best_balance: tuple[float, float, float] | None = None              # (margin, theta_plus, tm)
     for tp in (float(t) for t in tps):
         r = ctx.push_radius_needed(a, 0.0, tp)
         if not r <= r_max:
-            best_push = min(best_push, r)
             continue
-        tm = -(max(need - tp, 0.0) + mu) if need > tp else 0.0
-        if tm >= -mu:
-            return None                       # a catch within the friction angle: no landing bound here
-        x_part = float(np.min(ctx.world_hull(a, max(r, ctx.margins_of(a)[0]), float(tp))[:, 0]))
-        # where the lowest point lands on the fence, and how far the part slides down it during the
-        # shortest hold (settle_hold of the roll onto b) at the slide speed of the stationary steep fence
-        s_land = x_part / math.cos(tm)
-        phi_c = ctx.edges[a].normal - (float(tp) - tm)
-        nb = ctx.edges[b].normal
-        nb += TWO_PI * round((phi_c - nb) / TWO_PI)
-        slide = max(ctx.slide_speed(tm), 0.0) * settle_hold(ctx, abs(nb - phi_c))
-        excess = s_land + slide - (ctx.L - FENCE_END_MARGIN)
-        if excess <= 0:
-            return None
-        if best_catch is None or excess < best_catch[0]:
-            best_catch = (excess, float(tp), s_land, slide, tm)
-    if best_catch is None:
+        stable_any = True
+        tm = -(need - tp + mu) if need > tp else 0.0
+        if tm < ctx.q_min:
+            continue
+        off_fence = False
+        if tm < -mu:
+            x_part = float(np.min(ctx.world_hull(a, max(r, ctx.margins_of(a)[0]), tp)[:, 0]))
+            s_land = x_part / math.cos(tm)
+            phi_c = ctx.edges[a].normal - (tp - tm)
+            nb = ctx.edges[b].normal
+            nb += TWO_PI * round((phi_c - nb) / TWO_PI)
+            slide = max(ctx.slide_speed(tm), 0.0) * settle_hold(ctx, abs(nb - phi_c))
+            excess = s_land + slide - (ctx.L - FENCE_END_MARGIN)
+            off_fence = excess > 0
+            if off_fence and (best_catch is None or excess < best_catch[0]):
+                best_catch = (excess, tp, s_land, slide, tm)
+        if off_fence:
+            continue
+        if tm < -mu:
+            bal = ctx.balance_margin(b, tm) - BALANCE_MARGIN          # sigma = -atan mu for every such catch
+        else:
+            # any catch in [-atan mu, 0] reaches b: the best balance point u = -d tan(sigma) in [0, d mu]
+            m0b, m1b = ctx.margins_of(b)
+            u = min(max(0.5 * (m1b - m0b), 0.0), ctx.edges[b].distance * ctx.mu)
+            bal = min(u + m0b, m1b - u) - BALANCE_MARGIN
+        if bal >= 0:
+            return None                       # a turn is not excluded at this theta_plus
+        if convergent_fits:
+            return None                       # a convergent turn is not excluded
+        if best_balance is None or bal > best_balance[0]:
+            best_balance = (bal, tp, tm)
+    if not stable_any:
         return ("push_radius", {"edge": a, "next_edge": b, "theta_plus": tp_lo, "needed_rotation": need,
                                 "min_stable_push_radius": ctx.push_radius_needed(a, 0.0, tp_lo),
                                 "max_radius_on_fence": r_max, "fence_length": ctx.L})
+    if best_balance is not None:
+        bal, tp, tm = best_balance
+        return ("catch_balance", {"edge": a, "next_edge": b, "theta_plus": tp, "theta_minus": tm,
+                                  "needed_rotation": need, "balance_margin": bal + BALANCE_MARGIN,
+                                  "balance_margin_needed": BALANCE_MARGIN, "basin_width": basin_width,
+                                  "convergent_basin_needed": mu + 2 * ctx.catch_margin})
+    if best_catch is None:
+        return None
     _, tp, s_land, slide, tm = best_catch
     return ("catch_off_fence", {"edge": a, "next_edge": b, "theta_plus": tp, "theta_minus": tm,
                                 "needed_rotation": need, "landing_abscissa": s_land, "min_slide": slide,
@@ -1082,6 +1116,14 @@ def _diagnosis_text(r: Refusal | None) -> str:
                 f"{math.degrees(q['theta_minus']):.1f} deg, lands the part at {q['landing_abscissa']:.4f} m "
                 f"along the fence, and it slides at least {q['min_slide']:.4f} m further down the steep fence "
                 f"while it settles: beyond the {q['fence_length']:g} m fence")
+    if r.category == "catch_balance":
+        return (f": every sequence needs a step from edge {int(q['edge'])} to edge {int(q['next_edge'])} "
+                f"({math.degrees(q['needed_rotation']):.1f} deg of catch rotation); the best catch, a push to "
+                f"{math.degrees(q['theta_plus']):.1f} deg and a catch at {math.degrees(q['theta_minus']):.1f} deg, "
+                f"leaves the balance point {1000 * q['balance_margin']:.2f} mm inside edge {int(q['next_edge'])} "
+                f"({1000 * q['balance_margin_needed']:g} mm needed), and its basin "
+                f"({math.degrees(q['basin_width']):.1f} deg) is narrower than a convergent turn needs "
+                f"({math.degrees(q['convergent_basin_needed']):.1f} deg)")
     if r.category == "rotation_out_of_reach":
         return (f": the step from edge {int(q.get('edge', -1))} needs {math.degrees(q['needed_rotation']):.1f} deg "
                 f"of rotation, the cell at most {math.degrees(q['max_rotation']):.1f} deg")
