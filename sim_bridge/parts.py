@@ -102,8 +102,9 @@ def _pieces(v: np.ndarray, area: float, tol: float) -> list[list[Point]]:
     constrained Delaunay triangles (exact, always valid)."""
     from shapely import constrained_delaunay_triangles
     from shapely.geometry import Polygon
-    if len(_hull(v, tol)) == len(v):
-        return [[tuple(map(float, p)) for p in v]]
+    hull = _hull(v, tol)
+    if signed_area(hull) - area <= 1e-12 * area:          # convex (straight-through vertices aside)
+        return [[tuple(map(float, p)) for p in hull]]
     poly = Polygon(v)
     try:
         from pymunk.autogeometry import convex_decomposition
