@@ -37,6 +37,7 @@ setup(
             "fence_driver_node = onejoc_ros.nodes.fence_driver_node:main",
             "recorder_node = onejoc_ros.nodes.recorder_node:main",
             "viz_node = onejoc_ros.nodes.viz_node:main",
+            "foxglove_bridge_node = onejoc_ros.nodes.foxglove_bridge_node:main",
             # the simulated plant, its own process
             "sim_bridge = sim_bridge.bridge:main",
         ],

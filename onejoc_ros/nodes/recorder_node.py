@@ -44,24 +44,35 @@ def message_class(msgtype: str) -> Any:
     return getattr(module, name)
 
 
-class RecorderNode(Node):
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(kwargs.pop("node_name", "recorder"), **kwargs)
-        from onejoc_ros.recording.bag import BagWriter
-        output = declare(self, "output", "bag", "bag folder to write (must not exist)")
+class TopicTap(Node):
+    """Raw subscriptions to the wanted topics as their publishers appear (``topics``, ``all_topics``,
+    ``image_period`` parameters); a subclass says which types it can take (``accepts``) and what to do with a
+    message (``take(topic, msgtype, stamp_ns, data)``). Shared by the recorder and the Foxglove bridge."""
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(kwargs.pop("node_name", name), **kwargs)
         self.declare_parameter("topics", list(DEFAULT_TOPICS))
         self.wanted = {self.resolve_topic_name(t) for t in self.get_parameter("topics").value}
-        self.all_topics = declare(self, "all_topics", False, "record every topic with a known type")
-        self.image_period = declare(self, "image_period", 1.0, "s between recorded images per topic (0: all)",
+        self.all_topics = declare(self, "all_topics", False, "take every topic with a known type")
+        self.image_period = declare(self, "image_period", 1.0, "s between images taken per topic (0: all)",
                                     float_range=(0.0, 3600.0))
-        self.bag = BagWriter(output)
         self._subs: dict[str, Any] = {}
         self._last_image: dict[str, int] = {}
         self._unknown: set[str] = set()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def start_discovery(self) -> None:
         self.create_timer(0.5, self._discover, clock=self._steady)
         self._discover()
-        self.get_logger().info(f"recording into {output} (MCAP)")
+
+    def accepts(self, msgtype: str) -> bool:
+        raise NotImplementedError
+
+    def added(self, topic: str, msgtype: str) -> None:
+        """Called once per topic before its first message."""
+
+    def take(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
+        raise NotImplementedError
 
     def _qos(self, topic: str) -> QoSProfile:
         infos = self.get_publishers_info_by_topic(topic)
@@ -71,6 +82,11 @@ class RecorderNode(Node):
                           ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
+    def _skip(self, topic: str, why: str) -> None:
+        if topic not in self._unknown:
+            self._unknown.add(topic)
+            self.get_logger().warning(f"not taking {topic}: {why}")
+
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs or not types or (not self.all_topics and topic not in self.wanted):
@@ -78,25 +94,21 @@ class RecorderNode(Node):
             if not self.count_publishers(topic):
                 continue
             msgtype = types[0]
-            if not self.bag.known(msgtype):
-                if topic not in self._unknown:
-                    self._unknown.add(topic)
-                    self.get_logger().warning(f"not recording {topic}: no definition of {msgtype}")
+            if not self.accepts(msgtype):
+                self._skip(topic, f"no definition of {msgtype}")
                 continue
             try:
                 cls = message_class(msgtype)
             except (ImportError, AttributeError, ValueError) as exc:
-                if topic not in self._unknown:
-                    self._unknown.add(topic)
-                    self.get_logger().warning(f"not recording {topic}: {exc}")
+                self._skip(topic, str(exc))
                 continue
-            self.bag.add_topic(topic, msgtype)
+            self.added(topic, msgtype)
             image = msgtype == "sensor_msgs/msg/Image"
             self._subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic, im=image: self._on_message(t, data, im), self._qos(topic),
-                raw=True)
+                cls, topic, lambda data, t=topic, m=msgtype, im=image: self._on_message(t, m, data, im),
+                self._qos(topic), raw=True)
 
-    def _on_message(self, topic: str, data: bytes, image: bool) -> None:
+    def _on_message(self, topic: str, msgtype: str, data: bytes, image: bool) -> None:
         now = self.get_clock().now().nanoseconds
         if now <= 0:       # simulated time not started yet
             return
@@ -105,7 +117,26 @@ class RecorderNode(Node):
             if last is not None and now - last < self.image_period * 1e9:
                 return
             self._last_image[topic] = now
-        self.bag.write(topic, now, data)
+        self.take(topic, msgtype, now, data)
+
+
+class RecorderNode(TopicTap):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("recorder", **kwargs)
+        from onejoc_ros.recording.bag import BagWriter
+        output = declare(self, "output", "bag", "bag folder to write (must not exist)")
+        self.bag = BagWriter(output)
+        self.start_discovery()
+        self.get_logger().info(f"recording into {output} (MCAP)")
+
+    def accepts(self, msgtype: str) -> bool:
+        return self.bag.known(msgtype)
+
+    def added(self, topic: str, msgtype: str) -> None:
+        self.bag.add_topic(topic, msgtype)
+
+    def take(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
+        self.bag.write(topic, stamp_ns, data)
 
     def destroy_node(self) -> None:
         if not self.bag.closed:
@@ -123,4 +154,4 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["DEFAULT_TOPICS", "RecorderNode", "main", "message_class", "rclpy"]
+__all__ = ["DEFAULT_TOPICS", "RecorderNode", "TopicTap", "main", "message_class", "rclpy"]

@@ -284,12 +284,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--record", metavar="BAG_DIR", default=None,
                         help="also record the stack's topics into a rosbag2 bag (MCAP) in BAG_DIR (must not exist)")
     parser.add_argument("--viz", action="store_true", help="also start viz_node (markers on viz/markers)")
+    parser.add_argument("--foxglove", type=int, metavar="PORT", default=None,
+                        help="also start viz_node and foxglove_bridge_node (Foxglove WebSocket on ws://127.0.0.1:PORT)")
     args = parser.parse_args(argv)
     try:
         stack = build_stack(args.stack, args.set, _names(args.only), _names(args.without))
-        if args.viz:
+        if args.viz or args.foxglove is not None:
             from onejoc_ros.stack.description import with_viz
             stack = with_viz(stack)
+        if args.foxglove is not None:
+            from dataclasses import replace as _replace
+            params = {"port": int(args.foxglove)}
+            viz = stack.node("viz_node")
+            if "use_sim_time" in viz.parameters:
+                params["use_sim_time"] = viz.parameters["use_sim_time"]
+            stack = _replace(stack, nodes=stack.nodes + (NodeSpec("foxglove_bridge", "foxglove_bridge_node",
+                                                                  parameters=params, required=False),))
         if args.record:
             from onejoc_ros.stack.description import with_recorder
             if Path(args.record).exists():

@@ -1,0 +1,70 @@
+"""foxglove_bridge_node: a Foxglove WebSocket client (websockets) sees the stack's topics advertised with their
+ros2msg schemas and receives the messages as CDR that decode to the values sent."""
+from __future__ import annotations
+
+import json
+import math
+import struct
+import threading
+import time
+
+import pytest
+
+
+def test_bridge_advertises_and_forwards_cdr(ros_context, make_node):
+    from onejoc_interfaces.msg import PartPose
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.qos import qos_profile_sensor_data
+    from websockets.sync.client import connect
+
+    from onejoc_ros.nodes.foxglove_bridge_node import FoxgloveBridgeNode
+    from onejoc_ros.recording.bag import project_typestore
+
+    bridge = FoxgloveBridgeNode(context=ros_context, parameter_overrides=[Parameter("port", value=0)])
+    src = make_node("fox_source")
+    pub = src.create_publisher(PartPose, "part/pose", qos_profile_sensor_data)
+    ex = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    ex.add_node(bridge)
+    ex.add_node(src)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    try:
+        with connect(f"ws://127.0.0.1:{bridge.port}", subprotocols=["foxglove.sdk.v1"],
+                     open_timeout=20) as ws:
+            channel = None
+            deadline = time.monotonic() + 30
+            while channel is None:
+                assert time.monotonic() < deadline, "no advertisement of /part/pose"
+                try:
+                    raw = ws.recv(timeout=1.0)
+                except TimeoutError:
+                    continue
+                if isinstance(raw, str):
+                    msg = json.loads(raw)
+                    if msg.get("op") == "advertise":
+                        channel = next((c for c in msg["channels"] if c["topic"] == "/part/pose"), None)
+            assert channel["encoding"] == "cdr" and channel["schemaName"] == "onejoc_interfaces/msg/PartPose"
+            assert channel["schemaEncoding"] == "ros2msg" and "float64 theta" in channel["schema"]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]}))
+            store = project_typestore()
+            got = None
+            deadline = time.monotonic() + 30
+            k = 0
+            while got is None:
+                assert time.monotonic() < deadline, "no message data"
+                k += 1
+                pub.publish(PartPose(part_name="tri", x=0.125, y=-0.03, theta=math.pi / 5, confidence=float(k)))
+                try:
+                    raw = ws.recv(timeout=0.5)
+                except TimeoutError:
+                    continue
+                if isinstance(raw, bytes) and raw[0] == 0x01:
+                    sub_id, stamp = struct.unpack_from("<IQ", raw, 1)
+                    assert sub_id == 7 and stamp > 0
+                    got = store.deserialize_cdr(raw[13:], "onejoc_interfaces/msg/PartPose")
+            assert (got.x, got.y, got.theta, got.part_name) == (0.125, -0.03, pytest.approx(math.pi / 5), "tri")
+    finally:
+        ex.shutdown()
+        th.join(timeout=5)
+        bridge.destroy_node()
