@@ -142,7 +142,10 @@ def _prepare(setup: Setup) -> dict[str, Any]:
         camera = CameraModel.from_camera_info((cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0),
                                               cam.width, cam.height, x, y, h, yaw)
         _CACHE["vision"] = PoseEstimator(load_outline(setup.part_path), camera)
-        _CACHE["context"] = FeedContext(setup.part, setup.cell)
+        try:
+            _CACHE["context"] = FeedContext(setup.part, setup.cell)
+        except ValueError as exc:         # no sensor-based plan for this part in this cell: every feed says so
+            _CACHE["context"] = exc
     return _CACHE
 
 
@@ -155,10 +158,17 @@ def plan_in_process(setup: Setup, request: PlanRequest) -> PlanResult:
             if "sensorless_plan" not in cache:
                 from onejoc_ros.planning import sensorless
 
-                cache["sensorless_plan"] = sensorless.plan_sensorless(setup.part, setup.cell).plan
+                try:
+                    cache["sensorless_plan"] = sensorless.plan_sensorless(setup.part, setup.cell).plan
+                except (ValueError, ArithmeticError) as exc:     # the part's one plan: a refusal is kept too
+                    cache["sensorless_plan"] = exc
+            if isinstance(cache["sensorless_plan"], Exception):
+                raise cache["sensorless_plan"]
             return PlanResult(request.id, cache["sensorless_plan"])
         from onejoc_ros.planning.sensor_based import plan_with_context
 
+        if isinstance(cache["context"], Exception):
+            raise cache["context"]
         s = request.start
         plan = plan_with_context(cache["context"], (s.x, s.y, s.theta), request.goal_edge, request.goal_radius)
         return PlanResult(request.id, plan)
@@ -376,7 +386,10 @@ class Campaign:
 
     def run(self) -> dict[str, Any]:
         setup = Setup(self.mode, self.part_path, self.seed, self.timeout)
-        _prepare(setup)                         # the workers inherit the warm caches (fork)
+        try:
+            _prepare(setup)                     # the workers inherit the warm caches (fork)
+        except ValueError as exc:               # the plant or the vision cannot use the part
+            raise CampaignError(f"--part {self.part_file}: {exc}") from exc
         if self.mode == "sensorless":
             plan_in_process(setup, PlanRequest(0, "sensorless"))
         wall0 = time.perf_counter()
