@@ -100,12 +100,13 @@ def test_random_plans_are_executable_complete_and_not_shorter_than_goldberg():
 
 
 def test_refusal_says_which_constraint_binds_with_counts():
-    """A stop 1 mm high: every tilt tips the parts over it; the refusal names the bound, the unrestricted
-    optimum and counts by reason (the data `onejoc-plan design` reads)."""
-    low = replace(CELL, fence=replace(CELL.fence, stop_height=0.001))
-    part = small_parts(3, 1, 4)[0]
+    """A fence accelerating at 40 rad/s^2: a part at the stop (c >= 0.1 m from the pivot) is accelerated by more
+    than 4 m/s^2 > 0.5 mu_s g in every ramp, so no stage can be executed; the refusal names the bound, the
+    unrestricted optimum and counts by reason (the data `onejoc-plan design` reads)."""
+    stiff = replace(CELL, fence=replace(CELL.fence, max_acceleration=40.0))
+    part = small_parts(3, 1, 3)[0]
     with pytest.raises(PlanningError, match="constraints that bind most often") as info:
-        plan_sensorless(part, low)
+        plan_sensorless(part, stiff)
     exc = info.value
     n = len(push_function(part).steps)
     assert exc.bound == 2 * n - 1 and exc.unrestricted_length == len(backchain(push_function(part)))
