@@ -39,6 +39,7 @@ import yaml
 REL_TOL: float = 1e-9
 MAX_COORD: float = 1e100  # m; larger coordinates overflow the products of the radius function
 MIN_SIZE: float = 1e-100  # m; smaller parts underflow them
+_PAIRWISE_MAX = 2048       # vertices: the repeated-vertex check looks at all pairs up to this, a k-d tree beyond
 _NOTE_INDEX_LIMIT = 10    # a note lists at most this many vertex indices
 
 
@@ -230,11 +231,20 @@ def part_from_vertices(vertices: Any, center_of_mass: Any = None, name: str = "p
     if size < MIN_SIZE:
         raise PartError(f"part {name!r}: a part smaller than {MIN_SIZE:g} m is not supported (size {size:g} m)")
 
-    # repeated vertices (any pair closer than tol), found with a k-d tree: O(n log n)
-    from scipy.spatial import cKDTree
-    pairs = cKDTree(v).query_pairs(r=tol, output_type="ndarray")
+    # repeated vertices (any pair closer than tol): all pairs at once for the usual outlines (up to a few
+    # thousand vertices: milliseconds, and no scipy.spatial import, about 0.3 s of every tool's start-up), a
+    # k-d tree (O(n log n)) beyond
+    if n <= _PAIRWISE_MAX:
+        d2 = np.sum((v[:, None, :] - v[None, :, :]) ** 2, axis=-1)
+        pairs = np.argwhere(np.triu(d2 <= tol * tol, k=1))      # row-major: the smallest (i, j) first
+    else:
+        from scipy.spatial import cKDTree
+        pairs = cKDTree(v).query_pairs(r=tol, output_type="ndarray")
+        if len(pairs):
+            pairs = np.sort(pairs, axis=1)
+            pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
     if len(pairs):
-        i, j = sorted(int(k) for k in pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))[0]])
+        i, j = (int(k) for k in pairs[0])
         raise PartError(f"part {name!r}: vertex {j} repeats vertex {i} {v[i].tolist()}")
 
     # collinear vertices: straight-through (harmless) or spikes (degenerate)
