@@ -15,7 +15,8 @@ house, trapezoid, sliver, regular rounded to 1 um, collinear vertices, many-side
   plan run open loop in the plant from its start: it agrees when it ends on the goal edge (modulo the part's
   period) within 3 deg and at the planned contact radius within 5 mm;
 - refused: the ``design`` verdict (planning/design.py) with a small grid and an evaluation budget
-  (``--design-budget``; stops at the first change that works): ``fixable`` / ``infeasible`` / ``unknown``.
+  (``--design-budget`` planner calls and ``--design-seconds`` CPU s at most; stops at the first change that works):
+  ``fixable`` / ``infeasible`` / ``unknown`` (the budget ran out first).
 
     python bench/bench_coverage.py --parts 60 --seed 0 --jobs 2 --out bench/results/coverage
 
@@ -105,7 +106,7 @@ def _design(part, cell, mode: str, cases, args) -> dict[str, Any]:
     t0 = time.process_time()
     try:
         v = design(part, cell, mode, cases=cases, steps=DESIGN_STEPS, bisections=DESIGN_BISECTIONS,
-                   max_evaluations=args.design_budget, stop_at_first=True)
+                   max_evaluations=args.design_budget, max_cpu_seconds=args.design_seconds, stop_at_first=True)
     except DesignError as exc:
         return {"answer": "error", "error": str(exc), "time": time.process_time() - t0}
     out: dict[str, Any] = {"answer": v.answer, "evaluations": v.evaluations, "time": time.process_time() - t0}
@@ -315,8 +316,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--modes", default="sensorless,sensor_based")
     ap.add_argument("--lane-samples", type=int, default=1, help="lane radii per start edge (sensor-based)")
     ap.add_argument("--max-cases", type=int, default=12, help="start/goal pairs per part at most (sensor-based)")
-    ap.add_argument("--design-budget", type=int, default=10,
+    ap.add_argument("--design-budget", type=int, default=40,
                     help="planner calls of the design verdict per refused part (0: no verdict)")
+    ap.add_argument("--design-seconds", type=float, default=90.0,
+                    help="CPU seconds of the design verdict per refused part")
     ap.add_argument("--summarise", metavar="RECORDS.json", default=None,
                     help="only rebuild the summary and table from a results or .partial.json file (no runs)")
     args = ap.parse_args(argv)
@@ -354,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
     Path(args.out + ".partial.json").unlink(missing_ok=True)
     summary = summarise(records)
     summary.update(seed=args.seed, jobs=args.jobs, lane_samples=args.lane_samples, max_cases=args.max_cases,
-                   design_budget=args.design_budget, wall_s=time.perf_counter() - t0, python=platform.python_version(),
+                   design_budget=args.design_budget, design_seconds=args.design_seconds, wall_s=time.perf_counter() - t0, python=platform.python_version(),
                    load_average=os.getloadavg())
     text = table(summary)
     print(text)

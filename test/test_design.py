@@ -144,6 +144,7 @@ def test_cli_fix_and_the_refusals_point_to_design(capsys, tmp_path):
     (["design", TRI, "--start", "0.1", "0", "0"], "sensor_based only"),
     (["design", TRI, "--mode", "sensor_based", "--start", "nan", "0", "0"], "finite"),
     (["design", TRI, "--max-evaluations", "0"], ">= 1"),
+    (["design", TRI, "--max-seconds", "-1"], "positive"),
 ])
 def test_bad_input_exits_non_zero_with_a_message(argv, words, capsys):
     try:
@@ -170,3 +171,10 @@ def test_the_knobs_a_refusal_names_are_searched_first():
     order = [k.name for k in D.knob_order(knobs, "no tilt keeps the part flat on its edge")]
     assert order[:2] == ["stop_height", "tilt_speed"]
     assert D.knob_order(knobs, "something else entirely") == knobs
+
+
+def test_a_cpu_budget_cuts_the_search_and_says_so():
+    part = load_part(TRI)
+    v = D.design(part, short_fence_cell(0.05), "sensorless", max_cpu_seconds=1e-9)
+    assert v.answer == "unknown" and v.cut and v.evaluations == 1
+    assert "budget ran out" in D.verdict_text(v)

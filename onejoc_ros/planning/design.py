@@ -33,7 +33,8 @@ above ``fence.max_speed`` raises it; ``fence.max_speed`` below the push or tilt 
 gets a belt at least as wide (sensor-based: ``belt.x_max >= length + 0.05``; sensorless:
 ``|belt.x_min|, belt.x_max >= length / 2 + 0.05``). The changes reported list every field that moved.
 
-Every planner call is counted; ``max_evaluations`` caps them (the verdict then says the search was cut).
+Every planner call is counted; ``max_evaluations`` caps them and ``max_cpu_seconds`` the CPU time (the verdict then
+says the search was cut).
 """
 from __future__ import annotations
 
@@ -311,11 +312,19 @@ class Verdict:
 
 
 class _Budget:
-    def __init__(self, limit: int | None):
+    """Planner calls (``limit``) and CPU seconds (``seconds``) the search may spend (None: no cap)."""
+
+    def __init__(self, limit: int | None, seconds: float | None = None):
         self.limit, self.used = limit, 0
+        self.deadline = None if seconds is None else time.process_time() + seconds
+
+    @property
+    def spent(self) -> bool:
+        return ((self.limit is not None and self.used >= self.limit)
+                or (self.deadline is not None and time.process_time() >= self.deadline))
 
     def spend(self) -> bool:
-        if self.limit is not None and self.used >= self.limit:
+        if self.spent:
             return False
         self.used += 1
         return True
@@ -352,10 +361,11 @@ def _grid(knob: Knob, v0: float, steps: Sequence[float]) -> list[float]:
 def design(part: Part, cell: Cell, mode: str, cases: Sequence[Case] | None = None,
            knobs: Sequence[Knob] | None = None, steps: Sequence[float] = GRID_STEPS, bisections: int = BISECTIONS,
            pairs: bool = True, max_evaluations: int | None = None, stop_at_first: bool = False,
-           plan_kwargs: dict | None = None) -> Verdict:
+           plan_kwargs: dict | None = None, max_cpu_seconds: float | None = None) -> Verdict:
     """The verdict for ``part`` in ``cell`` (module docstring). ``cases``: sensor-based requests (default: every
     lane start to every goal edge, :func:`lane_cases`); ``knobs``: default those of the mode (:data:`KNOBS`);
-    ``stop_at_first``: stop at the first knob (or pair) that works (campaigns)."""
+    ``stop_at_first``: stop at the first knob (or pair) that works (campaigns); ``max_evaluations`` /
+    ``max_cpu_seconds``: caps on planner calls / CPU time (the verdict is then ``unknown`` if nothing was found)."""
     _check_mode(mode)
     if mode == "sensorless" and not cell.sensorless:
         raise DesignError(f"cell {cell.name!r} has fence.pivot {cell.fence.pivot!r}: sensorless mode needs 'center'")
@@ -368,10 +378,10 @@ def design(part: Part, cell: Cell, mode: str, cases: Sequence[Case] | None = Non
     if any(not 0 < s <= 1 for s in steps):
         raise DesignError(f"grid steps must be in (0, 1], got {list(steps)}")
     cases = list(lane_cases(part, cell) if (mode == "sensor_based" and cases is None) else (cases or []))
-    budget = _Budget(max_evaluations)
+    budget = _Budget(max_evaluations, max_cpu_seconds)
     refused: list[tuple[Case, str]] = []
     if mode == "sensorless":
-        budget.spend()
+        budget.used += 1              # the cell as it is: always asked
         ev = evaluate(part, cell, mode, plan_kwargs=plan_kwargs)
     else:
         plans, refused = all_failures(part, cell, cases, plan_kwargs)
@@ -423,7 +433,7 @@ def design(part: Part, cell: Cell, mode: str, cases: Sequence[Case] | None = Non
             e = works(c)
             if e is None:
                 last_bad[side] = v
-                if budget.limit is not None and budget.used >= budget.limit:
+                if budget.spent:
                     break
                 continue
             lo_v = last_bad[side]
@@ -434,7 +444,7 @@ def design(part: Part, cell: Cell, mode: str, cases: Sequence[Case] | None = Non
             break
         if verdict.fixes and stop_at_first:
             break
-    if not verdict.fixes and pairs and len(knobs) > 1 and not (budget.limit is not None and budget.used >= budget.limit):
+    if not verdict.fixes and pairs and len(knobs) > 1 and not budget.spent:
         for a, b in itertools.combinations(knobs, 2):
             found = None
             for ea, eb in itertools.product((a.lo, a.hi), (b.lo, b.hi)):
@@ -459,11 +469,11 @@ def design(part: Part, cell: Cell, mode: str, cases: Sequence[Case] | None = Non
                 verdict.fixes.append(found)
                 if stop_at_first:
                     break
-            if budget.limit is not None and budget.used >= budget.limit:
+            if budget.spent:
                 break
     verdict.fixes.sort(key=lambda f: (len(f.knobs), f.size))
     verdict.evaluations = budget.used
-    verdict.cut = budget.limit is not None and budget.used >= budget.limit and not verdict.fixes
+    verdict.cut = budget.spent and not verdict.fixes
     return verdict
 
 

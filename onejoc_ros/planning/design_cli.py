@@ -1,5 +1,5 @@
 """``onejoc-plan design PART.yaml [--mode sensorless|sensor_based] [--cell CELL.yaml] [--start X Y THETA]
-[--goal-edge N] [--max-evaluations N] [--json]``: can this cell feed my part, and if not, what would?
+[--goal-edge N] [--max-evaluations N] [--max-seconds S] [--json]``: can this cell feed my part, and if not, what would?
 
 The verdict of :mod:`onejoc_ros.planning.design` as text, or with ``--json`` one object (``answer``: feasible,
 fixable, infeasible or unknown; ``plan`` when feasible; else ``reason``, ``fixes`` each with ``knobs``, ``size``,
@@ -33,6 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="sensor_based: one goal edge instead of every stable edge")
     p.add_argument("--max-evaluations", type=int, default=None, metavar="N",
                    help="cap on planner calls (default: no cap)")
+    p.add_argument("--max-seconds", type=float, default=None, metavar="S",
+                   help="cap on the search's CPU time, s (default: no cap)")
     add_json_argument(p)
     p.set_defaults(handler=run)
 
@@ -49,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         fail("--start and --goal-edge apply to --mode sensor_based only")
     if args.max_evaluations is not None and args.max_evaluations < 1:
         fail(f"--max-evaluations must be >= 1, got {args.max_evaluations}")
+    if args.max_seconds is not None and not (math.isfinite(args.max_seconds) and args.max_seconds > 0):
+        fail(f"--max-seconds must be a positive number of seconds, got {args.max_seconds}")
     cases = None
     if not sensorless:
         if cell.sensorless:
@@ -69,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
             cases = lane_cases(part, cell, goal_edges=goals)
     elif not cell.sensorless:
         fail(f"cell {cell.name!r} has fence.pivot {cell.fence.pivot!r}; --mode sensorless needs 'center'")
-    v = design(part, cell, args.mode, cases=cases, max_evaluations=args.max_evaluations)
+    v = design(part, cell, args.mode, cases=cases, max_evaluations=args.max_evaluations,
+               max_cpu_seconds=args.max_seconds)
     if args.json:
         print(json.dumps(verdict_to_dict(v), indent=2, allow_nan=False))
     else:
