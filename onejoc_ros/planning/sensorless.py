@@ -81,6 +81,9 @@ class PlanningError(ValueError):
         self.bound = bound
         self.unrestricted_length = unrestricted_length
 
+    def __reduce__(self):   # keep the data across processes (campaign workers)
+        return (type(self), (str(self), self.reasons, self.examples, self.bound, self.unrestricted_length))
+
 
 # (key found in a stage's reason, category) in the order they are tried: the tilt's and the push's own reasons
 # before the wrappers that quote them
