@@ -218,3 +218,25 @@ def test_transformed():
     w = p.transformed(1.0, 2.0, math.pi / 2)
     np.testing.assert_allclose(w[1], [1.0, 2.06], atol=1e-15)
     assert isinstance(p, Part)
+
+
+def test_repeated_vertex_found_alike_by_all_pairs_and_by_the_kd_tree(monkeypatch):
+    """The repeated-vertex check names the same pair (the first in index order) whether it looks at all pairs (up
+    to part._PAIRWISE_MAX vertices) or uses a k-d tree (beyond): random outlines with a vertex repeated twice."""
+    from onejoc_ros.mechanics import part as part_module
+    from onejoc_ros.mechanics.random_parts import random_parts
+
+    rng = np.random.default_rng(5)
+    for d in random_parts(5, 12):
+        v = np.asarray(d["vertices"], dtype=float)
+        n = len(v)
+        for _ in range(2):                       # two repeats, so the first in index order must be chosen
+            i, j = sorted(rng.choice(n, 2, replace=False))
+            v = np.insert(v, j + 1, v[i] + 1e-13, axis=0)
+        messages = []
+        for limit in (10 ** 6, 0):
+            monkeypatch.setattr(part_module, "_PAIRWISE_MAX", limit)
+            with pytest.raises(PartError) as exc:
+                part_from_vertices(v, name=d["name"])
+            messages.append(str(exc.value))
+        assert "repeats vertex" in messages[0] and messages[0] == messages[1]
