@@ -472,13 +472,17 @@ class SimBridge(Node):
         next_wall = time.monotonic()
         next_diag = next_wall
         context = self.context
+        waited = False          # callbacks were served while waiting for this step's wall time
         while context.ok():
             rtf = self.real_time_factor
             now = time.monotonic()
             if rtf > 0 and now < next_wall:
                 executor.spin_once(timeout_sec=next_wall - now)
+                waited = True
                 continue
-            executor.spin_once(timeout_sec=0.0)
+            if not waited:      # each spin_once builds the wait set anew: one per step when nothing else spun
+                executor.spin_once(timeout_sec=0.0)
+            waited = False
             if self.lockstep and not self.caught_up():
                 self.lockstep_waits += 1
                 wait_end = time.monotonic() + self.lockstep_timeout
