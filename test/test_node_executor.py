@@ -29,7 +29,7 @@ from std_msgs.msg import Header
 
 from onejoc_ros.cell import default_cell
 from onejoc_ros.mechanics import load_part, stable_edges
-from onejoc_ros.nodes.conversions import (Pose2D, plan_to_msg, pose_from_msg, pose_to_msg, seconds_to_time,
+from onejoc_ros.nodes.conversions import (Pose2D, plan_from_msg, plan_to_msg, pose_from_msg, pose_to_msg, seconds_to_time,
                                           time_to_seconds)
 from onejoc_ros.nodes.executor_node import fence_contact
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, plan_trajectory, timed
@@ -243,6 +243,16 @@ def test_sensor_based_feed_streams_the_plan_at_the_command_rate(rig):
     assert left == sorted(left, reverse=True) and left[-1] == pytest.approx(0.0, abs=1e-9)
     assert plan.duration - 0.5 <= left[0] <= plan.duration + 1e-9
     assert {f.primitive_type for f in feedback} == {"stable_push"}
+    # the plan it ran is published, latched, on executor/plan (viz_node draws it, bags record it): a subscriber
+    # that joins after the feed still gets it
+    from onejoc_interfaces.msg import Plan as PlanMsg
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+    got = []
+    client.create_subscription(PlanMsg, "executor/plan", got.append, QoSProfile(
+        depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+    wait_for(lambda: got, WALL_TIMEOUT, "the latched plan on executor/plan")
+    assert [p.type for p in got[-1].primitives] == ["stable_push"]
+    assert plan_from_msg(got[-1]).duration == pytest.approx(plan.duration, rel=1e-9)
 
 
 def test_off_plan_part_is_replanned_from_the_measured_pose_toward_the_same_goal(rig):

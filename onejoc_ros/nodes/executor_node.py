@@ -19,11 +19,12 @@ from typing import Any
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 
 from onejoc_interfaces.action import ExecuteFeed, PlanFeed, PlanSensorless
 from onejoc_interfaces.msg import FenceCommand, PartPose
+from onejoc_interfaces.msg import Plan as PlanMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
@@ -126,6 +127,9 @@ class ExecutorNode(Node):
         self.create_subscription(JointState, "joint_states", self._on_joint_state, qos_profile_sensor_data)
         self.command_pub = self.create_publisher(
             FenceCommand, "fence/command", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
+        # every plan the executor runs (first plan and replans), latched for late joiners (viz_node, bags)
+        self.plan_pub = self.create_publisher(PlanMsg, "executor/plan", QoSProfile(
+            depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
         self._timer = self.create_timer(1.0 / self.command_rate, self._on_timer)
         self._wall_timer = self.create_timer(0.05, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._wake = self.create_guard_condition(lambda: None)
@@ -234,6 +238,7 @@ class ExecutorNode(Node):
                 if res.success:
                     part = part_from_msg(res.plan.part) if len(res.plan.part.vertices) else None
                     answer = PlanResult(pid, plan_from_msg(res.plan), part)
+                    self.plan_pub.publish(res.plan)
                 else:
                     answer = fail(f"planning failed ({what}): {res.reason}", Reason.PLAN_FAILED)
             elif late:
