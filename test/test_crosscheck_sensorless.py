@@ -21,6 +21,7 @@ import pytest
 
 from crosscheck_support import (PART_NAMES, model_part, orientation_error_mod, plant_part, run_sensorless_plan,
                                 sensorless_cell)
+from onejoc_ros.mechanics.push import push_function
 from onejoc_ros.mechanics.radius import stable_edges
 from onejoc_ros.planning.sensorless import PlanningError, plan_sensorless
 from onejoc_ros.plant_runs import arrival_theta
