@@ -9,7 +9,7 @@ Published
 - ``/clock`` (rosgraph_msgs/Clock), after every step;
 - ``camera/image_raw`` (sensor_msgs/Image, mono8) and ``camera/camera_info`` (sensor_msgs/CameraInfo), sensor
   data QoS, at the sim file's camera rate, stamped with the capture time;
-- ``part/arrival`` (std_msgs/Header, reliable): one message per part entering the light barrier, stamped with
+- ``part/arrival`` (std_msgs/Header, reliable, transient local): one message per part entering the light barrier, stamped with
   the time the beam was broken (frame_id ``light_barrier``);
 - ``sim/ground_truth`` (onejoc_interfaces/PartPose, reliable) at ``ground_truth_rate``: the true pose of each
   part. For tests and reports only: nothing in the stack may use it;
@@ -46,9 +46,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
@@ -63,7 +61,8 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from onejoc_ros.cell import CellError, load_cell
-from onejoc_ros.nodes.parameters import profiled
+from onejoc_ros.nodes.parameters import run_node
+from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from sim_bridge.config import SimConfigError, load_sim_config, replace
 from sim_bridge.fence import SetpointTimeline
 from sim_bridge.parts import PartShape, SimPartError, load_part
@@ -188,7 +187,10 @@ class SimBridge(Node):
         self.clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1))
         self.image_pub = self.create_publisher(Image, "camera/image_raw", qos_profile_sensor_data)
         self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", qos_profile_sensor_data)
-        self.arrival_pub = self.create_publisher(Header, "part/arrival", reliable)
+        # latched (transient local): an executor whose subscription matches late (discovery on a loaded machine
+        # can take longer than a part's drift to the barrier) still gets the arrivals; it keeps those stamped
+        # after its goal's acceptance
+        self.arrival_pub = self.create_publisher(Header, "part/arrival", ARRIVAL_QOS)
         self.truth_pub = self.create_publisher(PartPose, "sim/ground_truth", reliable)
         self.fence_state_pub = self.create_publisher(JointState, "sim/fence/state", reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
@@ -511,24 +513,7 @@ class SimBridge(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = SimBridge()
-        except (ValueError, rclpy.exceptions.ParameterException) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        profiled("sim_bridge", lambda: node.run(executor))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimBridge, args=args, spin=lambda node, executor: node.run(executor))
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ from onejoc_ros.mechanics import load_part, stable_edges
 from onejoc_ros.nodes.conversions import (Pose2D, plan_from_msg, plan_to_msg, pose_from_msg, pose_to_msg, seconds_to_time,
                                           time_to_seconds)
 from onejoc_ros.nodes.executor_node import fence_contact
+from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, plan_trajectory, timed
 from onejoc_ros.stack.description import resolve_config_path
 from ros_helpers import REPO_ROOT, make_executor, wait_for
@@ -61,7 +62,7 @@ class Harness:
         self.clock_pub = n.create_publisher(Clock, "/clock", QoSProfile(depth=1))
         self.joint_pub = n.create_publisher(JointState, "joint_states", 10)
         self.pose_pub = n.create_publisher(PartPose, "part/pose", 10)
-        self.arrival_pub = n.create_publisher(Header, "part/arrival", 10)
+        self.arrival_pub = n.create_publisher(Header, "part/arrival", ARRIVAL_QOS)
         n.create_subscription(FenceCommand, "fence/command", self._on_command, 100)
         self.feed_server = ActionServer(n, PlanFeed, "plan_feed", self._plan_feed, callback_group=group)
         self.sensorless_server = ActionServer(n, PlanSensorless, "plan_sensorless", self._plan_sensorless,

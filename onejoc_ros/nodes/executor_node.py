@@ -37,6 +37,7 @@ from onejoc_ros.mechanics import PartError, load_part
 from onejoc_ros.nodes.conversions import (fence_command_msg, fence_from_joint_state, part_from_msg, plan_from_msg,
                                           plan_to_msg, pose_from_msg, pose_to_msg, time_to_seconds)
 from onejoc_ros.nodes.parameters import declare, run_node
+from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from onejoc_ros.stack.description import resolve_config_path
 
 R = math.radians
@@ -122,8 +123,7 @@ class ExecutorNode(Node):
         self._done: Future | None = None
         self._pending: dict[int, _PendingPlan] = {}
         self.create_subscription(PartPose, "part/pose", self._on_pose, qos_profile_sensor_data)
-        self.create_subscription(Header, "part/arrival", self._on_arrival,
-                                 QoSProfile(depth=20, reliability=QoSReliabilityPolicy.RELIABLE))
+        self.create_subscription(Header, "part/arrival", self._on_arrival, ARRIVAL_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, qos_profile_sensor_data)
         self.command_pub = self.create_publisher(
             FenceCommand, "fence/command", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
