@@ -57,13 +57,32 @@ def profiled(name: str, fn: Callable[[], Any]) -> Any:
         profile.dump_stats(str(Path(folder) / f"{name}.prof"))
 
 
-def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | None = None) -> int:
+def quiet_sigint() -> None:
+    """Make SIGINT stop a node the way SIGTERM does: through rclpy's handler alone, which shuts the context
+    down (``spin`` ends with ExternalShutdownException), and no KeyboardInterrupt.
+
+    Python's own SIGINT handler raises KeyboardInterrupt at whatever bytecode runs next: inside rclpy's Task
+    constructor ("Exception ignored in Future.__del__: no attribute '_exception'"), inside the C conversion
+    of a message being taken ("Unable to convert call argument '0' to Python object"), both seen under load.
+    rclpy chains to the Python-level handler installed before ``rclpy.init``; this one does nothing, so the
+    shutdown happens once, where the executor checks its context. Call it before ``rclpy.init``."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, lambda _signum, _frame: None)
+
+
+def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | None = None,
+             spin: Callable[[Any, Any], None] | None = None) -> int:
     """The Jazzy main() idiom; a node that cannot configure itself exits 2 with one line naming the problem.
 
     ``threads``: 0 spins a SingleThreadedExecutor, n > 0 a MultiThreadedExecutor of n threads. Measured here
     (2 cores): rclpy's MultiThreadedExecutor handles only a fraction of a 500 Hz /clock stream and fires a
     100 Hz sim-time timer irregularly, the SingleThreadedExecutor keeps up with both; nodes with a fast
-    timer spin single-threaded and do their long work in plain threads."""
+    timer spin single-threaded and do their long work in plain threads. ``spin(node, executor)``: the loop
+    (default ``executor.spin()``), e.g. the plant's own stepping loop. SIGINT and SIGTERM both end the spin
+    through the context (:func:`quiet_sigint`) and exit 0."""
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
@@ -71,6 +90,7 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
 
     RCLError = _rclpy.RCLError
 
+    quiet_sigint()
     rclpy.init(args=args)
     node = None
     try:
@@ -81,8 +101,9 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
             return 2
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 0 else SingleThreadedExecutor()
         executor.add_node(node)
+        loop = (lambda: spin(node, executor)) if spin is not None else executor.spin
         try:
-            profiled(node.get_name(), executor.spin)
+            profiled(node.get_name(), loop)
         except RCLError:
             # a signal's handler can shut the context down between the executor's check and its next wait
             # set ("the given context is not valid"): a normal shutdown, not an error to print
@@ -97,4 +118,4 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
     return 0
 
 
-__all__ = ["declare", "profiled", "run_node"]
+__all__ = ["declare", "profiled", "quiet_sigint", "run_node"]
