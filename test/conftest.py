@@ -89,10 +89,23 @@ def make_node(ros_context):
 
 
 @pytest.fixture
-def processes(tmp_path: Path):
-    """Start subprocesses with `processes.start(...)` / `.start_python(...)`; all are killed at teardown."""
+def processes(tmp_path: Path, request):
+    """Start subprocesses with `processes.start(...)` / `.start_python(...)`; all are killed at teardown.
+    When the test fails, the tail of each process's output is added to its report (a CI log is all one gets)."""
     group = ProcessGroup(log_dir=tmp_path / "processes")
+    request.node.process_group = group
     try:
         yield group
     finally:
         group.stop_all()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    group = getattr(item, "process_group", None)
+    if report.when == "call" and report.failed and group is not None:
+        for proc in group.processes:
+            lines = ProcessGroup.output(proc).splitlines()
+            report.sections.append((f"process {Path(proc.log_path).name} (last 40 lines)", "\n".join(lines[-40:])))

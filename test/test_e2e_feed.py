@@ -1,6 +1,6 @@
 """End to end: the whole simulated stack (plant, driver, vision, planner, executor as processes) feeds parts,
-judged by the plant's ground truth (never seen by the stack), in both modes, for the right triangle and two
-more parts. Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal
+judged by the plant's ground truth (never seen by the stack), in both modes, for the right triangle and one
+more part each. Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal
 contact radius (within feed.RADIUS_TOL, 5 mm), resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless:
 every part ends on one of the plan's final orientations (up to the push function's period) against the stop
 of the final tilt (feed.STOP_TOL, 4 mm). Each run is bounded (simulated time per part, wall time overall) and
@@ -14,18 +14,14 @@ import pytest
 from onejoc_ros.stack.feed import EDGE_TOL, RADIUS_TOL, FeedJob, edge_period
 
 CASES = [
-    # sensor-based: the right triangle and two more parts (the seeds these cases always had), and the trapezoid
-    # (its centre of mass off the centroid). The rectangle's seed 3 is the hard one: a long turn with a steep
-    # catch that the stack's once jerky fence made slide 30 mm too far (docs/stack.md); the rectangle is
-    # symmetric, so its goal edge is judged up to that symmetry (feed.edge_period)
+    # the ROS wiring is the same for every part: these cases are the default part (two parts: the second gets the
+    # first's goal), the rectangle's seed 3 (a long turn with a steep catch that the stack's once jerky fence
+    # made slide 30 mm too far, docs/stack.md; the rectangle is symmetric, so its goal edge is judged up to that
+    # symmetry, feed.edge_period) and a second sensorless part. Every config part in both modes is fed by the
+    # same core, planners and plant in one process in test_campaign_parts.py (seconds a part, not a minute).
     ("sensor_based", "parts/right_triangle.yaml", 2, 1),
     ("sensor_based", "parts/rectangle.yaml", 1, 3),
-    ("sensor_based", "parts/l_bracket.yaml", 1, 1),
-    ("sensor_based", "parts/trapezoid.yaml", 1, 2),
-    # two parallel stable edges only: the second part starts on the other edge and needs a convergent turn
-    ("sensor_based", "parts/pointed_bar.yaml", 2, 1),
     ("sensorless", "parts/right_triangle.yaml", 1, 1),
-    ("sensorless", "parts/rectangle.yaml", 1, 2),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
 ]
 

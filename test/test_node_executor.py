@@ -37,7 +37,7 @@ from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, plan_trajecto
 from onejoc_ros.stack.description import resolve_config_path
 from ros_helpers import REPO_ROOT, make_executor, wait_for
 
-WALL_TIMEOUT = 60.0
+WALL_TIMEOUT = 120.0   # s, a bound on each wait (a feed here takes 10-15 s; a loaded machine slows it several times)
 from executor_support import CELL, EDGES, PART, make_plan, push, resting_pose, turn  # noqa: E402,F401
 
 
