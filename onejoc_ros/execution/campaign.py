@@ -26,7 +26,10 @@ is judged by the plant's ground truth with ``onejoc-feed``'s own :func:`~onejoc_
 recorded as its :class:`~onejoc_ros.stack.feed.FeedRecord` (``code``: the core's reason code, ``judged_off_goal``
 when the core believed it fed a part the ground truth finds off the goal). ``--out`` gets ``summary.json``
 (the summary: share fed with a Wilson 95 % interval, the feed time distribution, failures by code, speed, and
-every record), ``feed_times.png`` and ``outcomes.png``. ``--jobs K`` runs K worker processes. Speed is quoted as
+every record), ``feed_times.png`` and ``outcomes.png``. Nothing is lost: each feed's record is appended to
+``records.jsonl`` (one JSON line, synced, :mod:`onejoc_ros.stack.records`) as soon as the feed is judged; a
+campaign stopped early (Ctrl-C, an exception in a feed) ends that journal with where and why it stopped
+("interrupted after part 7 of 20") and writes ``summary.json`` of the feeds done (``"complete": false``). ``--jobs K`` runs K worker processes. Speed is quoted as
 simulated s / wall s of each worker. Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
 """
 from __future__ import annotations
@@ -35,9 +38,10 @@ import argparse
 import math
 import multiprocessing
 import os
+import signal
 import sys
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -54,7 +58,8 @@ from onejoc_ros.fence.limits import MotionLimits
 from onejoc_ros.fence.sim_backend import SimBackend
 from onejoc_ros.mechanics import Part, PartError, load_part
 from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
-from onejoc_ros.stack.feed import STACKS, FeedRecord, _jsonable, judge
+from onejoc_ros.stack.feed import STACKS, FeedRecord, judge, record_dict
+from onejoc_ros.stack.records import RECORDS, RecordLog, jsonable, sigint_deferred
 
 CLOCK_PERIOD = 0.005        # s, the bridge's step (config/bridge.yaml clock_period)
 COMMAND_PERIOD = 0.01       # s, the executor's command rate and the driver's control rate (100 Hz)
@@ -367,6 +372,7 @@ class Campaign:
     timeout: float = 120.0
     progress: bool = True
     plots: bool = True
+    stopped: str = ""          # where and why the run stopped early ('' : it did not)
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -394,30 +400,62 @@ class Campaign:
             plan_in_process(setup, PlanRequest(0, "sensorless"))
         wall0 = time.perf_counter()
         results: list[dict[str, Any]] = []
-        todo = list(range(self.parts))
-        if self.mode == "sensor_based" and setup.goal is None:
-            # the feed's goal is the planner's choice for the first part, then the same for every part
-            results.append(run_feed(setup, todo.pop(0)))
-            self._progress(results, wall0)
-            edge, radius = results[0]["goal"]
-            if edge is not None and radius is not None:
-                setup.goal = (edge, radius)
-        if self.jobs == 1 or len(todo) <= 1:
-            for i in todo:
-                results.append(run_feed(setup, i))
-                self._progress(results, wall0)
-        else:
-            ctx = multiprocessing.get_context("fork")
-            with ctx.Pool(min(self.jobs, len(todo))) as pool:
-                for res in pool.imap_unordered(_worker, [(setup, i) for i in todo]):
-                    results.append(res)
-                    self._progress(results, wall0)
+        self.journal = RecordLog(self.out, self.parts, job="onejoc-campaign", mode=self.mode, part=setup.part.name,
+                                 part_file=str(self.part_path), seed=self.seed, jobs=self.jobs)
+        try:
+            self._run_feeds(setup, results, wall0)
+        except BaseException as exc:
+            # nothing lost: the journal has every finished feed; say where it stopped, summarise what was done
+            self.stopped = self.journal.stopped(exc)
+            if self.progress:
+                print(file=sys.stderr)
+            if results:
+                results.sort(key=lambda r: r["record"].index)
+                summary = self.summary(setup, results, time.perf_counter() - wall0)
+                summary.update(complete=False, stopped=self.stopped)
+                self.write(setup, results, summary, plots=False)
+            raise
         if self.progress:
             print(file=sys.stderr)
         results.sort(key=lambda r: r["record"].index)
         summary = self.summary(setup, results, time.perf_counter() - wall0)
         self.write(setup, results, summary)
+        self.journal.end()
         return summary
+
+    def _run_feeds(self, setup: Setup, results: list[dict[str, Any]], wall0: float) -> None:
+        """Run the feeds, appending each result to ``results`` and its record to the journal as it comes."""
+        todo = list(range(self.parts))
+
+        def done(res: dict[str, Any]) -> None:
+            with sigint_deferred():        # journaled and kept as one step: the summary counts what the journal has
+                self.journal.append(self._record_dict(res))
+                results.append(res)
+            self._progress(results, wall0)
+
+        if self.mode == "sensor_based" and setup.goal is None:
+            # the feed's goal is the planner's choice for the first part, then the same for every part
+            done(run_feed(setup, todo.pop(0)))
+            edge, radius = results[0]["goal"]
+            if edge is not None and radius is not None:
+                setup.goal = (edge, radius)
+        if self.jobs == 1 or len(todo) <= 1:
+            for i in todo:
+                done(run_feed(setup, i))
+        else:
+            ctx = multiprocessing.get_context("fork")
+            # the workers ignore Ctrl-C: the main process stops the pool and keeps what came back
+            with ctx.Pool(min(self.jobs, len(todo)), initializer=signal.signal,
+                          initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+                for res in pool.imap_unordered(_worker, [(setup, i) for i in todo]):
+                    done(res)
+
+    @staticmethod
+    def _record_dict(result: dict[str, Any]) -> dict[str, Any]:
+        d = record_dict(result["record"])
+        if not result["record"].success:
+            d["log"] = result["logs"]
+        return d
 
     def _progress(self, results: list[dict[str, Any]], wall0: float) -> None:
         if not self.progress:
@@ -470,18 +508,16 @@ class Campaign:
         }
         return summary
 
-    def write(self, setup: Setup, results: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    def write(self, setup: Setup, results: list[dict[str, Any]], summary: dict[str, Any], plots: bool = True) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
-        parts = []
-        for r in results:
-            d = asdict(r["record"])
-            d.pop("trace")
-            if not r["record"].success:
-                d["log"] = r["logs"]
-            parts.append(d)
+        summary.setdefault("complete", True)
+        summary.setdefault("records", str(self.out / RECORDS))
+        parts = [self._record_dict(r) for r in results]
         import json
 
-        (self.out / "summary.json").write_text(json.dumps(_jsonable({"summary": summary, "parts": parts}), indent=2))
+        (self.out / "summary.json").write_text(json.dumps(jsonable({"summary": summary, "parts": parts}), indent=2))
+        if not plots:
+            return
         if self.plots:
             plot_campaign([r["record"] for r in results], summary, self.out)
         lo, hi = summary["success_rate_95"]
@@ -540,6 +576,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=120.0, help="simulated s allowed per part (default 120)")
     p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
     args = p.parse_args(argv)
+    campaign: Campaign | None = None
     try:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
                             out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots)
@@ -548,8 +585,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"onejoc-campaign: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("onejoc-campaign: interrupted", file=sys.stderr)
+        print(f"onejoc-campaign: {campaign.stopped or 'interrupted'}" if campaign is not None else
+              "onejoc-campaign: interrupted", file=sys.stderr)
+        if campaign is not None and campaign.stopped:
+            print(f"onejoc-campaign: the feeds done are in {campaign.out / RECORDS}", file=sys.stderr)
         return 130
+    except Exception:
+        if campaign is None or not campaign.stopped:
+            raise
+        # a feed raised (a bug): the feeds before it are kept; the traceback is in the journal's last line
+        print(f"onejoc-campaign: {campaign.stopped}; the feeds done and the traceback are in "
+              f"{campaign.out / RECORDS}", file=sys.stderr)
+        return 1
     return 0 if summary["succeeded"] == summary["parts"] else 1
 
 

@@ -18,7 +18,10 @@ true pose (``sim/ground_truth``, which nothing in the stack uses) decides succes
 It prints one line per part and a summary, and writes into ``--out``: ``summary.json`` (machine-readable),
 ``feed_<i>.png`` (the part and the fence over time for one feed), ``plan_<i>.png`` (the plan's stages and the
 fence angle against time), ``trace_<i>.json`` (the true pose and the measured fence over one feed), and
-``logs/<node>.log``. Runs in simulated time (``use_sim_time``), faster than
+``logs/<node>.log``. Nothing is lost: each part's record goes to ``records.jsonl`` (one JSON line, synced) and its
+trace to ``trace_<i>.json`` as soon as the part is judged; a run stopped early (Ctrl-C, a node that exited) ends
+the journal with where and why it stopped ("interrupted after part 3 of 5") and still writes ``summary.json`` of
+the parts done (``"complete": false``; :mod:`onejoc_ros.stack.records`). Runs in simulated time (``use_sim_time``), faster than
 real time by the plant's real-time factor. Exit code: 0 when every part succeeded, 1 otherwise, 2 for bad
 arguments.
 """
@@ -34,13 +37,14 @@ import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from onejoc_ros.cell import Cell, load_cell
 from onejoc_ros.mechanics import Part, PartError, load_part, push_function, stable_edges, wrap_to_2pi
 from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
+from onejoc_ros.stack.records import RECORDS, RecordLog, jsonable, sigint_deferred
 from onejoc_ros.stack.runner import StackRunner
 
 EDGE_TOL = math.radians(3.0)     # rad: the true edge on the fence vs the goal edge
@@ -85,6 +89,13 @@ class FeedRecord:
     code: str = ""                         # onejoc-campaign: the feed core's reason code (execution.Reason)
     plan: dict | None = None
     trace: dict = field(default_factory=dict)   # t, x, y, theta, fence t, q
+
+
+def record_dict(record: FeedRecord) -> dict[str, Any]:
+    """A record as its journal line and summary.json entry: every field but the trace (written apart)."""
+    d = asdict(record)
+    d.pop("trace")
+    return d
 
 
 # -- judging by ground truth ------------------------------------------------------------------------------
@@ -324,6 +335,7 @@ class FeedJob:
     startup_timeout: float = 90.0     # s (wall) for the stack to come up
     echo: bool = True                 # print per-part lines and the summary
     record: str | None = None         # bag folder: record the feed's topics (rosbag2, MCAP); "" = <out>/bag
+    stopped: str = ""                 # where and why the run stopped early ('' : it did not)
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -394,17 +406,52 @@ class FeedJob:
                 raise FeedJobError(f"the stack did not come up: {exc}"
                                    + (f" ({failure[0]} exited with {failure[1]}; see its log)" if failure else ""))
             startup = time.monotonic() - wall0
-            records = []
             sim0, wall1 = client.now(), time.monotonic()
-            for i in range(self.parts):
-                records.append(self._feed(client, i))
+
+            def check() -> None:
                 failure = runner.required_failure()
                 if failure:
                     raise FeedJobError(f"{failure[0]} exited with code {failure[1]} (see {self.out / 'logs'})")
+
+            records = self._feed_parts(lambda i: self._feed(client, i), check,
+                                       lambda: (startup, client.now() - sim0, time.monotonic() - wall1))
             sim_total, wall_total = client.now() - sim0, time.monotonic() - wall1
         summary = self._summary(records, startup, sim_total, wall_total)
         self._write(records, summary)
         return summary
+
+    def _feed_parts(self, feed: Callable[[int], FeedRecord], check: Callable[[], None],
+                    timing: Callable[[], tuple[float, float, float]]) -> list[FeedRecord]:
+        """Feed the parts one by one (``feed(i)``; ``check()`` after each: raises when a node has exited),
+        journaling each record (``records.jsonl``) and its trace as soon as it is judged. When anything stops the
+        run (Ctrl-C, a node that exited, an exception), the journal says after which part and why, the summary of
+        the parts done is written (``"complete": false``), and the exception goes on; :attr:`stopped` holds the
+        text. ``timing()``: (start-up, simulated, wall) seconds so far, for the summary."""
+        self.journal = RecordLog(self.out, self.parts, job="onejoc-feed", mode=self.mode, part=self.part.name,
+                                 part_file=str(self.part_path), seed=self.seed)
+        records: list[FeedRecord] = []
+        try:
+            for i in range(self.parts):
+                rec = feed(i)
+                with sigint_deferred():     # journaled and kept as one step
+                    self.journal.append(record_dict(rec))
+                    records.append(rec)
+                # the plant's ground truth and the measured fence over the feed (diagnosis: where the part went)
+                (self.out / f"trace_{rec.index + 1}.json").write_text(json.dumps(jsonable(rec.trace)))
+                check()
+        except BaseException as exc:
+            self.stopped = self.journal.stopped(exc)
+            self.say(f"onejoc-feed: {self.stopped}; {len(records)} part record(s) in {self.journal.path}")
+            if records:
+                try:
+                    times = timing()
+                except Exception:          # the client may be what broke
+                    times = (math.nan, math.nan, math.nan)
+                summary = self._summary(records, *times)
+                summary.update(complete=False, stopped=self.stopped)
+                self._write(records, summary, plots=False)
+            raise
+        return records
 
     def _feed(self, client: FeedClient, index: int) -> FeedRecord:
         from onejoc_ros.nodes.conversions import plan_from_msg
@@ -470,6 +517,7 @@ class FeedJob:
             return round(r.goal_edge, 9), round(r.goal_radius, 9) if math.isfinite(r.goal_radius) else None
 
         goals = sorted({k for k in map(goal_key, records) if k is not None})
+        durations = np.array([r.plan_duration for r in records], dtype=float)
         edges = stable_edges(self.part)
         goal = None
         if goals:
@@ -487,7 +535,7 @@ class FeedJob:
             "success_rate": len(ok) / len(records), "seed": self.seed, "real_time_factor": self.rtf,
             "achieved_real_time_factor": sim_total / wall_total if wall_total > 0 else math.nan,
             "feed_time_mean": float(np.mean(times)), "feed_time_max": float(np.max(times)),
-            "plan_duration_mean": float(np.nanmean([r.plan_duration for r in records])),
+            "plan_duration_mean": (float(np.nanmean(durations)) if np.isfinite(durations).any() else math.nan),
             "radius_error_max": float(max(radius_err)) if radius_err else math.nan,
             "edge_error_max": float(max(edge_err)) if edge_err else math.nan,
             "replans": int(sum(r.replans for r in records)),
@@ -507,15 +555,14 @@ class FeedJob:
                  + (f"; radius error max {summary['radius_error_max'] * 1e3:.2f} mm" if radius_err else ""))
         return summary
 
-    def _write(self, records: list[FeedRecord], summary: dict) -> None:
-        data = {"summary": summary, "parts": []}
-        for r in records:
-            d = asdict(r)
-            d.pop("trace")
-            data["parts"].append(d)
-            # the plant's ground truth and the measured fence over the feed (for diagnosis: where the part went)
-            (self.out / f"trace_{r.index + 1}.json").write_text(json.dumps(_jsonable(r.trace)))
-        (self.out / "summary.json").write_text(json.dumps(_jsonable(data), indent=2))
+    def _write(self, records: list[FeedRecord], summary: dict, plots: bool = True) -> None:
+        summary.setdefault("complete", True)
+        summary.setdefault("records", str(self.out / RECORDS))
+        data = {"summary": summary, "parts": [record_dict(r) for r in records]}
+        (self.out / "summary.json").write_text(json.dumps(jsonable(data), indent=2))
+        if not plots:
+            return
+        self.journal.end()
         try:
             from onejoc_ros.stack import plots
             written = []
@@ -543,18 +590,7 @@ def _bridge_rtf(node: Any) -> float:
     return rtf
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, np.generic):
-        return _jsonable(value.item())
-    return value
+_jsonable = jsonable       # the one JSON conversion (records.py)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -572,6 +608,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--record", nargs="?", const="", default=None, metavar="BAG_DIR",
                    help="record the feed's topics into a rosbag2 bag in MCAP storage (default OUT/bag)")
     args = p.parse_args(argv)
+    job: FeedJob | None = None
     try:
         job = FeedJob(mode=args.mode, parts=args.parts, seed=args.seed, part_file=args.part, out=Path(args.out),
                       rtf=args.rtf, timeout=args.timeout, verbose=args.verbose, stack_file=args.stack,
@@ -583,8 +620,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"onejoc-feed: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("onejoc-feed: interrupted", file=sys.stderr)
+        where = job.stopped if job is not None and job.stopped else "interrupted"
+        print(f"onejoc-feed: {where}" + (f"; the parts done are in {job.out / RECORDS}" if job is not None and
+                                          job.stopped else ""), file=sys.stderr)
         return 130
+    except Exception:
+        if job is None or not job.stopped:
+            raise
+        print(f"onejoc-feed: {job.stopped}; the parts done and the traceback are in {job.out / RECORDS}",
+              file=sys.stderr)
+        return 1
     return 0 if summary["succeeded"] == summary["parts"] else 1
 
 
