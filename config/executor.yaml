@@ -13,6 +13,8 @@
     edge_tolerance: 0.087             # rad (5 deg): measured vs predicted edge on the fence
     radius_tolerance: 0.004           # m: measured vs predicted contact radius
     max_replans: 6                    # a plan runs in sections; each off-plan section end replans
+    recovery_attempts: 2              # a plan that ended off the goal: re-catch and feed again (sensor-based)
+    lost_part_timeout: 3.0            # s without a pose while waiting to replan: the part left the fence
     goal_edge: -1                     # -1: the planner's choice
     goal_radius: 0.0                  # 0: the planner's choice
     home_angle: 0.0

@@ -178,14 +178,107 @@ def test_an_off_plan_part_is_replanned_from_the_measured_pose_toward_the_latched
 
 
 def test_a_part_that_stays_off_the_plan_fails_after_max_replans():
+    """A primitive in the middle of the plan (the turn before the push) ends off the plan: replans, at most
+    max_replans (the end of a plan off the goal is a recovery, counted apart: test_recovery below)."""
     r = rig(max_replans=2)
     radius = 0.12
-    r.plans += [make_plan([turn(0, 1, radius)]) for _ in range(3)]
+    r.plans += [make_plan([turn(0, 1, radius), push(0.4, 1, radius)]) for _ in range(3)]
     r.pose_fn = lambda t: resting_pose(2 if r.commands and max(c[1] for c in r.commands) > 0.5 else 0, radius)
     result = r.run(FeedGoal(part_count=1, timeout=120.0))
     assert result.outcome == "aborted" and result.code is Reason.OFF_PLAN
     assert len(r.requests) == 3 and "after 2 replans" in result.reason
     assert result.last_plan is not None and result.last_plan.goal_radius == radius
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "off_plan"), ("replan", "off_plan"),
+                                                           ("replan", "off_plan")]
+
+
+def perturbed_push_rig(recovery_attempts=2, recovered_radius=0.12, gone_after_first=False, **config):
+    """A plan of one push to (edge 0, 120 mm) in a plant the plan does not know: the first push leaves the part
+    15 mm further out (a fence slipperier than modelled); the part then does what the next plan says, at
+    ``recovered_radius`` (``gone_after_first``: it is not seen any more once the first plan has ended)."""
+    r = rig(recovery_attempts=recovery_attempts, **config)
+    r.plans += [make_plan([push(0.6, 0, 0.12)]), make_plan([push(0.3, 0, 0.12)]), make_plan([push(0.3, 0, 0.12)])]
+    state = {"radius": 0.12}
+
+    def pose(t):
+        if r.commands:
+            q = r.commands[-1][1]
+            if len(r.requests) == 1 and q > 0.55:
+                state["radius"] = 0.135               # the perturbation: the first push ends 15 mm off
+            elif len(r.requests) >= 2 and q > 0.25:
+                state["radius"] = recovered_radius    # the recovery plan's push
+        if gone_after_first and len(r.core.attempts) >= 2:
+            return None
+        return resting_pose(0, state["radius"])
+
+    r.pose_fn = pose
+    return r
+
+
+def test_recovery_a_part_that_ends_off_its_goal_is_recaught_and_fed_again():
+    """The plan ends off its goal (a plant perturbation): without recovery the feed fails off_goal; with it the
+    part is caught again at home, a new plan is made from its measured pose toward the same goal, and it is fed;
+    the result lists both attempts with their codes."""
+    r = perturbed_push_rig(recovery_attempts=0)
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.outcome == "aborted" and result.code is Reason.OFF_GOAL and "after 0 recovery" in result.reason
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "off_goal")]
+    assert "contact radius 135.0 mm instead of 120.0 mm" in result.attempts[0].detail
+
+    r = perturbed_push_rig()
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.success and result.code is Reason.FED, result.reason
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "off_goal"), ("recovery", "fed")]
+    first, second = result.attempts
+    assert first.primitives == second.primitives == ("stable_push",)
+    assert first.t_start < first.t_end <= second.t_start < second.t_end <= r.t
+    # the recovery plans from the measured (off) pose toward the latched goal
+    assert len(r.requests) == 2
+    _, rr = fence_contact(PART, r.requests[1].start, 0.0)
+    assert rr == pytest.approx(0.135, abs=1e-6) and second.start == pytest.approx(
+        (r.requests[1].start.x, r.requests[1].start.y, r.requests[1].start.theta))
+    assert (r.requests[1].goal_edge, r.requests[1].goal_radius) == (0, pytest.approx(0.12))
+    assert max(f.replans for f in r.feedback) == 1
+
+
+def test_recovery_gives_up_after_its_attempts_and_when_the_part_left_or_time_is_short():
+    # every recovery ends off the goal too: recovery_attempts of them, then off_goal
+    r = perturbed_push_rig(recovery_attempts=2, recovered_radius=0.14)
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.code is Reason.OFF_GOAL and "after 2 recovery" in result.reason
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "off_goal")] + [("recovery", "off_goal")] * 2
+    # the part is not seen after the plan: it left the fence, no re-catch (lost_part_timeout, not the deadline)
+    r = perturbed_push_rig(gone_after_first=True, lost_part_timeout=1.0)
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.code is Reason.LEFT_FENCE and "left the fence" in result.reason and r.t < 15.0
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "off_goal"), ("recovery", "left_fence")]
+    assert math.isnan(result.attempts[1].start[0]) and result.attempts[1].primitives == ()
+    # a recovery whose plan cannot end within the part's time is not started
+    r = perturbed_push_rig()
+    slow = Primitive("stable_push", {"angle": 1.4}, (FenceMotion.move(1.4, 0.1, carrying=True),),
+                     edge_before=EDGES[0].normal, edge_after=EDGES[0].normal, radius_before=0.135, radius_after=0.12)
+    r.plans[1] = make_plan([slow])
+    result = r.run(FeedGoal(part_count=1, timeout=12.0))
+    assert result.outcome == TIMED_OUT and result.code is Reason.NO_TIME, result.reason
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "off_goal"), ("recovery", "no_time")]
+    assert max(c[1] for c in r.commands) < 0.7          # the slow push never started
+
+
+def test_a_part_resting_beyond_the_fence_end_is_not_recaught():
+    r = rig()
+    beyond = r.core.fence_span()[1] + 0.01
+    r.plans.append(make_plan([push(0.6, 0, 0.12)]))
+    state = {"radius": 0.12}
+
+    def pose(t):
+        if r.commands and r.commands[-1][1] > 0.55:
+            state["radius"] = beyond
+        return resting_pose(0, state["radius"])
+
+    r.pose_fn = pose
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.code is Reason.LEFT_FENCE and "beyond the fence" in result.reason
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "off_goal"), ("recovery", "left_fence")]
 
 
 def test_the_planners_refusal_ends_the_feed_with_its_reason_and_code():
@@ -195,6 +288,7 @@ def test_the_planners_refusal_ends_the_feed_with_its_reason_and_code():
         r.pose_fn = lambda t: resting_pose(1, 0.1)
         result = r.run(FeedGoal(part_count=1, timeout=60.0))
         assert result.outcome == "aborted" and result.code is code and "belt too narrow" in result.reason
+        assert [(a.kind, a.code) for a in result.attempts] == [("plan", code.value)]
 
 
 def test_no_part_times_out_on_the_given_clock():
@@ -315,6 +409,9 @@ def test_sensorless_plan_starts_when_the_part_reaches_the_fence():
     result = r.run(FeedGoal(part_count=1, timeout=60.0))
     assert result.success and result.last_plan.mode == "sensorless", result.reason
     assert [q.kind for q in r.requests] == ["sensorless"]
+    # no pose sensor: one attempt, run open loop; nothing checks its end (no recovery)
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "ran")]
+    assert result.attempts[0].primitives == ("catch", "tilt")
     v = CELL.belt.speed
     drop = PART.max_support_distance - min(e.distance for e in EDGES)
     start = 0.7 + 0.1 / v + drop / v + 0.2

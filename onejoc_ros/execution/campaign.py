@@ -41,7 +41,7 @@ import os
 import signal
 import sys
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -302,6 +302,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     rec = FeedRecord(index=index, initial_pose=(spawn.x, spawn.y, spawn.theta), outcome=result.outcome,
                      reason=result.reason, feed_time=feed_time)
     rec.replans = max((f.replans for f in feedback), default=0)
+    rec.attempts = [asdict(a) for a in result.attempts]
     seen: set[tuple[int, int]] = set()
     for f in feedback:
         while len(rec.executed) <= f.replans:

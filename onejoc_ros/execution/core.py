@@ -59,6 +59,9 @@ class Reason(str, Enum):
     PLANNER_TIMEOUT = "planner_timeout"          # the planner took too long
     PLAN_FAILED = "plan_failed"                  # the planner refused: no plan from this pose (the text says why)
     OFF_PLAN = "off_plan"                        # still off the plan after max_replans replans
+    OFF_GOAL = "off_goal"                        # the plan ended off the goal, still after recovery_attempts
+    LEFT_FENCE = "left_fence"                    # the part left the fence (beyond its end, or no longer seen)
+    NO_TIME = "no_time"                          # a replan or recovery would not finish within the part's time
     FENCE_NOT_FOLLOWING = "fence_not_following"  # the measured fence left the commanded band (fault, e-stop, jam)
     TIMEOUT_PART = "timeout_part"                # no part came (no settled pose resting on an edge, no arrival)
     TIMEOUT_SETTLE = "timeout_settle"            # the part did not settle after a primitive / for a replan
@@ -93,7 +96,9 @@ class CoreConfig:
     min_confidence: float = 0.5
     edge_tolerance: float = math.radians(5.0)
     radius_tolerance: float = 0.004
-    max_replans: int = 6
+    max_replans: int = 6                     # replans when a primitive in the middle of a plan ends off it
+    recovery_attempts: int = 2               # re-catches and new plans when a plan ends off the feed's goal
+    lost_part_timeout: float = 3.0           # s without any pose while waiting to replan: the part left the fence
     goal_edge: int = -1                      # -1: the planner's choice
     goal_radius: float = 0.0                 # 0: the planner's choice
     home_angle: float = 0.0
@@ -168,6 +173,26 @@ class Log:
 
 
 @dataclass
+class Attempt:
+    """One plan run for a part, and how it ended: what the feed tried (:attr:`FeedResult.attempts`).
+
+    ``kind``: ``plan`` (the part's first plan), ``replan`` (a primitive in the middle of the previous plan ended off
+    it), ``recovery`` (the previous plan ended off the feed's goal: the part was re-caught and fed again), ``step``
+    (the previous plan reached its own end, a step toward a goal radius it could not reach directly). ``code``: how
+    it ended: ``fed``, ``off_plan``, ``off_goal``, ``step``, ``ran`` (sensorless: nothing senses the end), or the
+    failure's :class:`Reason` value."""
+
+    part_index: int
+    kind: str
+    start: tuple[float, float, float]       # the measured pose it was planned from (belt frame; sensorless: nan)
+    primitives: tuple[str, ...] = ()
+    t_start: float = math.nan               # s (the core's clock)
+    t_end: float = math.nan
+    code: str = ""
+    detail: str = ""
+
+
+@dataclass
 class FeedResult:
     success: bool = False
     outcome: str = ABORTED
@@ -176,6 +201,7 @@ class FeedResult:
     parts_fed: int = 0
     duration: float = 0.0
     last_plan: Plan | None = None
+    attempts: list[Attempt] = field(default_factory=list)    # every plan run, part by part, and how it ended
 
 
 @dataclass(frozen=True)
@@ -226,6 +252,7 @@ class FeedCore:
         self._next_request = 0
         self._results: dict[int, PlanResult] = {}
         self.feedback = Feedback()
+        self.attempts: list[Attempt] = []        # of the running (or last) goal
 
     # -- the goal's life -----------------------------------------------------------------------------------
     @property
@@ -253,6 +280,7 @@ class FeedCore:
         self._results.clear()
         self._idle_since = None
         self.feedback = Feedback()
+        self.attempts = []
         self._gen = self._run_goal(goal)
 
     def cancel(self) -> None:
@@ -419,10 +447,12 @@ class FeedCore:
 
     def _wait_settled_pose(self, since: float, deadline: float, what: str, code: Reason,
                            resting_at: float | None = None, give_up: float = math.inf,
-                           give_up_unseen: float = math.inf):
+                           give_up_unseen: float = math.inf, lost_after: float = math.inf):
         """The mean of the last ``settle_frames`` poses stamped after ``since`` once they agree (and, with
         ``resting_at`` = the fence angle, once the part rests on one of its stable edges on the fence: a part
-        that turns slowly off an unstable balance at the start of a catch can look still for a few frames)."""
+        that turns slowly off an unstable balance at the start of a catch can look still for a few frames).
+        None: at ``give_up``, at ``give_up_unseen`` when no pose came since ``since``, or when no pose at all has
+        come for ``lost_after`` s."""
         cfg = self.config
         n = cfg.settle_frames
         next_report = self.now + 10.0
@@ -442,6 +472,10 @@ class FeedCore:
                         return settled
                 if self.now > give_up or (not poses and self.now > give_up_unseen):
                     return None
+                if self.now - since > lost_after:
+                    last = self._poses[-1].stamp if self._poses else -math.inf
+                    if self.now - last > lost_after:
+                        return None
                 if self.now > next_report:   # say why it takes long
                     next_report = self.now + 10.0
                     last = poses[-1] if poses else None
@@ -671,16 +705,25 @@ class FeedCore:
                                                   Reason.TIMEOUT_PART, resting_at=cfg.home_angle)
         self._log(f"part {index}: settled at ({pose.x:.4f}, {pose.y:.4f}, {math.degrees(pose.theta):.1f} deg)")
         goal_known = self.feed_goal[0] is not None
-        plan, part = yield from self._request_feed_plan(pose)
-        self._latch_goal(plan)
-        edge, _ = self.feed_goal
-        if (not goal_known and edge is not None
-                and equivalent_start(self.part, pose, self.edges[edge].normal) is not pose):
-            # the planner chose the goal from the reading vision gave; another reading of the same pose is closer
+        attempt = Attempt(index, "plan", (pose.x, pose.y, pose.theta), t_start=self.now)
+        self.attempts.append(attempt)
+        try:
             plan, part = yield from self._request_feed_plan(pose)
-        replans = 0
+            self._latch_goal(plan)
+            edge, _ = self.feed_goal
+            if (not goal_known and edge is not None
+                    and equivalent_start(self.part, pose, self.edges[edge].normal) is not pose):
+                # the planner chose the goal from the reading vision gave; another reading of the same pose is
+                # closer
+                plan, part = yield from self._request_feed_plan(pose)
+        except FeedFailure as failure:
+            self._end_attempt(attempt, failure.code.value, failure.reason)
+            raise
+        replans = mid_replans = recoveries = 0
         while True:
             self._current_plan = self._with_feed_goal(plan)
+            attempt.primitives = tuple(p.type for p in plan.primitives)
+            attempt.t_start = self.now
             feedback.primitive_count = len(plan.primitives)
             feedback.replans = replans
             feedback.primitive_index, feedback.progress = 0, 0.0
@@ -688,67 +731,135 @@ class FeedCore:
             total = self._plan_duration(plan)
             feedback.time_left = total
             self._publish_feedback()
-            self._log(f"part {index}: plan of {len(plan.primitives)} primitives "
+            self._log(f"part {index}: {attempt.kind} with a plan of {len(plan.primitives)} primitives "
                       f"({', '.join(p.type for p in plan.primitives) or 'none'}), {plan.duration:.2f} s")
-            off_plan = ""
-            for section in plan_sections(plan):
-                yield from self._run_section(plan, section, deadline, total)
-                if section.kind == "catch":
-                    yield from self._wait_caught(plan, section, deadline, index)
-                    continue
-                predicted = plan.primitives[section.primitive]
-                q, _ = self.commanded()
-                self.phase = f"checking primitive {section.primitive}"
-                yield from self._wait_fence_at(q, deadline)
-                pose = yield from self._wait_settled_pose(
-                    self.now, deadline, f"waiting for a settled pose after primitive {section.primitive}",
-                    Reason.TIMEOUT_SETTLE, resting_at=q)
-                off_plan = self._off_plan(part, pose, q, predicted.edge_after, predicted.radius_after)
-                phi, r = fence_contact(part, pose, q)
-                self._log(f"part {index}: after primitive {section.primitive} ({predicted.type}): "
-                          f"edge {math.degrees(phi):.1f} deg, radius {r * 1e3:.1f} mm (plan "
-                          f"{math.degrees(predicted.edge_after):.1f} deg, {predicted.radius_after * 1e3:.1f} mm)")
-                if off_plan:
-                    self._log(f"part {index}: off the plan after primitive {section.primitive} "
-                              f"({predicted.type}): {off_plan}", "warning")
-                    break
-            if not off_plan:
-                # on the plan: is it on the feed's goal? (a plan to a relaxed radius is only a step toward it)
-                q, _ = self.commanded()
-                edge, radius = self.feed_goal
-                off_plan = self._off_plan(part, pose, q, self.edges[edge].normal if edge is not None else math.nan,
-                                          radius if radius is not None else math.nan)
-                if not off_plan:
-                    return self._with_feed_goal(plan)
-                self._log(f"part {index}: the plan ended off the feed's goal: {off_plan}", "warning")
-            if replans >= cfg.max_replans:
-                raise FeedFailure(ABORTED, f"part {index} still off the plan after {replans} replans: {off_plan}",
-                                  Reason.OFF_PLAN)
+            try:
+                ended, off_plan = yield from self._run_attempt(plan, part, deadline, index, total)
+            except FeedFailure as failure:
+                self._end_attempt(attempt, failure.code.value, failure.reason)
+                raise
+            self._end_attempt(attempt, ended, off_plan)
+            if ended == "fed":
+                return self._with_feed_goal(plan)
+            if ended == "off_goal":
+                # the plan ended off its goal: re-catch the part and feed it again while it is on the fence
+                if recoveries >= cfg.recovery_attempts:
+                    raise FeedFailure(ABORTED, f"part {index} ended off the goal after {recoveries} recovery "
+                                      f"attempt(s): {off_plan}", Reason.OFF_GOAL)
+                recoveries += 1
+                kind = "recovery"
+            else:
+                if mid_replans >= cfg.max_replans:
+                    raise FeedFailure(ABORTED, f"part {index} still off the plan after {mid_replans} replans: "
+                                      f"{off_plan}", Reason.OFF_PLAN)
+                mid_replans += 1
+                kind = "replan" if ended == "off_plan" else "step"
             replans += 1
+            attempt = Attempt(index, kind, (math.nan, math.nan, math.nan), t_start=self.now)
+            self.attempts.append(attempt)
             feedback.replans = replans
             self._publish_feedback()
-            self.phase = "homing"
-            yield from self._move_to(cfg.home_angle, deadline)
-            self.phase = "waiting for a pose to replan from"
-            pose = yield from self._wait_settled_pose(self.now, deadline, "waiting for a pose to replan from",
-                                                      Reason.TIMEOUT_SETTLE, resting_at=cfg.home_angle)
-            self._log(f"part {index}: replan {replans} from ({pose.x:.4f}, {pose.y:.4f}, "
-                      f"{math.degrees(pose.theta):.1f} deg)")
             try:
-                plan, part = yield from self._request_feed_plan(pose)
+                plan, part, pose = yield from self._recatch_and_replan(index, replans, kind, deadline)
             except FeedFailure as failure:
-                edge, radius = self.feed_goal
-                if failure.outcome != ABORTED or radius is None:
-                    raise
-                # the planner cannot reach the goal radius from here (e.g. no feasible turn at this radius):
-                # a plan to the goal edge at the planner's choice of radius is a step; the loop then jogs
-                # toward the feed's radius from where that plan ends
-                self._log(f"part {index}: {failure.reason}; a step to edge {edge} at the planner's choice of "
-                          "radius first", "warning")
-                plan, part = yield from self._request_feed_plan(pose, (edge, None))
-                plan = replace(plan, notes=plan.notes + (
-                    f"a step toward the goal: the goal radius {radius:.4f} m was not reachable from "
-                    f"({pose.x:.4f}, {pose.y:.4f}, {pose.theta:.3f}): {failure.reason}",))
+                self._end_attempt(attempt, failure.code.value, failure.reason)
+                raise
+            attempt.start = (pose.x, pose.y, pose.theta)
+
+    def _end_attempt(self, attempt: Attempt, code: str, detail: str) -> None:
+        attempt.code, attempt.detail, attempt.t_end = code, detail, self.now
+
+    def _run_attempt(self, plan: Plan, part: Part, deadline: float, index: int, total: float):
+        """Run ``plan`` section by section; returns (how it ended: ``fed`` / ``off_plan`` (a primitive in the
+        middle ended off the plan) / ``off_goal`` (the last one did) / ``step`` (on the plan but the plan's end is
+        not the feed's goal), what was off)."""
+        sections = plan_sections(plan)
+        pose = None
+        for k, section in enumerate(sections):
+            yield from self._run_section(plan, section, deadline, total)
+            if section.kind == "catch":
+                yield from self._wait_caught(plan, section, deadline, index)
+                continue
+            predicted = plan.primitives[section.primitive]
+            q, _ = self.commanded()
+            self.phase = f"checking primitive {section.primitive}"
+            yield from self._wait_fence_at(q, deadline)
+            pose = yield from self._wait_settled_pose(
+                self.now, deadline, f"waiting for a settled pose after primitive {section.primitive}",
+                Reason.TIMEOUT_SETTLE, resting_at=q)
+            off_plan = self._off_plan(part, pose, q, predicted.edge_after, predicted.radius_after)
+            phi, r = fence_contact(part, pose, q)
+            self._log(f"part {index}: after primitive {section.primitive} ({predicted.type}): "
+                      f"edge {math.degrees(phi):.1f} deg, radius {r * 1e3:.1f} mm (plan "
+                      f"{math.degrees(predicted.edge_after):.1f} deg, {predicted.radius_after * 1e3:.1f} mm)")
+            if off_plan:
+                last = all(s.kind == "catch" for s in sections[k + 1:])
+                self._log(f"part {index}: off the plan after primitive {section.primitive} "
+                          f"({predicted.type}){', the end of the plan' if last else ''}: {off_plan}", "warning")
+                return ("off_goal" if last else "off_plan"), off_plan
+        # on the plan: is it on the feed's goal? (a plan to a relaxed radius is only a step toward it)
+        q, _ = self.commanded()
+        if pose is None:        # a plan without a checkpoint (no primitives): the pose it was planned from
+            pose = yield from self._wait_settled_pose(self.now, deadline, "waiting for a settled pose",
+                                                      Reason.TIMEOUT_SETTLE, resting_at=q)
+        edge, radius = self.feed_goal
+        off_plan = self._off_plan(part, pose, q, self.edges[edge].normal if edge is not None else math.nan,
+                                  radius if radius is not None else math.nan)
+        if not off_plan:
+            return "fed", ""
+        self._log(f"part {index}: the plan ended off the feed's goal: {off_plan}", "warning")
+        return "step", off_plan
+
+    def _recatch_and_replan(self, index: int, replans: int, kind: str, deadline: float):
+        """Home the fence (the part is caught again at the home angle), wait until it rests there, check that it
+        is still on the fence, and plan from its pose toward the feed's goal; the plan must end before the part's
+        deadline. Returns (plan, part, pose)."""
+        cfg = self.config
+        self.phase = "homing"
+        yield from self._move_to(cfg.home_angle, deadline)
+        self.phase = "waiting for a pose to replan from"
+        since = self.now
+        pose = yield from self._wait_settled_pose(since, deadline, "waiting for a pose to replan from",
+                                                  Reason.TIMEOUT_SETTLE, resting_at=cfg.home_angle,
+                                                  lost_after=cfg.lost_part_timeout)
+        if pose is None:
+            raise FeedFailure(ABORTED, f"part {index} not seen for {cfg.lost_part_timeout:g} s after the fence "
+                              f"came home for {kind} {replans}: it left the fence", Reason.LEFT_FENCE)
+        _, r = fence_contact(self.part, pose, cfg.home_angle)
+        lo, hi = self.fence_span()
+        if not lo <= r <= hi:
+            raise FeedFailure(ABORTED, f"part {index} left the fence: its contact radius {r * 1e3:.1f} mm is "
+                              f"beyond the fence ({lo * 1e3:.0f} to {hi * 1e3:.0f} mm)", Reason.LEFT_FENCE)
+        self._log(f"part {index}: {kind} {replans} from ({pose.x:.4f}, {pose.y:.4f}, "
+                  f"{math.degrees(pose.theta):.1f} deg)")
+        try:
+            plan, part = yield from self._request_feed_plan(pose)
+        except FeedFailure as failure:
+            edge, radius = self.feed_goal
+            if failure.outcome != ABORTED or radius is None:
+                raise
+            # the planner cannot reach the goal radius from here (e.g. no feasible turn at this radius):
+            # a plan to the goal edge at the planner's choice of radius is a step; the loop then jogs
+            # toward the feed's radius from where that plan ends
+            self._log(f"part {index}: {failure.reason}; a step to edge {edge} at the planner's choice of "
+                      "radius first", "warning")
+            plan, part = yield from self._request_feed_plan(pose, (edge, None))
+            plan = replace(plan, notes=plan.notes + (
+                f"a step toward the goal: the goal radius {radius:.4f} m was not reachable from "
+                f"({pose.x:.4f}, {pose.y:.4f}, {pose.theta:.3f}): {failure.reason}",))
+        needed = self._plan_duration(plan)
+        if self.now + needed > deadline:
+            raise FeedFailure(TIMED_OUT, f"part {index}: no time for {kind} {replans}: its plan takes "
+                              f"{needed:.1f} s, {max(0.0, deadline - self.now):.1f} s of the part's time are left",
+                              Reason.NO_TIME)
+        return plan, part, pose
+
+    def fence_span(self) -> tuple[float, float]:
+        """(start, end) of the fence along itself from the pivot, m (where a resting part's contact radius can be)."""
+        fence = self.cell.fence
+        if fence.pivot == "center":
+            return -fence.length / 2, fence.length / 2
+        return 0.0, fence.length
 
     def _feed_sensorless(self, index: int, deadline: float):
         cfg = self.config
@@ -777,9 +888,18 @@ class FeedCore:
         self._log(f"part {index}: arrival at {arrival:.3f} s; plan starts at {start:.3f} s")
         self.phase = "waiting for the part to reach the fence"
         yield from self._sleep_until(start, deadline, "waiting for the part to reach the fence", Reason.TIMEOUT_PART)
-        if plan.motions:
-            whole = Section(0, len(plan.motions) - 1, len(plan.primitives) - 1, "end", math.nan)
-            yield from self._run_section(plan, whole, deadline, self._plan_duration(plan))
+        # no pose sensor: the plan runs open loop and nothing can see whether it ended off the goal (no recovery)
+        attempt = Attempt(index, "plan", (math.nan, math.nan, math.nan), tuple(p.type for p in plan.primitives),
+                          t_start=self.now)
+        self.attempts.append(attempt)
+        try:
+            if plan.motions:
+                whole = Section(0, len(plan.motions) - 1, len(plan.primitives) - 1, "end", math.nan)
+                yield from self._run_section(plan, whole, deadline, self._plan_duration(plan))
+        except FeedFailure as failure:
+            self._end_attempt(attempt, failure.code.value, failure.reason)
+            raise
+        self._end_attempt(attempt, "ran", "sensorless: no pose sensor checks the end")
         return plan
 
     def _run_goal(self, goal: FeedGoal):
@@ -820,12 +940,15 @@ class FeedCore:
             self.brake()
             result.outcome, result.reason, result.code = ABORTED, f"{type(exc).__name__}: {exc}", Reason.INTERNAL_ERROR
             self._log(f"feed failed: {result.reason}", "error")
+        result.attempts = list(self.attempts)
+        if any(a.kind != "plan" for a in result.attempts):
+            self._log("attempts: " + "; ".join(f"part {a.part_index} {a.kind}: {a.code}" for a in result.attempts))
         self._want_poses_from = math.inf
         self._idle_since = self.now
         self.phase = "idle"
         self._out.append(Done(result))
 
 
-__all__ = ["ABORTED", "CANCELED", "CancelPlan", "CoreConfig", "Done", "FeedCore", "FeedFailure", "FeedGoal",
+__all__ = ["ABORTED", "Attempt", "CANCELED", "CancelPlan", "CoreConfig", "Done", "FeedCore", "FeedFailure", "FeedGoal",
            "FeedResult", "Feedback", "Log", "MODES", "Output", "PlanRequest", "PlanResult", "Reason", "SUCCEEDED",
            "TIMED_OUT"]

@@ -53,7 +53,12 @@ PARAMETERS = (   # name, default, description, range (the CoreConfig fields take
     ("edge_tolerance", R(5.0), "a measured edge within this of the predicted one is on plan, rad", (1e-3, 1.0)),
     ("radius_tolerance", 0.004, "a measured contact radius within this of the predicted one is on plan, m",
      (1e-5, 0.1)),
-    ("max_replans", 6, "replans allowed per part", (0, 100)),
+    ("max_replans", 6, "replans allowed per part when a primitive in the middle of a plan ends off it", (0, 100)),
+    ("recovery_attempts", 2, "sensor-based: times a part whose plan ended off the feed's goal is caught again "
+     "at home and fed with a new plan (while it rests on the fence and the new plan fits in the part's time)",
+     (0, 100)),
+    ("lost_part_timeout", 3.0, "sensor-based: no pose for this long while waiting to replan: the part left the "
+     "fence, s", (0.1, 600.0)),
     ("goal_edge", -1, "sensor-based goal edge index (-1: the planner's choice)", (-1, 1000)),
     ("goal_radius", 0.0, "sensor-based goal contact radius, m (0: the planner's choice)", (0.0, 10.0)),
     ("home_angle", 0.0, "fence angle while waiting for a part, rad", (-math.pi, math.pi)),

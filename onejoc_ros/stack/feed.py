@@ -87,6 +87,7 @@ class FeedRecord:
     executed: list = field(default_factory=list)  # primitive types run, one list per plan (replans start new ones)
     judgement: str = ""
     code: str = ""                         # onejoc-campaign: the feed core's reason code (execution.Reason)
+    attempts: list = field(default_factory=list)  # onejoc-campaign: every plan run and how it ended (core Attempt)
     plan: dict | None = None
     trace: dict = field(default_factory=dict)   # t, x, y, theta, fence t, q
 
