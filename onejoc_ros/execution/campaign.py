@@ -51,6 +51,7 @@ import yaml
 from onejoc_ros.cell import Cell, load_cell
 from onejoc_ros.execution.core import (CoreConfig, Done, FeedCore, FeedGoal, Feedback, Log, PlanRequest,
                                        PlanResult, Reason)
+from onejoc_ros.execution import perturb
 from onejoc_ros.execution.geometry import Pose2D
 from onejoc_ros.fence.backend import FenceState
 from onejoc_ros.fence.controller import FenceController, command_at
@@ -97,6 +98,7 @@ class Setup:
     seed: int
     timeout: float
     goal: tuple[int, float] | None = None     # the feed's goal (edge, radius); None: the planner's choice
+    perturb: tuple[str, ...] = ()             # the plant's perturbations switched on (perturb.NAMES)
 
     def __post_init__(self) -> None:
         stack = load_stack(CONFIG_DIR / STACKS[self.mode])
@@ -192,9 +194,19 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     cache = _prepare(setup)
     cell, part, mode = setup.cell, setup.part, setup.mode
-    world = World(cell, cache["shape"], replace(cache["sim_config"], seed=setup.seed))
+    # the plant may differ from what the planners and the core believe (perturb.py); they keep cell and part
+    perturbation = (perturb.draw(setup.seed, index, setup.perturb, perturb.part_size(part.vertices))
+                    if setup.perturb else perturb.Perturbation())
+    shape, perturbation = perturb.perturbed_shape(cache["shape"], perturbation)
+    sim_config = cache["sim_config"]
+    cam = sim_config.camera
+    sim_config = replace(sim_config, seed=setup.seed, camera=replace(
+        cam, noise_sigma=cam.noise_sigma * perturbation.camera, blur_sigma=cam.blur_sigma * perturbation.camera))
+    world = World(perturb.perturbed_cell(cell, perturbation), shape, sim_config)
     world.camera = PlantCamera(world.config.camera, seed=int(np.random.SeedSequence([setup.seed, index])
                                                              .generate_state(1)[0]))
+    drop_rng = np.random.default_rng(np.random.SeedSequence([perturb.SEED_TAG + 1, setup.seed, index]))
+    direct_delay = DIRECT_DELAY + perturbation.latency
     world.reset_fence(0.0)
     for _ in range(index):           # onejoc-feed's part index + 1 starts from the (index + 1)-th arrival pose
         world.next_arrival_pose()
@@ -206,7 +218,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     # the fence driver's control path and the plant's setpoint timeline
     timeline = SetpointTimeline(hold_after=DIRECT_STALE)
     state = {"stamp": 0.0, "last_goal": -math.inf, "stale": False}
-    backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - DIRECT_DELAY),
+    backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - direct_delay),
                                        state.__setitem__("last_goal", world.time)),
                          lambda: FenceState(world.fence_angle, world.fence_velocity, abs(world.fence_velocity) > 1e-6,
                                             stamp=world.time))
@@ -258,7 +270,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                 timeline.clear()
         else:
             state["stale"] = False
-            target = timeline.at(t + CLOCK_PERIOD - DIRECT_DELAY)
+            target = timeline.at(t + CLOCK_PERIOD - direct_delay)
             if target is not None:
                 world.set_fence_state(world.fence_angle, (target - world.fence_angle) / CLOCK_PERIOD)
         world.step(CLOCK_PERIOD)
@@ -268,7 +280,9 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             core.on_arrival(stamp)
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
-            if vision is not None and core.wants_poses(t) and _in_view(world):
+            wanted = vision is not None and core.wants_poses(t) and _in_view(world)
+            # --perturb dropped_frames: the frame is lost on its way to the vision
+            if wanted and not (perturbation.dropped_frames and drop_rng.random() < perturbation.dropped_frames):
                 w0 = time.perf_counter()
                 found = vision.estimate(world.render_image())
                 vision_wall += time.perf_counter() - w0
@@ -303,6 +317,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                      reason=result.reason, feed_time=feed_time)
     rec.replans = max((f.replans for f in feedback), default=0)
     rec.attempts = [asdict(a) for a in result.attempts]
+    rec.perturbation = perturbation.to_dict() if setup.perturb else {}
     seen: set[tuple[int, int]] = set()
     for f in feedback:
         while len(rec.executed) <= f.replans:
@@ -374,6 +389,7 @@ class Campaign:
     progress: bool = True
     plots: bool = True
     stopped: str = ""          # where and why the run stopped early ('' : it did not)
+    perturb: str = "none"      # all, none or a comma-separated list of perturb.NAMES
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -385,6 +401,10 @@ class Campaign:
         if not (self.timeout > 0 and math.isfinite(self.timeout)):
             raise CampaignError(f"--timeout must be > 0 s, got {self.timeout}")
         try:
+            self.perturb_names = perturb.parse_perturb(self.perturb)
+        except perturb.PerturbError as exc:
+            raise CampaignError(str(exc)) from exc
+        try:
             self.part_path = resolve_config_path(self.part_file)
             load_part(self.part_path)
         except (FileNotFoundError, PartError) as exc:
@@ -392,7 +412,7 @@ class Campaign:
         self.out = Path(self.out)
 
     def run(self) -> dict[str, Any]:
-        setup = Setup(self.mode, self.part_path, self.seed, self.timeout)
+        setup = Setup(self.mode, self.part_path, self.seed, self.timeout, perturb=self.perturb_names)
         try:
             _prepare(setup)                     # the workers inherit the warm caches (fork)
         except ValueError as exc:               # the plant or the vision cannot use the part
@@ -496,6 +516,7 @@ class Campaign:
             goal = {"edge": setup.goal[0], "radius": setup.goal[1]}
         summary = {
             "mode": self.mode, "part": setup.part.name, "part_file": str(self.part_path), "seed": self.seed,
+            "perturb": list(setup.perturb),
             "parts": n, "succeeded": fed, "success_rate": fed / n, "success_rate_95": [lo, hi],
             "goal": goal, "feed_time": dist(times), "feed_time_fed": dist(fed_times),
             "failures": dict(sorted(codes.items(), key=lambda kv: -kv[1])),
@@ -575,12 +596,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", default="out/campaign", help="output folder (default out/campaign)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--timeout", type=float, default=120.0, help="simulated s allowed per part (default 120)")
+    p.add_argument("--perturb", default="none",
+                   help="the plant differs from the planner's model, drawn per feed: all, none (default) or a "
+                        f"comma-separated list of {', '.join(perturb.NAMES)} (onejoc_ros/execution/perturb.py)")
     p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
     args = p.parse_args(argv)
     campaign: Campaign | None = None
     try:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
-                            out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots)
+                            out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots,
+                            perturb=args.perturb)
         summary = campaign.run()
     except (CampaignError, StackError) as exc:
         print(f"onejoc-campaign: {exc}", file=sys.stderr)

@@ -88,6 +88,7 @@ class FeedRecord:
     judgement: str = ""
     code: str = ""                         # onejoc-campaign: the feed core's reason code (execution.Reason)
     attempts: list = field(default_factory=list)  # onejoc-campaign: every plan run and how it ended (core Attempt)
+    perturbation: dict = field(default_factory=dict)  # onejoc-campaign --perturb: how the plant differed
     plan: dict | None = None
     trace: dict = field(default_factory=dict)   # t, x, y, theta, fence t, q
 
