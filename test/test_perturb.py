@@ -36,6 +36,7 @@ def test_perturb_names_parse_and_bad_ones_are_named():
         with pytest.raises(perturb.PerturbError, match="--perturb"):
             perturb.parse_perturb(bad)
     assert main(["--perturb", "gravity"]) == 2
+    assert main(["--recovery-attempts", "-1"]) == 2
 
 
 def test_draws_are_seeded_in_their_ranges_and_the_same_alone_as_within_all():

@@ -390,6 +390,7 @@ class Campaign:
     plots: bool = True
     stopped: str = ""          # where and why the run stopped early ('' : it did not)
     perturb: str = "none"      # all, none or a comma-separated list of perturb.NAMES
+    recovery_attempts: int | None = None    # the core's recovery_attempts (None: the executor's parameter)
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -400,6 +401,8 @@ class Campaign:
             raise CampaignError(f"--jobs must be >= 1, got {self.jobs}")
         if not (self.timeout > 0 and math.isfinite(self.timeout)):
             raise CampaignError(f"--timeout must be > 0 s, got {self.timeout}")
+        if self.recovery_attempts is not None and self.recovery_attempts < 0:
+            raise CampaignError(f"--recovery-attempts must be >= 0, got {self.recovery_attempts}")
         try:
             self.perturb_names = perturb.parse_perturb(self.perturb)
         except perturb.PerturbError as exc:
@@ -413,6 +416,8 @@ class Campaign:
 
     def run(self) -> dict[str, Any]:
         setup = Setup(self.mode, self.part_path, self.seed, self.timeout, perturb=self.perturb_names)
+        if self.recovery_attempts is not None:
+            setup.core_config = replace(setup.core_config, recovery_attempts=self.recovery_attempts)
         try:
             _prepare(setup)                     # the workers inherit the warm caches (fork)
         except ValueError as exc:               # the plant or the vision cannot use the part
@@ -516,7 +521,7 @@ class Campaign:
             goal = {"edge": setup.goal[0], "radius": setup.goal[1]}
         summary = {
             "mode": self.mode, "part": setup.part.name, "part_file": str(self.part_path), "seed": self.seed,
-            "perturb": list(setup.perturb),
+            "perturb": list(setup.perturb), "recovery_attempts": setup.core_config.recovery_attempts,
             "parts": n, "succeeded": fed, "success_rate": fed / n, "success_rate_95": [lo, hi],
             "goal": goal, "feed_time": dist(times), "feed_time_fed": dist(fed_times),
             "failures": dict(sorted(codes.items(), key=lambda kv: -kv[1])),
@@ -599,13 +604,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--perturb", default="none",
                    help="the plant differs from the planner's model, drawn per feed: all, none (default) or a "
                         f"comma-separated list of {', '.join(perturb.NAMES)} (onejoc_ros/execution/perturb.py)")
+    p.add_argument("--recovery-attempts", type=int, default=None,
+                   help="re-catches of a part whose plan ended off the goal (default: the executor's, 2)")
     p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
     args = p.parse_args(argv)
     campaign: Campaign | None = None
     try:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
                             out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots,
-                            perturb=args.perturb)
+                            perturb=args.perturb, recovery_attempts=args.recovery_attempts)
         summary = campaign.run()
     except (CampaignError, StackError) as exc:
         print(f"onejoc-campaign: {exc}", file=sys.stderr)
