@@ -208,3 +208,16 @@ def test_a_journal_cut_short_by_a_kill_reads_back_to_its_last_whole_record(tmp_p
         read_records(tmp_path)
     assert stopped_text(KeyboardInterrupt(), 0, 4) == "interrupted before the first of 4 parts"
     assert stopped_text(KeyboardInterrupt(), 3, 10, last=6) == "interrupted after part 7 of 10 (3 done)"
+
+
+def test_onejoc_feed_whole_run_ends_its_journal_and_writes_a_complete_summary(tmp_path):
+    job = feed_job(tmp_path)
+    job.parts = 1
+    records = job._feed_parts(fake_record, lambda: None, lambda: (1.0, 21.0, 10.0))
+    summary = job._summary(records, 1.0, 21.0, 10.0)
+    job._write(records, summary)
+    _, last = check_journal(tmp_path, 1, 1)
+    assert last == {"kind": "end", "done": 1, "total": 1} and job.stopped == ""
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert data["summary"]["complete"] is True and [p["index"] for p in data["parts"]] == [0]
+    assert data["summary"]["records"] == str(tmp_path / RECORDS)
