@@ -592,9 +592,6 @@ def _bridge_rtf(node: Any) -> float:
     return rtf
 
 
-_jsonable = jsonable       # the one JSON conversion (records.py)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="onejoc-feed", description=__doc__.split("\n\n")[0])
     p.add_argument("--mode", default="sensor_based", help="sensor_based (default) or sensorless")
