@@ -26,7 +26,10 @@ is judged by the plant's ground truth with ``onejoc-feed``'s own :func:`~onejoc_
 recorded as its :class:`~onejoc_ros.stack.feed.FeedRecord` (``code``: the core's reason code, ``judged_off_goal``
 when the core believed it fed a part the ground truth finds off the goal). ``--out`` gets ``summary.json``
 (the summary: share fed with a Wilson 95 % interval, the feed time distribution, failures by code, speed, and
-every record), ``feed_times.png`` and ``outcomes.png``. ``--jobs K`` runs K worker processes. Speed is quoted as
+every record), ``feed_times.png`` and ``outcomes.png``. Nothing is lost: each feed's record is appended to
+``records.jsonl`` (one JSON line, synced, :mod:`onejoc_ros.stack.records`) as soon as the feed is judged; a
+campaign stopped early (Ctrl-C, an exception in a feed) ends that journal with where and why it stopped
+("interrupted after part 7 of 20") and writes ``summary.json`` of the feeds done (``"complete": false``). ``--jobs K`` runs K worker processes. Speed is quoted as
 simulated s / wall s of each worker. Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
 """
 from __future__ import annotations
@@ -35,6 +38,7 @@ import argparse
 import math
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, fields, replace
@@ -47,6 +51,7 @@ import yaml
 from onejoc_ros.cell import Cell, load_cell
 from onejoc_ros.execution.core import (CoreConfig, Done, FeedCore, FeedGoal, Feedback, Log, PlanRequest,
                                        PlanResult, Reason)
+from onejoc_ros.execution import perturb
 from onejoc_ros.execution.geometry import Pose2D
 from onejoc_ros.fence.backend import FenceState
 from onejoc_ros.fence.controller import FenceController, command_at
@@ -54,7 +59,8 @@ from onejoc_ros.fence.limits import MotionLimits
 from onejoc_ros.fence.sim_backend import SimBackend
 from onejoc_ros.mechanics import Part, PartError, load_part
 from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
-from onejoc_ros.stack.feed import STACKS, FeedRecord, _jsonable, judge
+from onejoc_ros.stack.feed import STACKS, FeedRecord, judge, record_dict
+from onejoc_ros.stack.records import RECORDS, RecordLog, jsonable, sigint_deferred
 
 CLOCK_PERIOD = 0.005        # s, the bridge's step (config/bridge.yaml clock_period)
 COMMAND_PERIOD = 0.01       # s, the executor's command rate and the driver's control rate (100 Hz)
@@ -92,6 +98,7 @@ class Setup:
     seed: int
     timeout: float
     goal: tuple[int, float] | None = None     # the feed's goal (edge, radius); None: the planner's choice
+    perturb: tuple[str, ...] = ()             # the plant's perturbations switched on (perturb.NAMES)
 
     def __post_init__(self) -> None:
         stack = load_stack(CONFIG_DIR / STACKS[self.mode])
@@ -187,9 +194,19 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     cache = _prepare(setup)
     cell, part, mode = setup.cell, setup.part, setup.mode
-    world = World(cell, cache["shape"], replace(cache["sim_config"], seed=setup.seed))
+    # the plant may differ from what the planners and the core believe (perturb.py); they keep cell and part
+    perturbation = (perturb.draw(setup.seed, index, setup.perturb, perturb.part_size(part.vertices))
+                    if setup.perturb else perturb.Perturbation())
+    shape, perturbation = perturb.perturbed_shape(cache["shape"], perturbation)
+    sim_config = cache["sim_config"]
+    cam = sim_config.camera
+    sim_config = replace(sim_config, seed=setup.seed, camera=replace(
+        cam, noise_sigma=cam.noise_sigma * perturbation.camera, blur_sigma=cam.blur_sigma * perturbation.camera))
+    world = World(perturb.perturbed_cell(cell, perturbation), shape, sim_config)
     world.camera = PlantCamera(world.config.camera, seed=int(np.random.SeedSequence([setup.seed, index])
                                                              .generate_state(1)[0]))
+    drop_rng = np.random.default_rng(np.random.SeedSequence([perturb.SEED_TAG + 1, setup.seed, index]))
+    direct_delay = DIRECT_DELAY + perturbation.latency
     world.reset_fence(0.0)
     for _ in range(index):           # onejoc-feed's part index + 1 starts from the (index + 1)-th arrival pose
         world.next_arrival_pose()
@@ -201,7 +218,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     # the fence driver's control path and the plant's setpoint timeline
     timeline = SetpointTimeline(hold_after=DIRECT_STALE)
     state = {"stamp": 0.0, "last_goal": -math.inf, "stale": False}
-    backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - DIRECT_DELAY),
+    backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - direct_delay),
                                        state.__setitem__("last_goal", world.time)),
                          lambda: FenceState(world.fence_angle, world.fence_velocity, abs(world.fence_velocity) > 1e-6,
                                             stamp=world.time))
@@ -253,7 +270,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                 timeline.clear()
         else:
             state["stale"] = False
-            target = timeline.at(t + CLOCK_PERIOD - DIRECT_DELAY)
+            target = timeline.at(t + CLOCK_PERIOD - direct_delay)
             if target is not None:
                 world.set_fence_state(world.fence_angle, (target - world.fence_angle) / CLOCK_PERIOD)
         world.step(CLOCK_PERIOD)
@@ -263,7 +280,9 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             core.on_arrival(stamp)
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
-            if vision is not None and core.wants_poses(t) and _in_view(world):
+            wanted = vision is not None and core.wants_poses(t) and _in_view(world)
+            # --perturb dropped_frames: the frame is lost on its way to the vision
+            if wanted and not (perturbation.dropped_frames and drop_rng.random() < perturbation.dropped_frames):
                 w0 = time.perf_counter()
                 found = vision.estimate(world.render_image())
                 vision_wall += time.perf_counter() - w0
@@ -297,6 +316,8 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     rec = FeedRecord(index=index, initial_pose=(spawn.x, spawn.y, spawn.theta), outcome=result.outcome,
                      reason=result.reason, feed_time=feed_time)
     rec.replans = max((f.replans for f in feedback), default=0)
+    rec.attempts = [asdict(a) for a in result.attempts]
+    rec.perturbation = perturbation.to_dict() if setup.perturb else {}
     seen: set[tuple[int, int]] = set()
     for f in feedback:
         while len(rec.executed) <= f.replans:
@@ -367,6 +388,9 @@ class Campaign:
     timeout: float = 120.0
     progress: bool = True
     plots: bool = True
+    stopped: str = ""          # where and why the run stopped early ('' : it did not)
+    perturb: str = "none"      # all, none or a comma-separated list of perturb.NAMES
+    recovery_attempts: int | None = None    # the core's recovery_attempts (None: the executor's parameter)
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -377,6 +401,12 @@ class Campaign:
             raise CampaignError(f"--jobs must be >= 1, got {self.jobs}")
         if not (self.timeout > 0 and math.isfinite(self.timeout)):
             raise CampaignError(f"--timeout must be > 0 s, got {self.timeout}")
+        if self.recovery_attempts is not None and self.recovery_attempts < 0:
+            raise CampaignError(f"--recovery-attempts must be >= 0, got {self.recovery_attempts}")
+        try:
+            self.perturb_names = perturb.parse_perturb(self.perturb)
+        except perturb.PerturbError as exc:
+            raise CampaignError(str(exc)) from exc
         try:
             self.part_path = resolve_config_path(self.part_file)
             load_part(self.part_path)
@@ -385,7 +415,9 @@ class Campaign:
         self.out = Path(self.out)
 
     def run(self) -> dict[str, Any]:
-        setup = Setup(self.mode, self.part_path, self.seed, self.timeout)
+        setup = Setup(self.mode, self.part_path, self.seed, self.timeout, perturb=self.perturb_names)
+        if self.recovery_attempts is not None:
+            setup.core_config = replace(setup.core_config, recovery_attempts=self.recovery_attempts)
         try:
             _prepare(setup)                     # the workers inherit the warm caches (fork)
         except ValueError as exc:               # the plant or the vision cannot use the part
@@ -394,30 +426,62 @@ class Campaign:
             plan_in_process(setup, PlanRequest(0, "sensorless"))
         wall0 = time.perf_counter()
         results: list[dict[str, Any]] = []
-        todo = list(range(self.parts))
-        if self.mode == "sensor_based" and setup.goal is None:
-            # the feed's goal is the planner's choice for the first part, then the same for every part
-            results.append(run_feed(setup, todo.pop(0)))
-            self._progress(results, wall0)
-            edge, radius = results[0]["goal"]
-            if edge is not None and radius is not None:
-                setup.goal = (edge, radius)
-        if self.jobs == 1 or len(todo) <= 1:
-            for i in todo:
-                results.append(run_feed(setup, i))
-                self._progress(results, wall0)
-        else:
-            ctx = multiprocessing.get_context("fork")
-            with ctx.Pool(min(self.jobs, len(todo))) as pool:
-                for res in pool.imap_unordered(_worker, [(setup, i) for i in todo]):
-                    results.append(res)
-                    self._progress(results, wall0)
+        self.journal = RecordLog(self.out, self.parts, job="onejoc-campaign", mode=self.mode, part=setup.part.name,
+                                 part_file=str(self.part_path), seed=self.seed, jobs=self.jobs)
+        try:
+            self._run_feeds(setup, results, wall0)
+        except BaseException as exc:
+            # nothing lost: the journal has every finished feed; say where it stopped, summarise what was done
+            self.stopped = self.journal.stopped(exc)
+            if self.progress:
+                print(file=sys.stderr)
+            if results:
+                results.sort(key=lambda r: r["record"].index)
+                summary = self.summary(setup, results, time.perf_counter() - wall0)
+                summary.update(complete=False, stopped=self.stopped)
+                self.write(setup, results, summary, plots=False)
+            raise
         if self.progress:
             print(file=sys.stderr)
         results.sort(key=lambda r: r["record"].index)
         summary = self.summary(setup, results, time.perf_counter() - wall0)
         self.write(setup, results, summary)
+        self.journal.end()
         return summary
+
+    def _run_feeds(self, setup: Setup, results: list[dict[str, Any]], wall0: float) -> None:
+        """Run the feeds, appending each result to ``results`` and its record to the journal as it comes."""
+        todo = list(range(self.parts))
+
+        def done(res: dict[str, Any]) -> None:
+            with sigint_deferred():        # journaled and kept as one step: the summary counts what the journal has
+                self.journal.append(self._record_dict(res))
+                results.append(res)
+            self._progress(results, wall0)
+
+        if self.mode == "sensor_based" and setup.goal is None:
+            # the feed's goal is the planner's choice for the first part, then the same for every part
+            done(run_feed(setup, todo.pop(0)))
+            edge, radius = results[0]["goal"]
+            if edge is not None and radius is not None:
+                setup.goal = (edge, radius)
+        if self.jobs == 1 or len(todo) <= 1:
+            for i in todo:
+                done(run_feed(setup, i))
+        else:
+            ctx = multiprocessing.get_context("fork")
+            # the workers ignore Ctrl-C: the main process stops the pool and keeps what came back
+            with ctx.Pool(min(self.jobs, len(todo)), initializer=signal.signal,
+                          initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+                for res in pool.imap_unordered(_worker, [(setup, i) for i in todo]):
+                    done(res)
+
+    @staticmethod
+    def _record_dict(result: dict[str, Any]) -> dict[str, Any]:
+        d = record_dict(result["record"])
+        if not result["record"].success:
+            d["log"] = result["logs"]
+        return d
 
     def _progress(self, results: list[dict[str, Any]], wall0: float) -> None:
         if not self.progress:
@@ -457,6 +521,7 @@ class Campaign:
             goal = {"edge": setup.goal[0], "radius": setup.goal[1]}
         summary = {
             "mode": self.mode, "part": setup.part.name, "part_file": str(self.part_path), "seed": self.seed,
+            "perturb": list(setup.perturb), "recovery_attempts": setup.core_config.recovery_attempts,
             "parts": n, "succeeded": fed, "success_rate": fed / n, "success_rate_95": [lo, hi],
             "goal": goal, "feed_time": dist(times), "feed_time_fed": dist(fed_times),
             "failures": dict(sorted(codes.items(), key=lambda kv: -kv[1])),
@@ -470,18 +535,16 @@ class Campaign:
         }
         return summary
 
-    def write(self, setup: Setup, results: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    def write(self, setup: Setup, results: list[dict[str, Any]], summary: dict[str, Any], plots: bool = True) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
-        parts = []
-        for r in results:
-            d = asdict(r["record"])
-            d.pop("trace")
-            if not r["record"].success:
-                d["log"] = r["logs"]
-            parts.append(d)
+        summary.setdefault("complete", True)
+        summary.setdefault("records", str(self.out / RECORDS))
+        parts = [self._record_dict(r) for r in results]
         import json
 
-        (self.out / "summary.json").write_text(json.dumps(_jsonable({"summary": summary, "parts": parts}), indent=2))
+        (self.out / "summary.json").write_text(json.dumps(jsonable({"summary": summary, "parts": parts}), indent=2))
+        if not plots:
+            return
         if self.plots:
             plot_campaign([r["record"] for r in results], summary, self.out)
         lo, hi = summary["success_rate_95"]
@@ -538,18 +601,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", default="out/campaign", help="output folder (default out/campaign)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--timeout", type=float, default=120.0, help="simulated s allowed per part (default 120)")
+    p.add_argument("--perturb", default="none",
+                   help="the plant differs from the planner's model, drawn per feed: all, none (default) or a "
+                        f"comma-separated list of {', '.join(perturb.NAMES)} (onejoc_ros/execution/perturb.py)")
+    p.add_argument("--recovery-attempts", type=int, default=None,
+                   help="re-catches of a part whose plan ended off the goal (default: the executor's, 2)")
     p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
     args = p.parse_args(argv)
+    campaign: Campaign | None = None
     try:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
-                            out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots)
+                            out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots,
+                            perturb=args.perturb, recovery_attempts=args.recovery_attempts)
         summary = campaign.run()
     except (CampaignError, StackError) as exc:
         print(f"onejoc-campaign: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("onejoc-campaign: interrupted", file=sys.stderr)
+        print(f"onejoc-campaign: {campaign.stopped or 'interrupted'}" if campaign is not None else
+              "onejoc-campaign: interrupted", file=sys.stderr)
+        if campaign is not None and campaign.stopped:
+            print(f"onejoc-campaign: the feeds done are in {campaign.out / RECORDS}", file=sys.stderr)
         return 130
+    except Exception:
+        if campaign is None or not campaign.stopped:
+            raise
+        # a feed raised (a bug): the feeds before it are kept; the traceback is in the journal's last line
+        print(f"onejoc-campaign: {campaign.stopped}; the feeds done and the traceback are in "
+              f"{campaign.out / RECORDS}", file=sys.stderr)
+        return 1
     return 0 if summary["succeeded"] == summary["parts"] else 1
 
 
