@@ -220,6 +220,34 @@ class _EdgeSamples:
     tangents: np.ndarray   # k x 2, unit edge directions (CCW), part frame
 
 
+def find_silhouette(gray: np.ndarray, cam: CameraModel, cfg: PoseConfig,
+                    fence: FenceMask | None = None) -> np.ndarray | Rejection:
+    """Step 1 of the pipeline: the one dark blob of a grey image (its outer contour, OpenCV pixel points), or the
+    :class:`Rejection` saying why there is none (no part, several blobs, at the border). Shared by the pose
+    estimator and the part identification (:mod:`onejoc_ros.vision.identify`)."""
+    mask = (gray < cfg.level).astype(np.uint8)
+    if fence is not None:
+        poly = np.round(cam.belt_to_pixel(fence.polygon()) * 16).astype(np.int32)
+        cv2.fillPoly(mask, [poly], 0, lineType=cv2.LINE_8, shift=4)
+    # outer contours are 8-connected components (and 30x cheaper than labelling with statistics)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    # pixel count of a blob ~ area inside the contour through pixel centres + half a pixel around it
+    areas = [cv2.contourArea(c) + 0.5 * len(c) + 1.0 for c in contours]
+    big = [i for i, a in enumerate(areas) if a >= cfg.min_blob_area_px]
+    if not big:
+        return Rejection(RejectReason.NO_PART, f"no dark blob of at least {cfg.min_blob_area_px} px", 0)
+    if len(big) > 1:
+        sizes = sorted((int(round(areas[i])) for i in big), reverse=True)
+        return Rejection(RejectReason.SEVERAL_BLOBS, f"{len(big)} dark blobs (areas {sizes} px)", len(big))
+    contour = contours[big[0]]
+    x0, y0, w, h = cv2.boundingRect(contour)
+    m = cfg.border_margin_px
+    if x0 <= m or y0 <= m or x0 + w - 1 >= cam.width - 1 - m or y0 + h - 1 >= cam.height - 1 - m:
+        return Rejection(RejectReason.AT_BORDER, f"the blob (bounding box {x0},{y0} {w} x {h} px) touches the "
+                         "image border", 1)
+    return contour
+
+
 class PoseEstimator:
     """Estimates the pose of one known part from back-lit images of one camera."""
 
@@ -309,28 +337,10 @@ class PoseEstimator:
         if gray.shape != (cam.height, cam.width):
             raise VisionError(f"image is {gray.shape[1]} x {gray.shape[0]}, the camera model expects "
                               f"{cam.width} x {cam.height}")
-        mask = (gray < cfg.level).astype(np.uint8)
-        if fence is not None:
-            poly = np.round(cam.belt_to_pixel(fence.polygon()) * 16).astype(np.int32)
-            cv2.fillPoly(mask, [poly], 0, lineType=cv2.LINE_8, shift=4)
-        # outer contours are 8-connected components (and 30x cheaper than labelling with statistics)
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        # pixel count of a blob ~ area inside the contour through pixel centres + half a pixel around it
-        areas = [cv2.contourArea(c) + 0.5 * len(c) + 1.0 for c in contours]
-        big = [i for i, a in enumerate(areas) if a >= cfg.min_blob_area_px]
-        if not big:
-            return VisionResult(rejection=Rejection(RejectReason.NO_PART, "no dark blob of at least "
-                                                    f"{cfg.min_blob_area_px} px", 0))
-        if len(big) > 1:
-            sizes = sorted((int(round(areas[i])) for i in big), reverse=True)
-            return VisionResult(rejection=Rejection(RejectReason.SEVERAL_BLOBS,
-                                                    f"{len(big)} dark blobs (areas {sizes} px)", len(big)))
-        contour = contours[big[0]]
+        contour = find_silhouette(gray, cam, cfg, fence)
+        if isinstance(contour, Rejection):
+            return VisionResult(rejection=contour)
         x0, y0, w, h = cv2.boundingRect(contour)
-        m = cfg.border_margin_px
-        if x0 <= m or y0 <= m or x0 + w - 1 >= cam.width - 1 - m or y0 + h - 1 >= cam.height - 1 - m:
-            return VisionResult(rejection=Rejection(RejectReason.AT_BORDER, f"the blob (bounding box {x0},{y0} "
-                                                    f"{w} x {h} px) touches the image border", 1))
         pad = int(math.ceil(cfg.edge_halfwidth_px)) + 3
         r0, r1 = max(y0 - pad, 0), min(y0 + h + pad, cam.height)
         c0, c1 = max(x0 - pad, 0), min(x0 + w + pad, cam.width)
@@ -607,4 +617,4 @@ def part_in_region(image: np.ndarray, camera: CameraModel, region: tuple[float, 
 
 
 __all__ = ["FenceMask", "PoseConfig", "PoseEstimate", "PoseEstimator", "Rejection", "RejectReason",
-           "VisionError", "VisionResult", "part_in_region", "to_gray"]
+           "VisionError", "VisionResult", "find_silhouette", "part_in_region", "to_gray"]
