@@ -45,14 +45,15 @@ import numpy as np
 import yaml
 
 from onejoc_ros.cell import Cell, load_cell
-from onejoc_ros.execution.core import (CoreConfig, Done, FeedCore, FeedGoal, Feedback, Log, PlanRequest,
-                                       PlanResult, Reason)
+from onejoc_ros.execution.core import (UNKNOWN_PART, CoreConfig, Done, FeedCore, FeedGoal, Feedback, Log,
+                                       PlanRequest, PlanResult, Reason)
 from onejoc_ros.execution.geometry import Pose2D
 from onejoc_ros.fence.backend import FenceState
 from onejoc_ros.fence.controller import FenceController, command_at
 from onejoc_ros.fence.limits import MotionLimits
 from onejoc_ros.fence.sim_backend import SimBackend
 from onejoc_ros.mechanics import Part, PartError, load_part
+from onejoc_ros.recipe import Recipe, RecipeError, load_recipe
 from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
 from onejoc_ros.stack.feed import STACKS, FeedRecord, _jsonable, judge
 
@@ -92,6 +93,8 @@ class Setup:
     seed: int
     timeout: float
     goal: tuple[int, float] | None = None     # the feed's goal (edge, radius); None: the planner's choice
+    recipe_path: Path | None = None           # a recipe: a mixed stream of its types (feed i: type i mod n)
+    unknown_every: int = 0                    # with a recipe: every k-th feed is a seeded random part not in it
 
     def __post_init__(self) -> None:
         stack = load_stack(CONFIG_DIR / STACKS[self.mode])
@@ -99,6 +102,10 @@ class Setup:
         executor = next(n for n in stack.nodes if n.executable == "executor_node")
         self.cell: Cell = load_cell(resolve_config_path(executor.parameters["cell_file"]))
         self.part: Part = load_part(self.part_path)
+        self.recipe: Recipe | None = None
+        if self.recipe_path is not None:
+            self.recipe = load_recipe(self.recipe_path)
+            self.part = self.recipe.parts[0].part
         self.sim_file = resolve_config_path(bridge.parameters["sim_file"])
         params: dict[str, Any] = {}
         for path in executor.parameter_files:
@@ -117,8 +124,25 @@ class Setup:
 _CACHE: dict[str, Any] = {}     # per worker process: the plant's part, the vision, the planners' caches
 
 
+def feed_type(setup: Setup, index: int) -> tuple[str, Part, dict[str, Any] | None]:
+    """Feed ``index``'s part type: (type name, part, its description when it is a random part not in the
+    recipe, else None). Without a recipe, the campaign's part."""
+    if setup.recipe is None:
+        return setup.part.name, setup.part, None
+    k = setup.unknown_every
+    if k > 0 and index % k == k - 1:
+        from onejoc_ros.mechanics import part_from_dict
+        from onejoc_ros.mechanics.random_parts import random_part
+
+        d = random_part(np.random.default_rng([setup.seed, index, 7]))
+        return UNKNOWN_PART, part_from_dict(d), d
+    known = index - (index // k if k > 0 else 0)
+    rp = setup.recipe.parts[known % len(setup.recipe.parts)]
+    return rp.name, rp.part, None
+
+
 def _prepare(setup: Setup) -> dict[str, Any]:
-    key = f"{setup.mode}:{setup.part_path}"
+    key = f"{setup.mode}:{setup.part_path}:{setup.recipe_path}"
     if _CACHE.get("key") == key:
         return _CACHE
     from sim_bridge.config import load_sim_config
@@ -131,6 +155,8 @@ def _prepare(setup: Setup) -> dict[str, Any]:
     # the plant draws frames on demand only (rate 0): the campaign renders those the core can use
     _CACHE["sim_config"] = replace(config, camera=replace(cam, rate=0.0))
     _CACHE["shape"] = load_sim_part(setup.part_path, density=config.density)
+    if setup.recipe is not None:
+        _CACHE["shapes"] = {rp.name: load_sim_part(rp.part_file, density=config.density) for rp in setup.recipe.parts}
     if setup.mode == "sensor_based":
         import cv2
 
@@ -146,6 +172,14 @@ def _prepare(setup: Setup) -> dict[str, Any]:
             _CACHE["context"] = FeedContext(setup.part, setup.cell)
         except ValueError as exc:         # no sensor-based plan for this part in this cell: every feed says so
             _CACHE["context"] = exc
+        if setup.recipe is not None:
+            from onejoc_ros.vision import outline_from_part
+            from onejoc_ros.vision.identify import PartIdentifier
+
+            outlines = [outline_from_part(rp.part, rp.name) for rp in setup.recipe.parts]
+            _CACHE["identifier"] = PartIdentifier(outlines, camera)
+            _CACHE["estimators"] = {o.name: PoseEstimator(o, camera) for o in outlines}
+            _CACHE["contexts"] = {}
     return _CACHE
 
 
@@ -167,10 +201,22 @@ def plan_in_process(setup: Setup, request: PlanRequest) -> PlanResult:
             return PlanResult(request.id, cache["sensorless_plan"])
         from onejoc_ros.planning.sensor_based import plan_with_context
 
-        if isinstance(cache["context"], Exception):
-            raise cache["context"]
+        context = cache["context"]
+        if request.part is not None:          # a recipe's type: one planning context per (part, cell), kept
+            contexts = cache.setdefault("contexts", {})
+            key = (tuple(np.asarray(request.part.vertices).ravel()), tuple(request.part.center_of_mass))
+            if key not in contexts:
+                from onejoc_ros.planning.primitives import FeedContext
+
+                try:
+                    contexts[key] = FeedContext(request.part, setup.cell)
+                except ValueError as exc:
+                    contexts[key] = exc
+            context = contexts[key]
+        if isinstance(context, Exception):
+            raise context
         s = request.start
-        plan = plan_with_context(cache["context"], (s.x, s.y, s.theta), request.goal_edge, request.goal_radius)
+        plan = plan_with_context(context, (s.x, s.y, s.theta), request.goal_edge, request.goal_radius)
         return PlanResult(request.id, plan)
     except (ValueError, ArithmeticError) as exc:      # the planners' refusals are ValueErrors
         return PlanResult(request.id, None, reason=f"planning failed ({what}): {type(exc).__name__}: {exc}",
@@ -186,8 +232,15 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
 
     wall0, cpu0 = time.perf_counter(), time.process_time()
     cache = _prepare(setup)
-    cell, part, mode = setup.cell, setup.part, setup.mode
-    world = World(cell, cache["shape"], replace(cache["sim_config"], seed=setup.seed))
+    cell, mode = setup.cell, setup.mode
+    type_name, part, description = feed_type(setup, index)
+    if description is not None:
+        from sim_bridge.parts import part_from_dict as sim_part_from_dict
+
+        shape = sim_part_from_dict(description, density=cache["sim_config"].density)
+    else:
+        shape = cache["shapes"][type_name] if setup.recipe is not None else cache["shape"]
+    world = World(cell, shape, replace(cache["sim_config"], seed=setup.seed))
     world.camera = PlantCamera(world.config.camera, seed=int(np.random.SeedSequence([setup.seed, index])
                                                              .generate_state(1)[0]))
     world.reset_fence(0.0)
@@ -196,7 +249,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     config = setup.core_config
     if setup.goal is not None:
         config = replace(config, goal_edge=setup.goal[0], goal_radius=setup.goal[1])
-    core = FeedCore(cell, part, config)
+    core = FeedCore(cell, setup.part, config, recipe=setup.recipe)
 
     # the fence driver's control path and the plant's setpoint timeline
     timeline = SetpointTimeline(hold_after=DIRECT_STALE)
@@ -265,12 +318,21 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             next_frame += frame_period
             if vision is not None and core.wants_poses(t) and _in_view(world):
                 w0 = time.perf_counter()
-                found = vision.estimate(world.render_image())
+                image = world.render_image()
+                name, estimator = setup.part.name, vision
+                if setup.recipe is not None:          # which type is it? (vision_node's recipe mode, in process)
+                    ident = cache["identifier"].identify(image)
+                    name = ident.name if ident.rejection is None else ""
+                    if ident.unknown:
+                        core.on_pose(Pose2D(*ident.centroid, 0.0, stamp=t, part_name=UNKNOWN_PART,
+                                            confidence=ident.confidence))
+                    estimator = cache["estimators"].get(name)
+                found = estimator.estimate(image) if estimator is not None else None
                 vision_wall += time.perf_counter() - w0
                 frames += 1
-                if found.ok and found.pose.confidence >= 0.3:
+                if found is not None and found.ok and found.pose.confidence >= 0.3:
                     p = found.pose
-                    core.on_pose(Pose2D(p.x, p.y, p.theta, stamp=t, part_name=part.name,
+                    core.on_pose(Pose2D(p.x, p.y, p.theta, stamp=t, part_name=name,
                                         confidence=p.confidence, symmetry=p.symmetry))
         if t + 1e-12 >= next_trace:
             next_trace += TRACE_PERIOD
@@ -318,13 +380,22 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
         rec.final_pose = (trace["x"][-1], trace["y"][-1], trace["theta"][-1])
     rec.fence_angle = trace["q"][-1] if trace["q"] else world.fence_angle
     rec.trace = trace
-    judge(rec, part, cell, mode, stop_side)
-    rec.code = (Reason.FED.value if rec.success else
-                result.code.value if result.outcome != "succeeded" else "judged_off_goal")
+    if type_name == UNKNOWN_PART:        # a part not in the recipe: right when let pass
+        rec.success = result.outcome == "succeeded" and result.parts_passed == 1
+        rec.judgement = "let pass" if rec.success else f"not let pass: {result.outcome} {result.reason}"
+        rec.code = "passed" if rec.success else (result.code.value if result.outcome != "succeeded"
+                                                 else "fed_unknown")
+    else:
+        judge(rec, part, cell, mode, stop_side)
+        if result.parts_passed:
+            rec.success, rec.judgement = False, f"let pass as unknown: {result.reason}"
+        rec.code = (Reason.FED.value if rec.success else "passed_known" if result.parts_passed else
+                    result.code.value if result.outcome != "succeeded" else "judged_off_goal")
     rec.wall_time = time.perf_counter() - wall0
     return {"record": rec, "sim_time": world.time, "cpu_time": time.process_time() - cpu0, "frames": frames,
             "plans": plans, "plan_wall": plan_wall,
-            "vision_wall": vision_wall, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid()}
+            "vision_wall": vision_wall, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid(),
+            "type": type_name, "identified": result.part_types}
 
 
 def _in_view(world: Any) -> bool:
@@ -367,6 +438,8 @@ class Campaign:
     timeout: float = 120.0
     progress: bool = True
     plots: bool = True
+    recipe: str | None = None        # a recipe file: a mixed stream of its part types
+    unknown_every: int = 0           # with a recipe: every k-th feed is a random part not in it (0: none)
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -383,9 +456,21 @@ class Campaign:
         except (FileNotFoundError, PartError) as exc:
             raise CampaignError(f"--part {self.part_file}: {exc}") from exc
         self.out = Path(self.out)
+        self.recipe_path = None
+        if self.unknown_every < 0 or self.unknown_every == 1:
+            raise CampaignError(f"--unknown-every must be 0 (none) or >= 2, got {self.unknown_every}")
+        if self.recipe:
+            try:
+                self.recipe_path = resolve_config_path(self.recipe)
+                load_recipe(self.recipe_path)
+            except (FileNotFoundError, RecipeError) as exc:
+                raise CampaignError(f"--recipe {self.recipe}: {exc}") from exc
+            if self.mode != "sensor_based":
+                raise CampaignError("--recipe needs --mode sensor_based (a sensorless cell cannot identify parts)")
 
     def run(self) -> dict[str, Any]:
-        setup = Setup(self.mode, self.part_path, self.seed, self.timeout)
+        setup = Setup(self.mode, self.part_path, self.seed, self.timeout, recipe_path=self.recipe_path,
+                      unknown_every=self.unknown_every)
         try:
             _prepare(setup)                     # the workers inherit the warm caches (fork)
         except ValueError as exc:               # the plant or the vision cannot use the part
@@ -395,7 +480,7 @@ class Campaign:
         wall0 = time.perf_counter()
         results: list[dict[str, Any]] = []
         todo = list(range(self.parts))
-        if self.mode == "sensor_based" and setup.goal is None:
+        if self.mode == "sensor_based" and setup.goal is None and setup.recipe is None:
             # the feed's goal is the planner's choice for the first part, then the same for every part
             results.append(run_feed(setup, todo.pop(0)))
             self._progress(results, wall0)
@@ -468,6 +553,27 @@ class Campaign:
             "plan_wall_time": plan_wall, "vision_wall_time": vision_wall,
             "frames": int(sum(r["frames"] for r in results)), "plans": int(sum(r["plans"] for r in results)),
         }
+        if setup.recipe is not None:
+            per: dict[str, dict[str, Any]] = {}
+            for r in results:
+                d = per.setdefault(r["type"], {"feeds": 0, "succeeded": 0, "identified_as": {}, "failures": {},
+                                               "feed_times": []})
+                rec = r["record"]
+                d["feeds"] += 1
+                d["succeeded"] += int(rec.success)
+                for t in r["identified"] or ["(none)"]:
+                    d["identified_as"][t] = d["identified_as"].get(t, 0) + 1
+                if not rec.success:
+                    d["failures"][rec.code] = d["failures"].get(rec.code, 0) + 1
+                d["feed_times"].append(rec.feed_time)
+            for d in per.values():
+                t = d.pop("feed_times")
+                d["success_rate"] = d["succeeded"] / d["feeds"]
+                d["success_rate_95"] = list(wilson_interval(d["succeeded"], d["feeds"]))
+                d["feed_time_median"] = float(np.median(t))
+            summary["recipe"] = setup.recipe.name
+            summary["part"] = "+".join(setup.recipe.names)
+            summary["per_type"] = per
         return summary
 
     def write(self, setup: Setup, results: list[dict[str, Any]], summary: dict[str, Any]) -> None:
@@ -486,13 +592,18 @@ class Campaign:
             plot_campaign([r["record"] for r in results], summary, self.out)
         lo, hi = summary["success_rate_95"]
         ft = summary["feed_time"]
-        print(f"onejoc-campaign: {summary['succeeded']}/{summary['parts']} fed ({self.mode}, {setup.part.name}, "
+        print(f"onejoc-campaign: {summary['succeeded']}/{summary['parts']} fed ({self.mode}, {summary['part']}, "
               f"seed {self.seed}): {100 * summary['success_rate']:.1f} % (95 %: {100 * lo:.1f}-{100 * hi:.1f} %); "
               f"feed time median {ft['median']:.1f} s (p10 {ft['p10']:.1f}, p90 {ft['p90']:.1f}); "
               + (f"failures {summary['failures']}; " if summary["failures"] else "")
               + f"{summary['sim_time']:.0f} s simulated, x{summary['real_time_factor_per_worker']:.1f} real time "
               f"per worker (x{summary['cpu_real_time_factor']:.1f} per CPU second), {summary['wall_time']:.0f} s wall "
               f"with {self.jobs} job(s); {self.out / 'summary.json'}")
+        for name, d in summary.get("per_type", {}).items():
+            lo, hi = d["success_rate_95"]
+            print(f"  {name}: {d['succeeded']}/{d['feeds']} {'let pass' if name == UNKNOWN_PART else 'fed'} "
+                  f"(95 %: {100 * lo:.0f}-{100 * hi:.0f} %), identified as {d['identified_as']}, median "
+                  f"{d['feed_time_median']:.1f} s" + (f", failures {d['failures']}" if d["failures"] else ""))
 
 
 def plot_campaign(records: list[FeedRecord], summary: dict[str, Any], out: Path) -> None:
@@ -539,10 +650,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--timeout", type=float, default=120.0, help="simulated s allowed per part (default 120)")
     p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
+    p.add_argument("--recipe", default=None, help="a recipe file (config/recipes/*.yaml): a mixed stream of its "
+                   "part types, feed i of type i mod n, identified by vision (sensor_based)")
+    p.add_argument("--unknown-every", type=int, default=0, help="with --recipe: every k-th feed is a seeded random "
+                   "part not in the recipe, to be let pass (default 0: none)")
     args = p.parse_args(argv)
     try:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
-                            out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots)
+                            out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots,
+                            recipe=args.recipe, unknown_every=args.unknown_every)
         summary = campaign.run()
     except (CampaignError, StackError) as exc:
         print(f"onejoc-campaign: {exc}", file=sys.stderr)

@@ -38,8 +38,10 @@ from onejoc_ros.execution.geometry import (Brake, Pose2D, Section, angle_distanc
 from onejoc_ros.mechanics import Part, stable_edges
 from onejoc_ros.planning.plan import FenceMotion, Plan
 from onejoc_ros.planning.trajectory import trajectory_from_motions
+from onejoc_ros.recipe import Recipe, single_part_recipe
 
 MODES = ("sensor_based", "sensorless")
+UNKNOWN_PART = "unknown"      # part_name of a pose of a part vision found in none of the recipe's types
 CATCH_UNSEEN_TIMEOUT = 0.5   # s after a catch's hold without any pose: the part is out of view, do not wait for it
 
 SUCCEEDED, ABORTED, TIMED_OUT, CANCELED = "succeeded", "aborted", "timed_out", "canceled"   # outcomes
@@ -106,6 +108,8 @@ class CoreConfig:
     idle_stream_time: float = 1.0            # -1: hold forever
     catch_settle_timeout: float = 2.0
     clear_time: float = 0.5
+    pass_radius: float = 0.08                # m, an unknown part's largest reach from its silhouette centroid
+    unknown_frames: int = 3                  # frames of an unknown part before it is let pass
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -117,6 +121,7 @@ class FeedGoal:
     mode: str = ""            # '' : the configured mode
     part_count: int = 1
     timeout: float = 0.0      # s per part; <= 0: part_timeout
+    recipe: Recipe | None = None   # the part types of this goal (None: the core's current recipe)
 
 
 @dataclass(frozen=True)
@@ -129,6 +134,7 @@ class PlanRequest:
     start: Pose2D | None = None
     goal_edge: int | None = None
     goal_radius: float | None = None
+    part: Part | None = None             # the part type to plan for (None: the configured part)
 
 
 @dataclass(frozen=True)
@@ -176,6 +182,8 @@ class FeedResult:
     parts_fed: int = 0
     duration: float = 0.0
     last_plan: Plan | None = None
+    parts_passed: int = 0                    # parts let pass (not in the recipe, or not fed in this mode)
+    part_types: list[str] = field(default_factory=list)   # the type of each part in turn (UNKNOWN_PART: let pass)
 
 
 @dataclass(frozen=True)
@@ -190,14 +198,19 @@ Output = PlanRequest | CancelPlan | Feedback | Log | Done
 class FeedCore:
     """The executor's sequencing for one part and cell (see the module docstring)."""
 
-    def __init__(self, cell: Cell, part: Part, config: CoreConfig = CoreConfig()) -> None:
+    def __init__(self, cell: Cell, part: Part, config: CoreConfig = CoreConfig(), recipe: Recipe | None = None) -> None:
         self.cell = cell
-        self.part = part
         self.config = config
-        self.edges = stable_edges(part)
-        # the feed's goal (edge index, radius): the configuration, else the planner's choice for the first part,
-        # then kept for every later part, so that all parts end in the same pose
-        self.set_feed_goal(config.goal_edge, config.goal_radius)
+        self._configured = part
+        self._goals: dict[str, tuple[int | None, float | None]] = {}
+        self._pending_recipe: Recipe | None = None
+        # the feed's goal per part type (edge index, radius): the recipe's, else the configuration's, else the
+        # planner's choice for the first part of that type, then kept for every later part of that type
+        self._apply_recipe(recipe if recipe is not None else single_part_recipe(part))
+        if recipe is None:
+            self.set_feed_goal(config.goal_edge, config.goal_radius)
+        self.passed: list[Pose2D] = []      # the last sighting of every part let pass
+        self._unknown: deque[Pose2D] = deque(maxlen=100)
         self.now = 0.0
         self.wall = 0.0
         self.phase = "idle"
@@ -210,7 +223,7 @@ class FeedCore:
         self._last_command: tuple[float, float] | None = None
         self._sent: deque[tuple[float, float]] = deque(maxlen=2000)     # (stamp, q) of recent commands
         self.commands_sent = 0
-        self._sensorless_plan: Plan | None = None
+        self._sensorless_plans: dict[tuple[str, int], Plan] = {}
         self._current_plan: Plan | None = None
         self._tracking_misses = 0
         self._accepted_at = 0.0
@@ -276,17 +289,62 @@ class FeedCore:
         return out
 
     def set_feed_goal(self, edge: int, radius: float) -> None:
-        """The feed's goal (edge index < 0 / radius <= 0: the planner's choice), from the next plan on."""
-        self._feed_goal: tuple[int | None, float | None] = (None if edge < 0 else int(edge),
-                                                            None if radius <= 0 else float(radius))
+        """The feed's goal of the current part type (edge index < 0 / radius <= 0: the planner's choice), from the
+        next plan on."""
+        self._feed_goal = (None if edge < 0 else int(edge), None if radius <= 0 else float(radius))
+
+    @property
+    def _feed_goal(self) -> tuple[int | None, float | None]:
+        return self._goals[self.part_type]
+
+    @_feed_goal.setter
+    def _feed_goal(self, goal: tuple[int | None, float | None]) -> None:
+        self._goals[self.part_type] = goal
 
     @property
     def feed_goal(self) -> tuple[int | None, float | None]:
-        """The feed's goal (edge index, radius); None where the planner's choice is still to come."""
+        """The feed's goal (edge index, radius) of the current part type; None where the planner's choice is
+        still to come."""
         return self._feed_goal
+
+    def goal_of_type(self, name: str) -> tuple[int | None, float | None]:
+        return self._goals[name]
+
+    # -- recipes -------------------------------------------------------------------------------------------------
+    def set_recipe(self, recipe: Recipe) -> None:
+        """Switch the recipe: it takes effect at the next part (a part being fed finishes with its own type)."""
+        if self.busy:
+            self._pending_recipe = recipe
+        else:
+            self._apply_recipe(recipe)
+
+    def _apply_recipe(self, recipe: Recipe) -> None:
+        self.recipe = recipe
+        self._pending_recipe = None
+        self._goals = {p.name: p.goal for p in recipe.parts}
+        self._select(recipe.parts[0].name)
+
+    def _select(self, name: str) -> None:
+        """Make part type ``name`` of the recipe the current one (its part, stable edges, goal)."""
+        rp = self.recipe.get(name)
+        self.part_type = rp.name
+        self.part = rp.part
+        self.edges = stable_edges(rp.part)
+
+    def _type_of(self, pose: Pose2D) -> str:
+        """The recipe type a pose is of: its part_name ('' : the current type); UNKNOWN_PART when vision found
+        none, or names a type not in the current recipe."""
+        name = pose.part_name
+        if not name or (len(self.recipe.parts) == 1 and name == self.recipe.parts[0].part.name):
+            return self.part_type
+        return name if name in self.recipe else UNKNOWN_PART
 
     # -- events ------------------------------------------------------------------------------------------------
     def on_pose(self, pose: Pose2D) -> None:
+        if self._type_of(pose) == UNKNOWN_PART:
+            self._unknown.append(pose)
+            self._pose_count += 1
+            return
         if pose.confidence >= self.config.min_confidence:
             self._poses.append(pose)
             self._pose_count += 1
@@ -434,7 +492,7 @@ class FeedCore:
             while True:
                 if self._pose_count != seen:       # new poses: are the last n (since ``since``) settled?
                     seen = self._pose_count
-                    poses = [p for p in list(self._poses)[-n:] if p.stamp >= since]
+                    poses = [p for p in self._poses if p.stamp >= since and self._type_of(p) == self.part_type][-n:]
                     settled = (settled_pose(self.part, poses, cfg.settle_position_tolerance,
                                             cfg.settle_angle_tolerance) if len(poses) == n else None)
                     if settled is not None and (resting_at is None
@@ -468,7 +526,8 @@ class FeedCore:
         self._want_poses_from = self.now
         try:
             while True:
-                last = self._poses[-1].stamp if self._poses else -math.inf
+                last = max(self._poses[-1].stamp if self._poses else -math.inf,
+                           self._unknown[-1].stamp if self._unknown else -math.inf)
                 if self.now - last >= self.config.clear_time:
                     return
                 self._check(deadline, "waiting for the previous part to leave the fence", Reason.TIMEOUT_CLEAR)
@@ -497,6 +556,10 @@ class FeedCore:
         self._next_request += 1
         return self._next_request
 
+    def _request_part(self) -> Part | None:
+        """The part a plan request names: None for the configured part (the planner's own), else the type's."""
+        return None if self.part is self._configured else self.part
+
     def _request_feed_plan(self, pose: Pose2D, goal: tuple[int | None, float | None] | None = None):
         """A plan from ``pose`` to ``goal`` (edge index, radius; None: the planner's choice), by default the
         feed's goal. Returns (plan, part)."""
@@ -507,14 +570,17 @@ class FeedCore:
                 self._log(f"start pose read as ({start.x:.4f}, {start.y:.4f}, {math.degrees(start.theta):.1f} deg): "
                           f"the same pose up to the part's symmetry, fewer turns from the goal edge {edge}")
             pose = start
-        result = yield from self._ask(PlanRequest(self._new_id(), "feed", pose, edge, radius), "plan_feed")
+        result = yield from self._ask(PlanRequest(self._new_id(), "feed", pose, edge, radius, self._request_part()),
+                                      "plan_feed")
         return result.plan, result.part if result.part is not None else self.part
 
     def _request_sensorless_plan(self):
-        if self._sensorless_plan is None:
-            result = yield from self._ask(PlanRequest(self._new_id(), "sensorless"), "plan_sensorless")
-            self._sensorless_plan = result.plan
-        return self._sensorless_plan
+        key = (self.part_type, id(self.part))        # one sensorless plan per part type
+        if key not in self._sensorless_plans:
+            result = yield from self._ask(PlanRequest(self._new_id(), "sensorless", part=self._request_part()),
+                                      "plan_sensorless")
+            self._sensorless_plans[key] = result.plan
+        return self._sensorless_plans[key]
 
     # -- running a plan ------------------------------------------------------------------------------------------
     def _plan_duration(self, plan: Plan) -> float:
@@ -666,9 +732,21 @@ class FeedCore:
             yield from self._wait_clear(deadline)
         self.phase = "homing"
         yield from self._move_to(cfg.home_angle, deadline)
+        self.phase = "waiting for a part"
+        name = yield from self._wait_identified(self.now, deadline)
+        if name is None:
+            yield from self._let_pass(index, deadline, f"not in recipe {self.recipe.name!r}")
+            return None
+        mode = self.recipe.get(name).mode
+        if mode and mode != self.running_mode:
+            yield from self._let_pass(index, deadline, f"a {name} is fed in {mode} mode, this feed is "
+                                      f"{self.running_mode}")
+            return None
         self.phase = "waiting for a settled part pose"
         pose = yield from self._wait_settled_pose(self.now, deadline, "waiting for a settled part pose",
                                                   Reason.TIMEOUT_PART, resting_at=cfg.home_angle)
+        self._log(f"part {index}: a {self.part_type}" + (f" (recipe {self.recipe.name})"
+                                                          if len(self.recipe.parts) > 1 else ""))
         self._log(f"part {index}: settled at ({pose.x:.4f}, {pose.y:.4f}, {math.degrees(pose.theta):.1f} deg)")
         goal_known = self.feed_goal[0] is not None
         plan, part = yield from self._request_feed_plan(pose)
@@ -750,11 +828,60 @@ class FeedCore:
                     f"a step toward the goal: the goal radius {radius:.4f} m was not reachable from "
                     f"({pose.x:.4f}, {pose.y:.4f}, {pose.theta:.3f}): {failure.reason}",))
 
+    def _wait_identified(self, since: float, deadline: float):
+        """Until the last ``settle_frames`` poses since ``since`` are of one recipe type (that type becomes the
+        current one; returns its name) or the last ``unknown_frames`` sightings are of a part in none of its
+        types (returns None)."""
+        cfg = self.config
+        self._want_poses_from = min(self._want_poses_from, since)
+        seen = -1
+        try:
+            while True:
+                if self._pose_count != seen:
+                    seen = self._pose_count
+                    if len(self.recipe.parts) == 1 and not self._unknown:
+                        return self.part_type        # one type and nothing else seen: no identification to wait for
+                    recent = sorted([p for p in self._poses if p.stamp >= since]
+                                    + [p for p in self._unknown if p.stamp >= since], key=lambda p: p.stamp)
+                    types = [self._type_of(p) for p in recent]
+                    last = types[-cfg.settle_frames:]
+                    if len(last) == cfg.settle_frames and len(set(last)) == 1 and last[0] != UNKNOWN_PART:
+                        self._select(last[0])
+                        return last[0]
+                    unknown = types[-cfg.unknown_frames:]
+                    if len(unknown) == cfg.unknown_frames and all(t == UNKNOWN_PART for t in unknown):
+                        return None
+                self._check(deadline, "waiting for a part", Reason.TIMEOUT_PART)
+                yield
+        finally:
+            self._want_poses_from = math.inf
+
+    def _let_pass(self, index: int, deadline: float, why: str):
+        """Park the fence out of the part's way (the fence's lower limit: along the belt, downstream of the pivot)
+        and wait until the part has drifted beyond the fence's sweep back home."""
+        last = self._unknown[-1] if self._unknown else (self._poses[-1] if self._poses else None)
+        self._log(f"part {index}: let pass ({why})" + (f", seen at ({last.x:.4f}, {last.y:.4f}) at {last.stamp:.2f} s"
+                                                       if last else ""), "warning")
+        park = self.cell.fence.angle_min
+        self.phase = "letting a part pass"
+        yield from self._move_to(park, deadline)
+        if last is not None:
+            v = self.cell.belt.speed
+            t_clear = last.stamp + (max(last.y, 0.0) + self.config.pass_radius + self.cell.fence.length
+                                    + self.cell.timing.clearance) / v
+            yield from self._sleep_until(t_clear, deadline, "letting a part pass", Reason.TIMEOUT_CLEAR)
+            self.passed.append(last)
+        self._unknown.clear()
+
     def _feed_sensorless(self, index: int, deadline: float):
         cfg = self.config
         # from the goal's acceptance (first part) or the previous part's end: the part may cross the barrier
         # while the planner works
         since = self._accepted_at if index == 0 else self._part_done_at
+        if len(self.recipe.parts) > 1:
+            raise FeedFailure(ABORTED, f"a sensorless feed cannot tell part types apart: recipe "
+                              f"{self.recipe.name!r} has {len(self.recipe.parts)} ({', '.join(self.recipe.names)}); "
+                              "name one part or a recipe of one", Reason.PLAN_FAILED)
         plan = yield from self._request_sensorless_plan()
         self._current_plan = plan
         self.feedback.primitive_count = len(plan.primitives)
@@ -793,19 +920,32 @@ class FeedCore:
             per_part = goal.timeout if goal.timeout > 0 else self.config.part_timeout
             self.phase = "waiting for the fence state"
             yield from self._wait_fence_state(t_start + per_part)
+            if goal.recipe is not None:
+                self._apply_recipe(goal.recipe)
             for index in range(max(1, goal.part_count)):
+                if self._pending_recipe is not None:        # a recipe switched while the previous part ran
+                    self._log(f"recipe {self._pending_recipe.name!r} from part {index} on")
+                    self._apply_recipe(self._pending_recipe)
                 self._current_plan = None
                 self.feedback.part_index = index
                 deadline = self.now + per_part
                 run = self._feed_sensor_based if mode == "sensor_based" else self._feed_sensorless
                 plan = yield from run(index, deadline)
-                result.parts_fed = index + 1
                 self._part_done_at = self.now
-                if plan is not None:
+                if plan is None:          # let pass
+                    result.parts_passed += 1
+                    result.part_types.append(UNKNOWN_PART)
+                else:
+                    result.parts_fed += 1
+                    result.part_types.append(self.part_type)
                     result.last_plan = plan
             result.success, result.outcome, result.code = True, SUCCEEDED, Reason.FED
             result.duration = self.now - t_start
-            self._log(f"feed done: {result.parts_fed} part(s) in {result.duration:.2f} s")
+            if result.parts_passed:
+                result.reason = f"{result.parts_passed} part(s) let pass (not in the recipe or not for this mode)"
+            self._log(f"feed done: {result.parts_fed} part(s) fed" + (f", {result.parts_passed} let pass"
+                                                                     if result.parts_passed else "")
+                      + f" in {result.duration:.2f} s")
         except FeedFailure as failure:
             self.brake()
             result.outcome, result.reason, result.code = failure.outcome, failure.reason, failure.code
@@ -828,4 +968,4 @@ class FeedCore:
 
 __all__ = ["ABORTED", "CANCELED", "CancelPlan", "CoreConfig", "Done", "FeedCore", "FeedFailure", "FeedGoal",
            "FeedResult", "Feedback", "Log", "MODES", "Output", "PlanRequest", "PlanResult", "Reason", "SUCCEEDED",
-           "TIMED_OUT"]
+           "TIMED_OUT", "UNKNOWN_PART"]
