@@ -93,6 +93,18 @@ def test_a_recipe_goal_per_type_is_what_the_planner_is_asked_for():
     assert (first["right_triangle"].goal_edge, first["right_triangle"].goal_radius) == (0, 0.1)
 
 
+def test_a_recipe_switched_while_a_part_runs_takes_effect_at_the_next_part():
+    core = FeedCore(CELL, RECIPE.parts[0].part, CoreConfig(), recipe=RECIPE)
+    only_trapezoid = recipe_from_dict({"name": "trapezoids", "parts": ["parts/trapezoid.yaml"]})
+    switched = []
+    hooks = [(lambda c, t: c.phase == "waiting for a part" and c.feedback.part_index == 0,
+              lambda c: (c.set_recipe(only_trapezoid), switched.append(c.recipe.name)))]
+    result, _, _ = run_stream(core, ["right_triangle", "right_triangle", "trapezoid"], hooks=hooks)
+    assert switched == ["mixed_three"]          # the part being fed kept its recipe
+    assert result.part_types == ["right_triangle", UNKNOWN_PART, "trapezoid"]
+    assert core.recipe.name == "trapezoids"
+
+
 def test_a_sensorless_feed_refuses_a_recipe_of_several_types():
     core = FeedCore(CELL, RECIPE.parts[0].part, CoreConfig(mode="sensorless"), recipe=RECIPE)
     assert core.accept(0.0)

@@ -733,7 +733,8 @@ class FeedCore:
         self.phase = "homing"
         yield from self._move_to(cfg.home_angle, deadline)
         self.phase = "waiting for a part"
-        name = yield from self._wait_identified(self.now, deadline)
+        since = self.now
+        name = yield from self._wait_identified(since, deadline)
         if name is None:
             yield from self._let_pass(index, deadline, f"not in recipe {self.recipe.name!r}")
             return None
@@ -743,7 +744,7 @@ class FeedCore:
                                       f"{self.running_mode}")
             return None
         self.phase = "waiting for a settled part pose"
-        pose = yield from self._wait_settled_pose(self.now, deadline, "waiting for a settled part pose",
+        pose = yield from self._wait_settled_pose(since, deadline, "waiting for a settled part pose",
                                                   Reason.TIMEOUT_PART, resting_at=cfg.home_angle)
         self._log(f"part {index}: a {self.part_type}" + (f" (recipe {self.recipe.name})"
                                                           if len(self.recipe.parts) > 1 else ""))
@@ -839,8 +840,6 @@ class FeedCore:
             while True:
                 if self._pose_count != seen:
                     seen = self._pose_count
-                    if len(self.recipe.parts) == 1 and not self._unknown:
-                        return self.part_type        # one type and nothing else seen: no identification to wait for
                     recent = sorted([p for p in self._poses if p.stamp >= since]
                                     + [p for p in self._unknown if p.stamp >= since], key=lambda p: p.stamp)
                     types = [self._type_of(p) for p in recent]
@@ -851,7 +850,7 @@ class FeedCore:
                     unknown = types[-cfg.unknown_frames:]
                     if len(unknown) == cfg.unknown_frames and all(t == UNKNOWN_PART for t in unknown):
                         return None
-                self._check(deadline, "waiting for a part", Reason.TIMEOUT_PART)
+                self._check(deadline, "waiting for a settled part pose (no part seen yet)", Reason.TIMEOUT_PART)
                 yield
         finally:
             self._want_poses_from = math.inf
