@@ -203,5 +203,26 @@ def load_recipe(path: str | Path) -> Recipe:
     return Recipe(name=r.name, parts=r.parts, path=str(p))
 
 
-__all__ = ["RECIPE_MODES", "Recipe", "RecipeError", "RecipePart", "load_recipe", "recipe_from_dict",
+def load_recipe_or_part(path: str | Path) -> Recipe:
+    """A recipe file, or a part file as the recipe of that one part (what an ``execute_feed`` goal's ``recipe``
+    and the nodes' ``recipe_file`` accept). Relative paths: the working folder, then ``config/``."""
+    from onejoc_ros.stack.description import resolve_config_path
+
+    try:
+        p = resolve_config_path(path)
+    except FileNotFoundError as exc:
+        raise RecipeError(f"recipe {path!r}: {exc}") from exc
+    try:
+        d = yaml.safe_load(p.read_text(encoding="utf-8-sig"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise RecipeError(f"recipe {p}: cannot read: {exc}") from exc
+    if isinstance(d, Mapping) and "parts" in d:
+        return load_recipe(p)
+    try:
+        return single_part_recipe(load_part(p))
+    except PartError as exc:
+        raise RecipeError(f"{p} is neither a recipe (no 'parts') nor a part file: {exc}") from exc
+
+
+__all__ = ["RECIPE_MODES", "Recipe", "RecipeError", "RecipePart", "load_recipe", "load_recipe_or_part", "recipe_from_dict",
            "single_part_recipe"]

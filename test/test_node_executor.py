@@ -332,6 +332,16 @@ def test_planner_abort_reason_is_passed_on(rig):
     assert "belt too narrow" in result.reason
 
 
+def test_a_goal_naming_a_bad_recipe_is_aborted_with_the_reason(rig):
+    _proc, _harness, client = rig()
+    result, _, status = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=5.0, recipe="recipes/nope.yaml"))
+    assert not result.success and result.outcome == "aborted" and status == 6
+    assert "recipe" in result.reason and "nope.yaml" in result.reason
+    # the executor is free again: a goal naming a part file runs (and times out: no part comes)
+    result, _, _ = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=1.0, recipe="parts/trapezoid.yaml"))
+    assert result.outcome == "timed_out" and result.parts_fed == 0 and list(result.part_types) == []
+
+
 def test_no_part_times_out_in_simulated_time(rig):
     _proc, harness, client = rig()
     result, _, _ = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=2.0))

@@ -47,9 +47,10 @@ def image_msg(img: np.ndarray, stamp: Time, encoding: str = "mono8", pad: int = 
 class Harness:
     """A VisionNode and a test node that publishes frames and records what comes back."""
 
-    def __init__(self, ros_context, make_node, part: str = "parts/right_triangle.yaml") -> None:
+    def __init__(self, ros_context, make_node, part: str = "parts/right_triangle.yaml", recipe: str = "") -> None:
         self.node = VisionNode(context=ros_context, parameter_overrides=[
-            Parameter("part_file", value=part), Parameter("diagnostics_period", value=0.2)])
+            Parameter("part_file", value=part), Parameter("diagnostics_period", value=0.2),
+            Parameter("recipe_file", value=recipe)])
         self.test = make_node("vision_test_driver")
         self.image_pub = self.test.create_publisher(Image, "camera/image_raw", qos_profile_sensor_data)
         self.info_pub = self.test.create_publisher(CameraInfo, "camera/camera_info", qos_profile_sensor_data)
@@ -127,6 +128,32 @@ def test_rectangle_pose_modulo_its_symmetry_from_padded_bgr_rows(harness):
     assert -math.pi / 2 <= pose.theta < math.pi / 2
     assert pose.theta == pytest.approx(2.5 - math.pi, abs=math.radians(0.3))
     assert (pose.x, pose.y) == pytest.approx(truth[:2], abs=2e-4)
+
+
+def test_with_a_recipe_each_type_is_named_and_a_part_not_in_it_is_unknown(harness):
+    """recipe_file: the pose of the identified type under its name; a mirrored L (in no recipe type) is published
+    as part_name 'unknown' at its silhouette centroid; a recipe switched at run time applies to the next frame."""
+    h = harness(recipe="recipes/mixed_three.yaml")
+    for k, (name, truth) in enumerate([("trapezoid", (0.12, 0.10, 0.7)), ("l_bracket", (0.20, 0.08, -1.9))]):
+        stamp = Time(sec=20 + k)
+        h.show(render(f"parts/{name}.yaml", truth), stamp)
+        pose = h.wait_pose(stamp)
+        assert pose.part_name == name and pose.confidence > 0.5
+        assert (pose.x, pose.y) == pytest.approx(truth[:2], abs=3e-4)
+    v = load_outline(resolve_config_path("parts/l_bracket.yaml")).vertices * [-1.0, 1.0]
+    img = render_scene(CAM, [part_polygon(v[::-1], 0.15, 0.1, 0.3)], blur_sigma_px=1.0, noise_sigma=3.0,
+                       rng=np.random.default_rng(0))
+    stamp = Time(sec=30)
+    h.show(img, stamp)
+    pose = h.wait_pose(stamp)
+    assert pose.part_name == "unknown"
+    assert (pose.x, pose.y) == pytest.approx(part_polygon(v[::-1], 0.15, 0.1, 0.3).mean(axis=0), abs=0.01)
+    h.node.set_parameters([Parameter("recipe_file", value="parts/trapezoid.yaml")])
+    stamp = Time(sec=31)
+    h.show(render("parts/l_bracket.yaml", (0.2, 0.08, 0.3)), stamp)
+    assert h.wait_pose(stamp).part_name == "unknown"
+    result = h.node.set_parameters([Parameter("recipe_file", value="parts/nope.yaml")])[0]
+    assert not result.successful and "nope" in result.reason
 
 
 def test_frames_without_a_pose_say_why_in_the_diagnostics(harness):

@@ -174,12 +174,10 @@ def _prepare(setup: Setup) -> dict[str, Any]:
             _CACHE["context"] = exc
         if setup.recipe is not None:
             from onejoc_ros.vision import outline_from_part
-            from onejoc_ros.vision.identify import PartIdentifier
+            from onejoc_ros.vision.identify import RecipeVision
 
-            outlines = [outline_from_part(rp.part, rp.name) for rp in setup.recipe.parts]
-            _CACHE["identifier"] = PartIdentifier(outlines, camera)
-            _CACHE["estimators"] = {o.name: PoseEstimator(o, camera) for o in outlines}
-            _CACHE["contexts"] = {}
+            _CACHE["recipe_vision"] = RecipeVision([outline_from_part(rp.part, rp.name) for rp in setup.recipe.parts],
+                                                   camera)
     return _CACHE
 
 
@@ -202,17 +200,10 @@ def plan_in_process(setup: Setup, request: PlanRequest) -> PlanResult:
         from onejoc_ros.planning.sensor_based import plan_with_context
 
         context = cache["context"]
-        if request.part is not None:          # a recipe's type: one planning context per (part, cell), kept
-            contexts = cache.setdefault("contexts", {})
-            key = (tuple(np.asarray(request.part.vertices).ravel()), tuple(request.part.center_of_mass))
-            if key not in contexts:
-                from onejoc_ros.planning.primitives import FeedContext
+        if request.part is not None:          # a recipe's type: the planner's own cache per (part, cell)
+            from onejoc_ros.planning.sensor_based import feed_context
 
-                try:
-                    contexts[key] = FeedContext(request.part, setup.cell)
-                except ValueError as exc:
-                    contexts[key] = exc
-            context = contexts[key]
+            context = feed_context(request.part, setup.cell)
         if isinstance(context, Exception):
             raise context
         s = request.start
@@ -319,15 +310,15 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             if vision is not None and core.wants_poses(t) and _in_view(world):
                 w0 = time.perf_counter()
                 image = world.render_image()
-                name, estimator = setup.part.name, vision
+                name = setup.part.name
                 if setup.recipe is not None:          # which type is it? (vision_node's recipe mode, in process)
-                    ident = cache["identifier"].identify(image)
-                    name = ident.name if ident.rejection is None else ""
+                    ident, found = cache["recipe_vision"].estimate(image)
+                    name = ident.name
                     if ident.unknown:
                         core.on_pose(Pose2D(*ident.centroid, 0.0, stamp=t, part_name=UNKNOWN_PART,
                                             confidence=ident.confidence))
-                    estimator = cache["estimators"].get(name)
-                found = estimator.estimate(image) if estimator is not None else None
+                else:
+                    found = vision.estimate(image)
                 vision_wall += time.perf_counter() - w0
                 frames += 1
                 if found is not None and found.ok and found.pose.confidence >= 0.3:

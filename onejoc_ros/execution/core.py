@@ -909,6 +909,13 @@ class FeedCore:
         return plan
 
     def _run_goal(self, goal: FeedGoal):
+        saved = (self.recipe, dict(self._goals), self.part_type)
+        yield from self._run_goal_body(goal)
+        if goal.recipe is not None and self._pending_recipe is None:
+            self.recipe, self._goals = saved[0], saved[1]
+            self._select(saved[2])
+
+    def _run_goal_body(self, goal: FeedGoal):
         mode = self.running_mode = goal.mode or self.config.mode
         result = FeedResult()
         t_start = math.nan
@@ -919,7 +926,7 @@ class FeedCore:
             per_part = goal.timeout if goal.timeout > 0 else self.config.part_timeout
             self.phase = "waiting for the fence state"
             yield from self._wait_fence_state(t_start + per_part)
-            if goal.recipe is not None:
+            if goal.recipe is not None:          # this goal's recipe; the core's own comes back after it
                 self._apply_recipe(goal.recipe)
             for index in range(max(1, goal.part_count)):
                 if self._pending_recipe is not None:        # a recipe switched while the previous part ran

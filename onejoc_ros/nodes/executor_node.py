@@ -34,8 +34,9 @@ from onejoc_ros.execution.core import (MODES, CancelPlan, CoreConfig, Done, Feed
 from onejoc_ros.execution.geometry import (CATCH_TYPES, Brake, Pose2D, Section, angle_distance,  # noqa: F401
                                            equivalent_start, fence_contact, plan_sections)
 from onejoc_ros.mechanics import PartError, load_part
-from onejoc_ros.nodes.conversions import (fence_command_msg, fence_from_joint_state, part_from_msg, plan_from_msg,
-                                          plan_to_msg, pose_from_msg, pose_to_msg, time_to_seconds)
+from onejoc_ros.recipe import RecipeError, load_recipe_or_part
+from onejoc_ros.nodes.conversions import (fence_command_msg, fence_from_joint_state, part_from_msg, part_to_msg,
+                                          plan_from_msg, plan_to_msg, pose_from_msg, pose_to_msg, time_to_seconds)
 from onejoc_ros.nodes.parameters import declare, run_node
 from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from onejoc_ros.stack.description import resolve_config_path
@@ -99,6 +100,9 @@ class ExecutorNode(Node):
                             "the cell (YAML): fence limits, belt speed, timing")
         part_file = declare(self, "part_file", "parts/right_triangle.yaml",
                             "the part being fed (YAML): reads its poses (centre of mass) before the plan gives it")
+        recipe_file = declare(self, "recipe_file", "", "a recipe (config/recipes/*.yaml): the part types fed, each "
+                              "with its goal and mode, identified by vision_node; empty: part_file alone. A change "
+                              "takes effect at the next part")
         values = {}
         for name, default, description, bounds in PARAMETERS:
             key = "float_range" if isinstance(default, float) else "int_range"
@@ -113,9 +117,15 @@ class ExecutorNode(Node):
             part = load_part(resolve_config_path(part_file))
         except (PartError, FileNotFoundError) as exc:
             raise ValueError(f"executor_node: part_file {part_file!r}: {exc}") from exc
+        recipe = None
+        if recipe_file:
+            try:
+                recipe = load_recipe_or_part(recipe_file)
+            except RecipeError as exc:
+                raise ValueError(f"executor_node: recipe_file {recipe_file!r}: {exc}") from exc
         core_fields = {f.name for f in fields(CoreConfig)}
         self.core = FeedCore(cell, part, CoreConfig(mode=mode, **{k: v for k, v in values.items()
-                                                                  if k in core_fields}))
+                                                                  if k in core_fields}), recipe=recipe)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._last_command_time = -math.inf
         self._busy = False
@@ -145,6 +155,13 @@ class ExecutorNode(Node):
         from rcl_interfaces.msg import SetParametersResult
 
         names = {p.name: p.value for p in params}
+        if names.get("recipe_file"):
+            try:
+                recipe = load_recipe_or_part(names["recipe_file"])
+            except RecipeError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.core.set_recipe(recipe)
+            self.get_logger().info(f"recipe {recipe.name!r} ({', '.join(recipe.names)}) from the next part on")
         if "goal_edge" in names or "goal_radius" in names:
             edge = int(names.get("goal_edge", self.get_parameter("goal_edge").value))
             radius = float(names.get("goal_radius", self.get_parameter("goal_radius").value))
@@ -253,8 +270,13 @@ class ExecutorNode(Node):
     def _plan_goal(request: PlanRequest) -> Any:
         """The action goal of a core's plan request."""
         if request.kind == "sensorless":
-            return PlanSensorless.Goal(check_cell=True)
+            goal = PlanSensorless.Goal(check_cell=True)
+            if request.part is not None:
+                goal.part = part_to_msg(request.part)
+            return goal
         goal = PlanFeed.Goal()
+        if request.part is not None:           # a recipe's type other than the planner's configured part
+            goal.part = part_to_msg(request.part)
         goal.start = pose_to_msg(request.start)
         goal.goal_edge = -1 if request.goal_edge is None else int(request.goal_edge)
         goal.goal_radius = 0.0 if request.goal_radius is None else float(request.goal_radius)
@@ -274,12 +296,21 @@ class ExecutorNode(Node):
         goal = goal_handle.request
         self._goal_handle, self._done = goal_handle, Future()
         self._pending.clear()
+        recipe = None
+        if goal.recipe:
+            try:
+                recipe = load_recipe_or_part(goal.recipe)
+            except RecipeError as exc:
+                self._goal_handle, self._done, self._busy = None, None, False
+                goal_handle.abort()
+                return ExecuteFeed.Result(success=False, outcome="aborted", reason=f"recipe: {exc}")
         try:
-            self.core.start(FeedGoal(goal.mode, goal.part_count, goal.timeout), self.now(), time.monotonic())
+            self.core.start(FeedGoal(goal.mode, goal.part_count, goal.timeout, recipe), self.now(), time.monotonic())
             self._tick()
             result = await self._done
             msg = ExecuteFeed.Result(success=result.success, outcome=result.outcome, reason=result.reason,
-                                     parts_fed=result.parts_fed, duration=float(result.duration))
+                                     parts_fed=result.parts_fed, duration=float(result.duration),
+                                     parts_passed=result.parts_passed, part_types=list(result.part_types))
             if result.last_plan is not None:
                 msg.last_plan = plan_to_msg(result.last_plan, self.core.part)
             {"succeeded": goal_handle.succeed, "canceled": goal_handle.canceled}.get(result.outcome,

@@ -43,9 +43,11 @@ from std_msgs.msg import Bool, Header
 from onejoc_interfaces.msg import PartPose
 
 from onejoc_ros.nodes.parameters import declare, run_node
+from onejoc_ros.recipe import RecipeError, load_recipe_or_part
 from onejoc_ros.stack.description import resolve_config_path
 from onejoc_ros.vision.camera import CameraError, CameraModel
-from onejoc_ros.vision.outline import OutlineError, load_outline
+from onejoc_ros.vision.identify import UNKNOWN, Identification, RecipeVision
+from onejoc_ros.vision.outline import OutlineError, load_outline, outline_from_part
 from onejoc_ros.vision.pose import FenceMask, PoseConfig, PoseEstimator, VisionError, VisionResult, to_gray
 from onejoc_ros.vision.settle import PoseSample, SettleDetector
 from onejoc_ros.vision.undistort import Undistorter
@@ -104,6 +106,9 @@ class VisionNode(Node):
         super().__init__("vision_node", **kwargs)
         d = lambda *a, **k: declare(self, *a, **k)  # noqa: E731
         part_file = d("part_file", "parts/right_triangle.yaml", "the part to look for (YAML: name, vertices)")
+        self.recipe_file = d("recipe_file", "", "a recipe (config/recipes/*.yaml): identify which of its part types "
+                             "is in view, publish its pose under the type's name, an unknown part as part_name "
+                             "'unknown' at its silhouette centroid; empty: part_file only")
         self.cam_x = d("camera.x", 0.16, "camera position over the belt, belt-frame x, m", float_range=(-10.0, 10.0))
         self.cam_y = d("camera.y", 0.10, "camera position over the belt, belt-frame y, m", float_range=(-10.0, 10.0))
         self.cam_h = d("camera.height", 0.5, "camera optical centre above the belt, m", float_range=(0.01, 10.0))
@@ -151,6 +156,10 @@ class VisionNode(Node):
             raise ValueError(f"vision_node: {exc}") from exc
         self.settle = SettleDetector(settle_frames, settle_tol, settle_ang)
         self.estimator: PoseEstimator | None = None
+        self.recipe_vision: RecipeVision | None = None
+        self.recipe_outlines = self._recipe_outlines(self.recipe_file)
+        self._camera: Any = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.undistort: Undistorter | None = None
         self._camera_key: tuple | None = None
         self.fence_angle: float | None = None
@@ -187,11 +196,40 @@ class VisionNode(Node):
             self._ignore("bad_camera_info", str(exc), Header(stamp=msg.header.stamp))
             return
         self.estimator = PoseEstimator(self.outline, camera, self.pose_config)
+        self._camera = camera
+        self._build_recipe_vision()
         self.undistort = None if undistort.identity else undistort
         self._camera_key = key
         self.get_logger().info(f"camera {camera.width} x {camera.height}, fx {camera.fx}, fy {camera.fy}, "
                                f"cx {camera.cx}, cy {camera.cy}"
                                + ("" if undistort.identity else f", undistorting {msg.distortion_model} {undistort.d}"))
+
+    def _recipe_outlines(self, recipe_file: str) -> list | None:
+        if not recipe_file:
+            return None
+        try:
+            recipe = load_recipe_or_part(recipe_file)
+        except RecipeError as exc:
+            raise ValueError(f"vision_node: recipe_file {recipe_file!r}: {exc}") from exc
+        self.get_logger().info(f"recipe {recipe.name!r}: identifying {', '.join(recipe.names)}")
+        return [outline_from_part(rp.part, rp.name) for rp in recipe.parts]
+
+    def _build_recipe_vision(self) -> None:
+        self.recipe_vision = (None if self.recipe_outlines is None or self._camera is None else
+                              RecipeVision(self.recipe_outlines, self._camera, self.pose_config))
+
+    def _on_set_parameters(self, params: list[Any]) -> Any:
+        """A new recipe_file: identify its types from the next frame on."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        for p in params:
+            if p.name == "recipe_file":
+                try:
+                    self.recipe_outlines = self._recipe_outlines(p.value)
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                self._build_recipe_vision()
+        return SetParametersResult(successful=True)
 
     def _on_joints(self, msg: JointState) -> None:
         if self.fence_joint in msg.name:
@@ -214,15 +252,36 @@ class VisionNode(Node):
             t0 = time.perf_counter()
             if self.undistort is not None:
                 image = self.undistort(to_gray(image))
-            result = self.estimator.estimate(image, fence=fence)
+            name = self.outline.name
+            if self.recipe_vision is not None:
+                ident, result = self.recipe_vision.estimate(image, fence=fence)
+                name = ident.name
+            else:
+                ident, result = None, self.estimator.estimate(image, fence=fence)
             self.last_ms = (time.perf_counter() - t0) * 1e3
         except (ImageEncodingError, VisionError) as exc:
             self._ignore("bad_image", str(exc), msg.header)
             return
-        self._publish_result(result, msg.header)
+        if ident is not None and result is None:
+            self._publish_identification(ident, msg.header)
+            return
+        self._publish_result(result, msg.header, name)
+
+    def _publish_identification(self, ident: Identification, header: Header) -> None:
+        """A frame of a recipe without a recipe type's pose: no whole part in view, or a part in none of its
+        types (published as part_name 'unknown' at its silhouette centroid: the executor lets it pass)."""
+        if ident.rejection is not None:
+            self.present_pub.publish(Bool(data=ident.rejection.blobs > 0))
+            self._ignore(ident.rejection.reason.value, ident.rejection.detail, header)
+            return
+        self.present_pub.publish(Bool(data=True))
+        self.pose_pub.publish(PartPose(header=Header(stamp=header.stamp, frame_id="belt"), part_name=UNKNOWN,
+                                       x=ident.centroid[0], y=ident.centroid[1], theta=0.0,
+                                       confidence=ident.confidence, symmetry=2 * math.pi))
+        self._ignore("unknown_part", ident.reason, header)
 
     # -- outputs ------------------------------------------------------------------------------------------
-    def _publish_result(self, result: VisionResult, header: Header) -> None:
+    def _publish_result(self, result: VisionResult, header: Header, name: str | None = None) -> None:
         present = result.ok or result.rejection.blobs > 0
         self.present_pub.publish(Bool(data=bool(present)))
         if not result.ok:
@@ -234,7 +293,7 @@ class VisionNode(Node):
                          f"(edge residual {pose.residual_px:.2f} px, {pose.inlier_fraction:.0%} of edge points)",
                          header)
             return
-        out = PartPose(header=Header(stamp=header.stamp, frame_id="belt"), part_name=self.outline.name,
+        out = PartPose(header=Header(stamp=header.stamp, frame_id="belt"), part_name=name or self.outline.name,
                        x=pose.x, y=pose.y, theta=pose.theta, confidence=pose.confidence, symmetry=pose.symmetry)
         self.pose_pub.publish(out)
         self.poses += 1

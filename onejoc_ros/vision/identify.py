@@ -35,7 +35,8 @@ from shapely.geometry import Polygon
 
 from onejoc_ros.vision.camera import CameraModel
 from onejoc_ros.vision.outline import PartOutline, drop_straight_vertices
-from onejoc_ros.vision.pose import FenceMask, PoseConfig, Rejection, VisionError, find_silhouette, to_gray
+from onejoc_ros.vision.pose import (FenceMask, PoseConfig, PoseEstimator, Rejection, VisionError, VisionResult,
+                                    find_silhouette, to_gray)
 
 UNKNOWN = "unknown"        # the type name of a part that is not in the recipe
 
@@ -251,6 +252,24 @@ class PartIdentifier:
         return float(np.count_nonzero(model != blob)) / m.perimeter_px
 
 
+class RecipeVision:
+    """Vision for a recipe: which type is in the image (:class:`PartIdentifier`), then that type's pose (its
+    :class:`~onejoc_ros.vision.pose.PoseEstimator`). What vision_node and the in-process campaign run per frame."""
+
+    def __init__(self, outlines: Sequence[PartOutline], camera: CameraModel, pose_config: PoseConfig = PoseConfig(),
+                 config: IdentifyConfig = IdentifyConfig()) -> None:
+        self.identifier = PartIdentifier(outlines, camera, config, pose_config)
+        self.estimators = {o.name: PoseEstimator(o, camera, pose_config) for o in outlines}
+
+    def estimate(self, image: np.ndarray, fence: FenceMask | None = None
+                 ) -> tuple[Identification, VisionResult | None]:
+        """(identification, the identified type's pose result; None unless a recipe type was identified)."""
+        ident = self.identifier.identify(image, fence)
+        if not ident.known:
+            return ident, None
+        return ident, self.estimators[ident.name].estimate(image, fence)
+
+
 def _unknown_confidence(deviation: float, cfg: IdentifyConfig) -> float:
     """How sure the part is not in the recipe: 0 at the threshold, 1 at twice it or beyond."""
     if not math.isfinite(deviation):
@@ -268,4 +287,4 @@ def _resample(v: np.ndarray, n: int) -> np.ndarray:
     return v[k] + t[:, None] * (nxt[k] - v[k])
 
 
-__all__ = ["IdentifyConfig", "Identification", "PartIdentifier", "TypeScore", "UNKNOWN"]
+__all__ = ["IdentifyConfig", "Identification", "PartIdentifier", "RecipeVision", "TypeScore", "UNKNOWN"]
