@@ -149,3 +149,33 @@ def test_a_rotated_copy_is_the_same_outline_but_a_mirror_image_is_not(tmp_path):
         recipe_from_dict({"name": "x", "parts": ["parts/l_bracket.yaml", "rot.yaml"]}, tmp_path)
     r = recipe_from_dict({"name": "x", "parts": ["parts/l_bracket.yaml", "mir.yaml"]}, tmp_path)
     assert isinstance(r, Recipe) and r.names == ("l_bracket", "mir")
+
+
+def test_a_type_for_the_other_mode_is_let_pass_and_the_unknown_names_agree():
+    from onejoc_ros.vision.identify import UNKNOWN
+
+    assert UNKNOWN == UNKNOWN_PART          # vision_node's part_name of an unknown part is what the core lets pass
+    recipe = recipe_from_dict({"name": "m", "parts": ["parts/right_triangle.yaml",
+                                                      {"part": "parts/trapezoid.yaml", "mode": "sensorless"}]})
+    core = FeedCore(CELL, recipe.parts[0].part, CoreConfig(), recipe=recipe)
+    result, requests, _ = run_stream(core, ["trapezoid", "right_triangle"])
+    assert result.part_types == [UNKNOWN_PART, "right_triangle"] and result.parts_passed == 1
+    assert all(r.part is None for r in requests)          # only the triangle was planned
+
+
+def test_recipe_files_and_part_files_load_and_bad_files_name_the_problem(tmp_path):
+    from onejoc_ros.recipe import load_recipe_or_part
+
+    assert load_recipe_or_part("recipes/mixed_three.yaml").names == ("right_triangle", "trapezoid", "l_bracket")
+    one = load_recipe_or_part("parts/l_bracket.yaml")
+    assert one.names == ("l_bracket",) and one.parts[0].goal == (None, None)
+    (tmp_path / "bad.yaml").write_text("name: [unclosed\n")
+    with pytest.raises(RecipeError, match="bad YAML"):
+        load_recipe(tmp_path / "bad.yaml")
+    with pytest.raises(RecipeError, match="cannot read"):
+        load_recipe(tmp_path / "missing.yaml")
+    (tmp_path / "neither.yaml").write_text("name: x\nvertex: [[0, 0]]\n")
+    with pytest.raises(RecipeError, match="neither a recipe"):
+        load_recipe_or_part(str(tmp_path / "neither.yaml"))
+    with pytest.raises(RecipeError, match="not found|does not exist"):
+        load_recipe_or_part("recipes/nope.yaml")
