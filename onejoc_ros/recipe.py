@@ -224,5 +224,5 @@ def load_recipe_or_part(path: str | Path) -> Recipe:
         raise RecipeError(f"{p} is neither a recipe (no 'parts') nor a part file: {exc}") from exc
 
 
-__all__ = ["RECIPE_MODES", "Recipe", "RecipeError", "RecipePart", "load_recipe", "load_recipe_or_part", "recipe_from_dict",
-           "single_part_recipe"]
+__all__ = ["RECIPE_MODES", "Recipe", "RecipeError", "RecipePart", "load_recipe", "load_recipe_or_part",
+           "recipe_from_dict", "single_part_recipe"]
