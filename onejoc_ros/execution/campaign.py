@@ -2,6 +2,7 @@
 
     onejoc-campaign [--mode sensor_based|sensorless] [--part config/parts/right_triangle.yaml] [--parts 20]
                     [--seed 0] [--out out/campaign] [--jobs 1] [--timeout 120]
+                    [--recipe recipes/mixed_three.yaml [--unknown-every K]]
 
 Each feed is one part: the same :class:`~onejoc_ros.execution.FeedCore` as ``executor_node`` (with the stack's
 executor parameters, ``config/executor.yaml``) runs against the plant's :class:`sim_bridge.World` (the stack's
@@ -27,7 +28,9 @@ recorded as its :class:`~onejoc_ros.stack.feed.FeedRecord` (``code``: the core's
 when the core believed it fed a part the ground truth finds off the goal). ``--out`` gets ``summary.json``
 (the summary: share fed with a Wilson 95 % interval, the feed time distribution, failures by code, speed, and
 every record), ``feed_times.png`` and ``outcomes.png``. ``--jobs K`` runs K worker processes. Speed is quoted as
-simulated s / wall s of each worker. Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
+simulated s / wall s of each worker. With ``--recipe`` the stream is mixed (feed i of type i mod n, every K-th
+a seeded random part not in the recipe), vision identifies each part first (``RecipeVision``), and the summary
+has ``per_type`` (feeds, right, identified as, failures; a foreign part is right when let pass). Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
 """
 from __future__ import annotations
 

@@ -8,6 +8,10 @@ on ``fence/command`` (FenceCommand) stamped on the command grid, and a wall-cloc
 for a clock, the planner, cancels); the core's plan requests go to ``plan_feed`` / ``plan_sensorless``
 asynchronously (each stage bounded by ``plan_timeout`` of wall time) and their results come back as events; its
 feedback and result are the goal's; a cancel brakes the fence at the cell's acceleration limit and holds it.
+
+Recipes (docs/recipes.md): ``recipe_file`` (or a goal's ``recipe``) gives the part types; each part is fed as the
+type vision_node named, with that type's part in the plan request and its goal; an ``unknown`` part is let pass;
+a ``recipe_file`` set at run time applies from the next part.
 """
 from __future__ import annotations
 

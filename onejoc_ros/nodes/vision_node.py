@@ -14,6 +14,11 @@ Publishes
 - ``part/pose`` (onejoc_interfaces/PartPose): every frame with exactly one part fully in view whose outline
   matched, stamped with the image's time, with the confidence and the symmetry angle (theta is known modulo
   it, and reported in [-symmetry/2, symmetry/2));
+  With ``recipe_file`` (a recipe, docs/recipes.md): the part type is identified first
+  (:class:`onejoc_ros.vision.identify.RecipeVision`) and the pose is that type's, ``part_name`` the type's name; a
+  whole part in none of the recipe's types is published as ``part_name`` ``unknown`` at its silhouette centroid
+  (theta 0, the identification's confidence), for the executor to let it pass. A new ``recipe_file`` set at run
+  time applies from the next frame;
 - ``part/present`` (std_msgs/Bool): a dark blob (a part, whole or not) is in view, per frame (arrival);
 - ``part/settled`` (std_msgs/Bool): the last ``settle_frames`` poses agree (``settle_tolerance``,
   ``settle_angle_tolerance``), per frame with a pose; false on frames without one;
