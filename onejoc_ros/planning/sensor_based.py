@@ -18,6 +18,7 @@ theta), onto the goal edge at the goal contact radius with the fence back at 0.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
@@ -102,6 +103,10 @@ class PlanningError(ValueError):
     def __init__(self, message: str, refusal: Refusal | None = None) -> None:
         super().__init__(message)
         self.refusal = refusal if refusal is not None else Refusal("search_exhausted")
+
+
+class _RadiusIndependent(PlanningError):
+    """A refusal of ``_plan`` that does not depend on the goal radius (plan_with_context does not retry it)."""
 
 
 # ------------------------------------------------------------------------------------------------ start
@@ -381,7 +386,7 @@ def default_goal_radius(ctx: FeedContext, edge: int) -> float:
 
 # ------------------------------------------------------------------------------------------------ memo
 
-MEMO_MAX = 6000                      # model predictions kept per context (a plan needs ~500-3000)
+MEMO_MAX = 12000                     # model predictions kept per context (a plan needs ~500-3000; ~6 kB each)
 
 
 def _memoised(ctx: FeedContext, key: tuple, model: Callable[[], Prediction]) -> Prediction:
@@ -390,8 +395,13 @@ def _memoised(ctx: FeedContext, key: tuple, model: Callable[[], Prediction]) -> 
     steps unchanged, detailed jogs repeating the search's angles, the free-radius retry) returns the same
     prediction, or raises the same PrimitiveInfeasible. Bounded: cleared when full."""
     memo = ctx.__dict__.get("_sb_memo")
-    if memo is None or len(memo) >= MEMO_MAX:
+    if memo is None:
         memo = ctx.__dict__["_sb_memo"] = {}
+    elif len(memo) >= MEMO_MAX:
+        # drop the older half (insertion order): a refusal's dense search evaluates ~7000 predictions, and
+        # clearing all of them made it recompute two in three
+        for k in list(itertools.islice(memo, MEMO_MAX // 2)):
+            del memo[k]
     hit = memo.get(key)
     if hit is None:
         try:
@@ -541,6 +551,11 @@ class _JogCost:
         self._cache: dict[tuple[int, bool], tuple[float, float]] = {}
         self._start: dict[tuple[int, float, bool], bool] = {}
         self._reach: dict[tuple[int, float, float], bool] = {}
+        self.beam_levels: dict[tuple, list] = {}   # _beam's levels, per start, step prefix and options
+        # whether the goal radius ever decided the search's outcome (a beam's last states all filtered out by
+        # the end jogs, or the jogs-only plan's time infinite): when not, a search that found nothing finds
+        # nothing with a free end radius either (plan_with_context's retry is skipped)
+        self.goal_filtered = False
 
     def rate(self, edge: int, inward: bool) -> tuple[float, float]:
         """(seconds per jog, |log factor| per jog) at a representative radius; (inf, 0) if no jog works."""
@@ -711,10 +726,24 @@ def _jog_targets(ctx: FeedContext, state: RestState, dense: bool = False) -> lis
 def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius: float | None,
           jogs: "_JogCost", width: int = BEAM_WIDTH, allow_jogs: bool = True, dense: bool = False
           ) -> list[Candidate]:
-    """Beam search over the steps on coarse grids (jog blocks optional before each step)."""
+    """Beam search over the steps on coarse grids (jog blocks optional before each step).
+
+    The beam after each step is kept on ``jogs`` (one plan's search), keyed by the start, the steps so far and
+    the search options: sequences sharing a prefix of steps (most of the dense search's) share its beams. Exact:
+    within one ``_JogCost`` every test the beam makes (model predictions, jog starts and reaches) returns the
+    same value when asked again, so a cached level is the level a recomputation would give."""
     Beam = tuple  # (time, x, jog flags, preds, state)
     beams: list[Beam] = [(0.0, np.zeros(0), (), [], state)]
-    for st in steps:
+    level_cache = jogs.beam_levels
+    for i_st, st in enumerate(steps):
+        last = st is steps[-1]
+        key = (state, tuple(steps[:i_st + 1]), last, goal_radius if last else None, width, allow_jogs, dense)
+        hit = level_cache.get(key)
+        if hit is not None:
+            if not hit:
+                return []
+            beams = hit
+            continue
         nxt: list[Beam] = []
         for t0, x0, jb0, preds0, s0 in beams:
             starts = [(s0, None, 0.0)]
@@ -736,11 +765,11 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
         if goal_radius is not None and st is steps[-1]:
             nxt = [(b[0] + jogs.time(b[4].edge, b[4].radius, goal_radius),) + tuple(b[1:]) for b in nxt]
         if not nxt:
+            level_cache[key] = []
             return []
         # keep the fastest, spread over radii (the radius decides what later steps can do)
         nxt.sort(key=lambda b: b[0])
         chosen: list[Beam] = []
-        last = st is steps[-1]
         for b in nxt:
             if all(abs(b[4].radius - c[4].radius) > 0.01 for c in chosen):
                 # the end jogs must be able to start from where the last step leaves the part, and reach the
@@ -751,6 +780,11 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
                 chosen.append(b)
             if len(chosen) >= width:
                 break
+        if not chosen:
+            jogs.goal_filtered = True      # feasible last steps, none of whose end states reaches the goal radius
+        level_cache[key] = chosen
+        if not chosen:
+            return []
         beams = chosen
     out = [Candidate(tuple(steps), jb0, x0, preds0, t0, s0) for t0, x0, jb0, preds0, s0 in beams]
     out.sort(key=lambda c: c.time)
@@ -855,6 +889,8 @@ def optimise_sequence(ctx: FeedContext, state: RestState, steps: Sequence[Step],
     """Best parameters of one sequence: beam-search seeds, SLSQP from the best ``starts`` of them."""
     if not steps:
         t = jogs.time(state.edge, state.radius, goal_radius) if goal_radius is not None else 0.0
+        if not math.isfinite(t):
+            jogs.goal_filtered = True
         return Candidate((), (), np.zeros(0), [], t, state)
     seeds = _beam(ctx, state, steps, goal_radius, jogs, allow_jogs=jogs_allowed, dense=dense)
     if not seeds:
@@ -864,6 +900,8 @@ def optimise_sequence(ctx: FeedContext, state: RestState, steps: Sequence[Step],
     # polish the best one (compass search; SLSQP can stop early on the piecewise smooth margins)
     best = refine(ctx, state, refined[0], goal_radius, jogs, maxiter=5, polish=True)
     best.fallbacks = [c for c in refined + seeds if c is not best]
+    if not math.isfinite(best.time):
+        jogs.goal_filtered = True          # only the jog time to the goal radius can be infinite
     return best
 
 
@@ -1074,6 +1112,20 @@ def _step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]
                                 "fence_length": ctx.L})
 
 
+def step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]] | None:
+    """``_step_block(ctx, a, b)``, cached on the context (it depends on the part and cell only)."""
+    cache = ctx.__dict__.setdefault("_sb_step_block", {})
+    if (a, b) not in cache:
+        cache[(a, b)] = _step_block(ctx, a, b)
+    return cache[(a, b)]
+
+
+def _sequence_blocked(ctx: FeedContext, seq: Sequence[Step]) -> bool:
+    """Whether a step of ``seq`` is excluded by the necessary conditions of ``_step_block`` (no turn or
+    convergent turn makes it from any radius): its search can find nothing and is skipped."""
+    return any(step_block(ctx, *st.edges) is not None for st in seq)
+
+
 def diagnose(ctx: FeedContext, state: RestState, goal: int) -> Refusal:
     """The geometric reason (with numbers) why no plan from ``state`` to ``goal`` exists, when the models'
     necessary conditions show one (``_step_block``: every step sequence has a step that no turn or convergent
@@ -1081,16 +1133,12 @@ def diagnose(ctx: FeedContext, state: RestState, goal: int) -> Refusal:
     seqs = edge_sequences(ctx, state.edge, goal, dense=True)
     if not seqs:
         return _reach_refusal(ctx, state.edge, goal)
-    cache: dict[tuple[int, int], tuple[str, dict[str, float]] | None] = {}
     first = None
     for seq in seqs:
         blocked = None
         for st in seq:
-            key = st.edges
-            if key not in cache:
-                cache[key] = _step_block(ctx, *key)
-            if cache[key] is not None:
-                blocked = cache[key]
+            blocked = step_block(ctx, *st.edges)
+            if blocked is not None:
                 break
         if blocked is None:
             return Refusal("search_exhausted", {"sequences": len(seqs)})
@@ -1205,6 +1253,8 @@ def plan_with_context(ctx: FeedContext, start: Sequence[float], goal_edge: int |
     try:
         return _plan(ctx, start, goal_edge, goal_radius, start_fence_angle, progress, check, False)
     except PlanningError as exc:
+        if isinstance(exc, _RadiusIndependent):
+            raise PlanningError(str(exc), exc.refusal) from None
         if (goal_radius is not None or exc.refusal.geometric or "too close to the pivot" in str(exc)
                 or "too close to the fence's end" in str(exc) or "infeasible" not in str(exc)):
             raise
@@ -1257,6 +1307,19 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
     if not seqs:
         raise PlanningError(f"infeasible goal: no sequence of turns rotates edge {state.edge} onto edge {goal} "
                             f"within the fence's angle range", _reach_refusal(ctx, state.edge, goal))
+    early = diagnose(ctx, state, goal)
+    if early.geometric:
+        # proved before the search: every edge sequence has a step that no turn or convergent turn can make
+        # from any radius (the necessary conditions of _step_block); the search would find nothing
+        why = immobile_reason(ctx, state)
+        if why is not None:
+            raise PlanningError(f"infeasible: {why}", immobile_refusal(ctx, state))
+        moves = [w for w, inward in (("inward", True), ("outward", False)) if any_jog(ctx, state, inward)]
+        raise _RadiusIndependent(
+            f"infeasible: no feasible turn parameters bring edge {state.edge} onto edge {goal} in this cell from "
+            f"radius {state.radius:.4f} m (jogs feasible there: {', '.join(moves) or 'none'}; each of the "
+            f"{len(seqs)} edge sequences has a step that no turn can make from any radius)"
+            + _diagnosis_text(early), early)
     report("optimising", 0.05, 0, len(seqs))
     cands: list[Candidate] = []
     best_time = math.inf
@@ -1267,6 +1330,8 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
         if lb >= best_time and (len(seq) > 3 or small_time < math.inf):
             continue
         tried += 1
+        if _sequence_blocked(ctx, seq):
+            continue                       # a step no turn makes from any radius: nothing to optimise
         cand = optimise_sequence(ctx, state, seq, goal_radius, jogs)
         report("optimising", 0.05 + 0.85 * (idx + 1) / len(seqs), idx + 1, len(seqs))
         if cand is None or not math.isfinite(cand.time):
@@ -1282,6 +1347,8 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
         dense = True
         report("dense search", 0.5)
         for seq in edge_sequences(ctx, state.edge, goal, dense=True):
+            if _sequence_blocked(ctx, seq):
+                continue
             cand = optimise_sequence(ctx, state, seq, goal_radius, jogs, dense=True)
             if cand is not None and math.isfinite(cand.time):
                 cands.append(cand)
@@ -1293,11 +1360,13 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
         if why is not None:
             raise PlanningError(f"infeasible: {why}", immobile_refusal(ctx, state))
         moves = [w for w, inward in (("inward", True), ("outward", False)) if any_jog(ctx, state, inward)]
-        raise PlanningError(f"infeasible: no feasible turn parameters bring edge {state.edge} onto edge {goal} "
-                            f"in this cell from radius {state.radius:.4f} m (jogs feasible there: "
-                            f"{', '.join(moves) or 'none'}; {tried} of {len(seqs)} edge sequences optimised"
-                            f"{', and the dense search' if dense else ''})" + _diagnosis_text(diag),
-                            diag)
+        # no beam found a feasible last step (or an earlier one): the goal radius played no part, and
+        # plan_with_context's retry with a free end radius would repeat this search to the same refusal
+        msg = (f"infeasible: no feasible turn parameters bring edge {state.edge} onto edge {goal} "
+               f"in this cell from radius {state.radius:.4f} m (jogs feasible there: "
+               f"{', '.join(moves) or 'none'}; {tried} of {len(seqs)} edge sequences optimised"
+               f"{', and the dense search' if dense else ''})" + _diagnosis_text(diag))
+        raise (PlanningError if jogs.goal_filtered else _RadiusIndependent)(msg, diag)
     report("detailing jogs", 0.92)
     cands.sort(key=lambda c: c.time)
     errors: list[str] = []
