@@ -598,8 +598,13 @@ def _landing_slip_rate(ctx: FeedContext, r: np.ndarray, q: float, fence_speed: f
     friction cone; else F on the cone edge opposing the slip, scaled so the vertex keeps the fence's normal
     velocity. ``fence_speed``: the fence's own normal speed at the contact (qdot s, a fence turning toward the
     part). Returns (slip speed of the vertex along the fence, m/s; part angular velocity, rad/s)."""
-    v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
-    wx, wy = -float(r[1]), float(r[0])
+    return _slip_rate_w(ctx.v, ctx.mu, ctx.limit_length ** 2, -float(r[1]), float(r[0]), q, fence_speed)
+
+
+def _slip_rate_w(v: float, mu: float, c2: float, wx: float, wy: float, q: float, fence_speed: float
+                 ) -> tuple[float, float]:
+    """``_landing_slip_rate`` on plain floats: w = (wx, wy) = (-r_y, r_x), c2 = c^2 (the time loops call it
+    without building arrays)."""
     ux, uy = v * math.sin(q), v * math.cos(q) + fence_speed
     # A^-1 = I - w w^T / (c^2 + |w|^2) (Sherman-Morrison); scalar arithmetic: this runs for every landing step
     wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
@@ -696,18 +701,31 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
     up = new_normal >= info.contact_direction
     k, phi, s = info.first_contact_vertex, info.contact_direction, info.landing_abscissa
     flat, r_flat = False, math.nan
-    trace = np.empty(len(ts))
+    n = len(ts)
+    trace = [0.0] * n
     edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
-    for i in range(len(ts)):
+    # plain floats (the same arithmetic as _flat_slide_speed, _fence_vector and _landing_slip_rate, without
+    # their per-step calls and arrays: this loop runs ~100-300 steps per convergent turn)
+    tl, ql, wl = ts.tolist(), qs.tolist(), ws.tolist()
+    hl = h.tolist()
+    v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
+    half_pi = 0.5 * math.pi
+    for i in range(n):
         trace[i] = r_flat if flat else s
-        if i == len(ts) - 1:
+        if i == n - 1:
             break
-        dt = float(ts[i + 1] - ts[i])
-        q, wf = 0.5 * float(qs[i] + qs[i + 1]), 0.5 * float(ws[i] + ws[i + 1])
+        dt = tl[i + 1] - tl[i]
+        q, wf = 0.5 * (ql[i] + ql[i + 1]), 0.5 * (wl[i] + wl[i + 1])
         if flat:
-            r_flat += _flat_slide_speed(ctx, q, wf, r_flat) * dt
+            if q >= 0:
+                r_flat += 0.0 * dt
+            else:
+                r_flat += max(v * math.sin(-q) - mu * (v * math.cos(q) + wf * r_flat), 0.0) * dt
             continue
-        slip, omega = _landing_slip_rate(ctx, _fence_vector(h[k], phi), q, wf * s)
+        rho = -half_pi - phi
+        cr, sr = math.cos(rho), math.sin(rho)
+        hx, hy = hl[k]
+        slip, omega = _slip_rate_w(v, mu, c2, -(sr * hx + cr * hy), cr * hx - sr * hy, q, wf * s)
         s += slip * dt
         dphi = -omega * dt
         if dphi * (target - phi) <= 0:
@@ -722,8 +740,8 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
             k = (k + 1) % ctx.m if up else (k - 1) % ctx.m
             edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
     if flat:
-        return r_flat, True, trace
-    return _landing_radius(ctx, k, s, phi, new_edge, new_normal, float(qs[-1]))[0], False, trace
+        return r_flat, True, np.array(trace)
+    return _landing_radius(ctx, k, s, phi, new_edge, new_normal, float(qs[-1]))[0], False, np.array(trace)
 
 
 def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: float, label: str

@@ -274,6 +274,8 @@ def _leaves(ctx: FeedContext, e: int) -> bool:
         for f in (0.2, 0.4, 0.6, 0.8, 0.95):
             st = RestState(e, lo + f * (hi - lo), 0.0)
             for g in _step_grid(ctx, st, step):
+                if step_surely_infeasible(ctx, st, step, g):
+                    continue
                 try:
                     if step_prediction(ctx, st, step, g).feasible:
                         return True
@@ -643,6 +645,26 @@ def step_prediction(ctx: FeedContext, state: RestState, st: Step, g: Sequence[fl
                      lambda: model(ctx, state, tp, tm, expected_edge=b))
 
 
+def step_surely_infeasible(ctx: FeedContext, state: RestState, st: Step, g: Sequence[float]) -> bool:
+    """A cheap test that the model of step ``st`` at ``g`` is infeasible (or raises), without the drop and catch:
+    its first part, the stable push to theta_plus, has a negative margin (the step's margins include it under
+    its own label), or, for a turn, the part caught at theta_minus cannot balance on the expected edge b (the
+    catch's "balance on the new edge" margin for b; any other caught edge fails "lands on the expected edge").
+    False says nothing. Used where only feasibility matters (the beam, the blocking and immobility tests):
+    most grid points of a hard step fail the push up (nearly_collinear_0: 8 in 10 of some steps)."""
+    tp, tm = float(g[0]), float(g[1])
+    if st.kind == "turn" and tm <= 0 and ctx.balance_margin(st.edges[-1], tm) - BALANCE_MARGIN < 0:
+        return True
+    if not tp > 0:
+        return False                       # the model's own checks decide
+    try:
+        up = _memoised(ctx, ("push", state, _zkey(tp)),
+                       lambda: stable_push(ctx, state, tp, label="push to theta_plus"))
+    except PrimitiveInfeasible:
+        return True
+    return not up.feasible
+
+
 def _radius_bounds(ctx: FeedContext, edge: int) -> tuple[float, float]:
     m0, m1 = ctx.margins_of(edge)
     return m0 + 2e-3, ctx.L - m1 - 2e-3
@@ -754,6 +776,8 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
                         starts.append((RestState(s0.edge, rt, 0.0), rt, jt))
             for s1, rt, jt in starts:
                 for g in _step_grid(ctx, s1, st, dense):
+                    if step_surely_infeasible(ctx, s1, st, g):
+                        continue
                     try:
                         p = step_prediction(ctx, s1, st, g)
                     except PrimitiveInfeasible:
@@ -974,6 +998,8 @@ def immobile_reason(ctx: FeedContext, state: RestState) -> str | None:
         if not steps:
             break
         for g in _step_grid(ctx, state, steps[0]):
+            if step_surely_infeasible(ctx, state, steps[0], g):
+                continue
             try:
                 if step_prediction(ctx, state, steps[0], g).feasible:
                     return None
