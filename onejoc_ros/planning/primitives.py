@@ -661,11 +661,18 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     ed = ctx.edges[new_edge]
     up = new_normal >= phi_c
     s, phi, k, t_roll = s_v, phi_c, j, 0.0
+    hl = h.tolist()
+    v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
+    half_pi = 0.5 * math.pi
     for _ in range(ctx.m + 1):
         edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
-        grid = np.linspace(phi, target, LANDING_STEPS + 1)
+        grid = np.linspace(phi, target, LANDING_STEPS + 1).tolist()
+        hx, hy = hl[k]
         for phi_a, phi_b in zip(grid[:-1], grid[1:]):
-            slip, omega = _landing_slip_rate(ctx, _fence_vector(h[k], 0.5 * (phi_a + phi_b)), q)
+            # _fence_vector and _landing_slip_rate on plain floats (the same arithmetic)
+            rho = -half_pi - 0.5 * (phi_a + phi_b)
+            cr, sr = math.cos(rho), math.sin(rho)
+            slip, omega = _slip_rate_w(v, mu, c2, -(sr * hx + cr * hy), cr * hx - sr * hy, q, 0.0)
             dphi = phi_b - phi_a
             # d phi / dt = -omega; a model turning the other way than the catch rule says: no slip (roll)
             if -omega * dphi > 1e-12:
