@@ -87,3 +87,15 @@ def test_the_hard_cells_exclude_steps_so_the_check_above_is_not_empty():
             n += sum(S.step_block(ctx, a, (a - j) % ctx.k) is not None
                      for a in range(ctx.k) for j in range(1, ctx.k) if S.step_options(ctx, a, (a - j) % ctx.k))
     assert n > 0
+
+
+def test_the_catch_rules_scalar_step_index_is_the_push_functions():
+    rng = np.random.default_rng(5)
+    for desc in random_parts(29, 6):
+        ctx = P.FeedContext(part_from_dict(desc), BASE)
+        los = [s.lo for s in ctx.pf.steps] + [s.hi for s in ctx.pf.steps]
+        # random directions over several turns, and each basin boundary exactly and a hair either side
+        phis = list(rng.uniform(-20.0, 20.0, 400)) + [b + d + 2 * np.pi * n for b in los for d in (-1e-12, 0.0, 1e-12)
+                                                      for n in (-2, 0, 3)]
+        for phi in phis:
+            assert ctx._step_index(float(phi)) == ctx.pf.step_index(float(phi)), (desc["name"], phi)

@@ -335,11 +335,28 @@ class FeedContext:
     def catch_outcome(self, phi_c: float, shift: float) -> tuple[int, float, float, float]:
         """Frictional catch rule: (edge index, its normal unwrapped next to phi_c - shift, basin lo, hi)."""
         psi = phi_c - shift
-        idx = self.pf.step_index(psi)
+        idx = self._step_index(psi)
         step = self.pf.steps[idx]
         k = math.floor((psi - self.pf.steps[0].lo) / TWO_PI)
         off = k * TWO_PI
         return step.edge_index, step.orientation + off, step.lo + off, step.hi + off
+
+    def _step_index(self, phi: float) -> int:
+        """``self.pf.step_index(phi)`` for one float, without arrays (the same arithmetic: floor, the same
+        wrap corrections, ``bisect_right`` for ``searchsorted(..., side="right")``, clipped); every catch
+        calls it."""
+        his = self.__dict__.get("_pf_his")
+        if his is None:
+            his = self._pf_his = [float(st.hi) for st in self.pf.steps]
+        lo0 = float(self.pf.steps[0].lo)
+        p = float(phi)
+        k = math.floor((p - lo0) / TWO_PI)
+        psi = p - k * TWO_PI
+        if psi >= lo0 + TWO_PI:
+            psi = psi - TWO_PI
+        elif psi < lo0:
+            psi = psi + TWO_PI
+        return min(max(bisect.bisect_right(his, psi), 0), len(his) - 1)
 
     def balance_margin(self, edge: int, q: float) -> float:
         """How far (m) the balance point lies inside the edge when the part rests on a fence at angle q.
