@@ -193,6 +193,14 @@ class FeedContext:
         out = np.stack([x, y], axis=-1)
         return out[0] if out.ndim == 3 and np.ndim(q) == 0 else out
 
+    def world_x(self, edge: int, radius: float, q) -> np.ndarray:
+        """``world_hull(edge, radius, q)[..., 0]`` (the belt-frame x of the hull vertices), computed the same way
+        without y and the stack (the belt margins need only x)."""
+        uh = self.fence_coords[edge]
+        qa = np.asarray(q, dtype=float)
+        x = (radius + uh[:, 0]) * np.cos(qa)[..., None] - uh[:, 1] * np.sin(qa)[..., None]
+        return x[0] if x.ndim == 2 and np.ndim(q) == 0 else x
+
     def pose(self, edge: int, radius: float, q: float) -> tuple[float, float, float]:
         """Pose (x, y, theta) of the part frame for the part resting on ``edge`` at ``radius``, fence at q."""
         e = self.edges[edge]
@@ -390,12 +398,12 @@ def _sweep(q_a: float, q_b: float, step: float = PUSH_SAMPLE_STEP) -> np.ndarray
 
 def _rest_margins(ctx: FeedContext, edge: int, radius: float, q: float, prefix: str) -> dict[str, float]:
     m0, m1 = ctx.margins_of(edge)
-    hull = ctx.world_hull(edge, radius, q)
+    xs = ctx.world_x(edge, radius, q)
     b = ctx.cell.belt
     return {
         f"{prefix}: edge clear of the pivot": radius - m0 - FENCE_END_MARGIN,
         f"{prefix}: edge on the fence (length)": ctx.L - (radius + m1) - FENCE_END_MARGIN,
-        f"{prefix}: on the belt": float(min(hull[:, 0].min() - b.x_min, b.x_max - hull[:, 0].max())) - BELT_MARGIN,
+        f"{prefix}: on the belt": float(min(xs.min() - b.x_min, b.x_max - xs.max())) - BELT_MARGIN,
     }
 
 
@@ -422,9 +430,9 @@ def stable_push(ctx: FeedContext, state: RestState, q_to: float, label: str = "p
     # brought inward by a jog, and the jog starts with this push).
     margins[f"{label}: edge on the fence (length)"] = ctx.L - (r + m1)
     qs = _sweep(q_a, q_to)
-    hull = ctx.world_hull(e, r, qs)
+    xs = ctx.world_x(e, r, qs)
     b = ctx.cell.belt
-    margins[f"{label}: on the belt"] = float(min(hull[..., 0].min() - b.x_min, b.x_max - hull[..., 0].max()))
+    margins[f"{label}: on the belt"] = float(min(xs.min() - b.x_min, b.x_max - xs.max()))
     dur = move_time(q_to - q_a, w, ctx.acc) if q_to != q_a else 0.0
     motions = (FenceMotion.move(q_to, w, carrying=True, label=label),) if q_to != q_a else ()
     return Prediction("stable_push", {"from_angle": q_a, "to_angle": q_to, "speed": w}, state,
@@ -453,7 +461,8 @@ def fence_gap(ctx: FeedContext, hull: np.ndarray, q) -> tuple[np.ndarray, np.nda
     hv = np.where(inside, h, np.inf)
     j = np.argmin(hv, axis=-1)
     best = hv.min(axis=-1)
-    best_s = np.take_along_axis(s, j[..., None], axis=-1)[..., 0]
+    flat_s = s.reshape(-1, s.shape[-1])                       # np.take_along_axis(s, j[..., None], -1)[..., 0]
+    best_s = flat_s[np.arange(flat_s.shape[0]), j.reshape(-1)].reshape(j.shape)
     jj = j.copy()
     nxt = np.arange(1, s.shape[-1] + 1) % s.shape[-1]        # np.roll(., -1) along the vertices
     sn, hn = s[..., nxt], h[..., nxt]
@@ -886,7 +895,7 @@ def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caugh
         radius = r
     m0, m1 = ctx.margins_of(e)
     b = ctx.cell.belt
-    xs = ctx.world_hull(e, radius, q_to)[:, 0]
+    xs = ctx.world_x(e, radius, q_to)
     margins = {
         **_angle_margins(ctx, q_to, f"{label} angle"),
         f"{label}: part on the fence": float(min(np.min(trace), ctx.L - np.max(trace))) - FENCE_END_MARGIN,
