@@ -193,6 +193,14 @@ class FeedContext:
         out = np.stack([x, y], axis=-1)
         return out[0] if out.ndim == 3 and np.ndim(q) == 0 else out
 
+    def world_x(self, edge: int, radius: float, q) -> np.ndarray:
+        """``world_hull(edge, radius, q)[..., 0]`` (the belt-frame x of the hull vertices), computed the same way
+        without y and the stack (the belt margins need only x)."""
+        uh = self.fence_coords[edge]
+        qa = np.asarray(q, dtype=float)
+        x = (radius + uh[:, 0]) * np.cos(qa)[..., None] - uh[:, 1] * np.sin(qa)[..., None]
+        return x[0] if x.ndim == 2 and np.ndim(q) == 0 else x
+
     def pose(self, edge: int, radius: float, q: float) -> tuple[float, float, float]:
         """Pose (x, y, theta) of the part frame for the part resting on ``edge`` at ``radius``, fence at q."""
         e = self.edges[edge]
@@ -335,11 +343,28 @@ class FeedContext:
     def catch_outcome(self, phi_c: float, shift: float) -> tuple[int, float, float, float]:
         """Frictional catch rule: (edge index, its normal unwrapped next to phi_c - shift, basin lo, hi)."""
         psi = phi_c - shift
-        idx = self.pf.step_index(psi)
+        idx = self._step_index(psi)
         step = self.pf.steps[idx]
         k = math.floor((psi - self.pf.steps[0].lo) / TWO_PI)
         off = k * TWO_PI
         return step.edge_index, step.orientation + off, step.lo + off, step.hi + off
+
+    def _step_index(self, phi: float) -> int:
+        """``self.pf.step_index(phi)`` for one float, without arrays (the same arithmetic: floor, the same
+        wrap corrections, ``bisect_right`` for ``searchsorted(..., side="right")``, clipped); every catch
+        calls it."""
+        his = self.__dict__.get("_pf_his")
+        if his is None:
+            his = self._pf_his = [float(st.hi) for st in self.pf.steps]
+        lo0 = float(self.pf.steps[0].lo)
+        p = float(phi)
+        k = math.floor((p - lo0) / TWO_PI)
+        psi = p - k * TWO_PI
+        if psi >= lo0 + TWO_PI:
+            psi = psi - TWO_PI
+        elif psi < lo0:
+            psi = psi + TWO_PI
+        return min(max(bisect.bisect_right(his, psi), 0), len(his) - 1)
 
     def balance_margin(self, edge: int, q: float) -> float:
         """How far (m) the balance point lies inside the edge when the part rests on a fence at angle q.
@@ -373,12 +398,12 @@ def _sweep(q_a: float, q_b: float, step: float = PUSH_SAMPLE_STEP) -> np.ndarray
 
 def _rest_margins(ctx: FeedContext, edge: int, radius: float, q: float, prefix: str) -> dict[str, float]:
     m0, m1 = ctx.margins_of(edge)
-    hull = ctx.world_hull(edge, radius, q)
+    xs = ctx.world_x(edge, radius, q)
     b = ctx.cell.belt
     return {
         f"{prefix}: edge clear of the pivot": radius - m0 - FENCE_END_MARGIN,
         f"{prefix}: edge on the fence (length)": ctx.L - (radius + m1) - FENCE_END_MARGIN,
-        f"{prefix}: on the belt": float(min(hull[:, 0].min() - b.x_min, b.x_max - hull[:, 0].max())) - BELT_MARGIN,
+        f"{prefix}: on the belt": float(min(xs.min() - b.x_min, b.x_max - xs.max())) - BELT_MARGIN,
     }
 
 
@@ -405,9 +430,9 @@ def stable_push(ctx: FeedContext, state: RestState, q_to: float, label: str = "p
     # brought inward by a jog, and the jog starts with this push).
     margins[f"{label}: edge on the fence (length)"] = ctx.L - (r + m1)
     qs = _sweep(q_a, q_to)
-    hull = ctx.world_hull(e, r, qs)
+    xs = ctx.world_x(e, r, qs)
     b = ctx.cell.belt
-    margins[f"{label}: on the belt"] = float(min(hull[..., 0].min() - b.x_min, b.x_max - hull[..., 0].max()))
+    margins[f"{label}: on the belt"] = float(min(xs.min() - b.x_min, b.x_max - xs.max()))
     dur = move_time(q_to - q_a, w, ctx.acc) if q_to != q_a else 0.0
     motions = (FenceMotion.move(q_to, w, carrying=True, label=label),) if q_to != q_a else ()
     return Prediction("stable_push", {"from_angle": q_a, "to_angle": q_to, "speed": w}, state,
@@ -436,7 +461,8 @@ def fence_gap(ctx: FeedContext, hull: np.ndarray, q) -> tuple[np.ndarray, np.nda
     hv = np.where(inside, h, np.inf)
     j = np.argmin(hv, axis=-1)
     best = hv.min(axis=-1)
-    best_s = np.take_along_axis(s, j[..., None], axis=-1)[..., 0]
+    flat_s = s.reshape(-1, s.shape[-1])                       # np.take_along_axis(s, j[..., None], -1)[..., 0]
+    best_s = flat_s[np.arange(flat_s.shape[0]), j.reshape(-1)].reshape(j.shape)
     jj = j.copy()
     nxt = np.arange(1, s.shape[-1] + 1) % s.shape[-1]        # np.roll(., -1) along the vertices
     sn, hn = s[..., nxt], h[..., nxt]
@@ -598,8 +624,13 @@ def _landing_slip_rate(ctx: FeedContext, r: np.ndarray, q: float, fence_speed: f
     friction cone; else F on the cone edge opposing the slip, scaled so the vertex keeps the fence's normal
     velocity. ``fence_speed``: the fence's own normal speed at the contact (qdot s, a fence turning toward the
     part). Returns (slip speed of the vertex along the fence, m/s; part angular velocity, rad/s)."""
-    v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
-    wx, wy = -float(r[1]), float(r[0])
+    return _slip_rate_w(ctx.v, ctx.mu, ctx.limit_length ** 2, -float(r[1]), float(r[0]), q, fence_speed)
+
+
+def _slip_rate_w(v: float, mu: float, c2: float, wx: float, wy: float, q: float, fence_speed: float
+                 ) -> tuple[float, float]:
+    """``_landing_slip_rate`` on plain floats: w = (wx, wy) = (-r_y, r_x), c2 = c^2 (the time loops call it
+    without building arrays)."""
     ux, uy = v * math.sin(q), v * math.cos(q) + fence_speed
     # A^-1 = I - w w^T / (c^2 + |w|^2) (Sherman-Morrison); scalar arithmetic: this runs for every landing step
     wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
@@ -656,11 +687,18 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     ed = ctx.edges[new_edge]
     up = new_normal >= phi_c
     s, phi, k, t_roll = s_v, phi_c, j, 0.0
+    hl = h.tolist()
+    v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
+    half_pi = 0.5 * math.pi
     for _ in range(ctx.m + 1):
         edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
-        grid = np.linspace(phi, target, LANDING_STEPS + 1)
+        grid = np.linspace(phi, target, LANDING_STEPS + 1).tolist()
+        hx, hy = hl[k]
         for phi_a, phi_b in zip(grid[:-1], grid[1:]):
-            slip, omega = _landing_slip_rate(ctx, _fence_vector(h[k], 0.5 * (phi_a + phi_b)), q)
+            # _fence_vector and _landing_slip_rate on plain floats (the same arithmetic)
+            rho = -half_pi - 0.5 * (phi_a + phi_b)
+            cr, sr = math.cos(rho), math.sin(rho)
+            slip, omega = _slip_rate_w(v, mu, c2, -(sr * hx + cr * hy), cr * hx - sr * hy, q, 0.0)
             dphi = phi_b - phi_a
             # d phi / dt = -omega; a model turning the other way than the catch rule says: no slip (roll)
             if -omega * dphi > 1e-12:
@@ -696,18 +734,31 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
     up = new_normal >= info.contact_direction
     k, phi, s = info.first_contact_vertex, info.contact_direction, info.landing_abscissa
     flat, r_flat = False, math.nan
-    trace = np.empty(len(ts))
+    n = len(ts)
+    trace = [0.0] * n
     edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
-    for i in range(len(ts)):
+    # plain floats (the same arithmetic as _flat_slide_speed, _fence_vector and _landing_slip_rate, without
+    # their per-step calls and arrays: this loop runs ~100-300 steps per convergent turn)
+    tl, ql, wl = ts.tolist(), qs.tolist(), ws.tolist()
+    hl = h.tolist()
+    v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
+    half_pi = 0.5 * math.pi
+    for i in range(n):
         trace[i] = r_flat if flat else s
-        if i == len(ts) - 1:
+        if i == n - 1:
             break
-        dt = float(ts[i + 1] - ts[i])
-        q, wf = 0.5 * float(qs[i] + qs[i + 1]), 0.5 * float(ws[i] + ws[i + 1])
+        dt = tl[i + 1] - tl[i]
+        q, wf = 0.5 * (ql[i] + ql[i + 1]), 0.5 * (wl[i] + wl[i + 1])
         if flat:
-            r_flat += _flat_slide_speed(ctx, q, wf, r_flat) * dt
+            if q >= 0:
+                r_flat += 0.0 * dt
+            else:
+                r_flat += max(v * math.sin(-q) - mu * (v * math.cos(q) + wf * r_flat), 0.0) * dt
             continue
-        slip, omega = _landing_slip_rate(ctx, _fence_vector(h[k], phi), q, wf * s)
+        rho = -half_pi - phi
+        cr, sr = math.cos(rho), math.sin(rho)
+        hx, hy = hl[k]
+        slip, omega = _slip_rate_w(v, mu, c2, -(sr * hx + cr * hy), cr * hx - sr * hy, q, wf * s)
         s += slip * dt
         dphi = -omega * dt
         if dphi * (target - phi) <= 0:
@@ -722,8 +773,8 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
             k = (k + 1) % ctx.m if up else (k - 1) % ctx.m
             edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
     if flat:
-        return r_flat, True, trace
-    return _landing_radius(ctx, k, s, phi, new_edge, new_normal, float(qs[-1]))[0], False, trace
+        return r_flat, True, np.array(trace)
+    return _landing_radius(ctx, k, s, phi, new_edge, new_normal, float(qs[-1]))[0], False, np.array(trace)
 
 
 def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: float, label: str
@@ -844,7 +895,7 @@ def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caugh
         radius = r
     m0, m1 = ctx.margins_of(e)
     b = ctx.cell.belt
-    xs = ctx.world_hull(e, radius, q_to)[:, 0]
+    xs = ctx.world_x(e, radius, q_to)
     margins = {
         **_angle_margins(ctx, q_to, f"{label} angle"),
         f"{label}: part on the fence": float(min(np.min(trace), ctx.L - np.max(trace))) - FENCE_END_MARGIN,
