@@ -36,7 +36,7 @@ from shapely.geometry import Polygon
 from onejoc_ros.vision.camera import CameraModel
 from onejoc_ros.vision.outline import PartOutline, drop_straight_vertices
 from onejoc_ros.vision.pose import (FenceMask, PoseConfig, PoseEstimator, Rejection, VisionError, VisionResult,
-                                    find_silhouette, to_gray)
+                                    find_silhouette, resample_closed, to_gray)
 
 UNKNOWN = "unknown"        # the type name of a part that is not in the recipe
 
@@ -134,7 +134,7 @@ class PartIdentifier:
             cv2.fillPoly(img, [np.round(px * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
             self.models.append(_Model(o, o.area * det, o.perimeter * math.sqrt(det),
                                       _log_hu(cv2.moments(img, binaryImage=True)),
-                                      _resample(verts, int(min(300, max(48, o.perimeter / camera.metres_per_pixel
+                                      resample_closed(verts, int(min(300, max(48, o.perimeter / camera.metres_per_pixel
                                                                         / 2.0)))) - o.centroid, verts))
 
     @property
@@ -275,16 +275,6 @@ def _unknown_confidence(deviation: float, cfg: IdentifyConfig) -> float:
     if not math.isfinite(deviation):
         return 1.0
     return float(np.clip(deviation / cfg.max_deviation_px - 1.0, 0.0, 1.0))
-
-
-def _resample(v: np.ndarray, n: int) -> np.ndarray:
-    nxt = np.roll(v, -1, axis=0)
-    seg = np.hypot(*(nxt - v).T)
-    cum = np.r_[0.0, np.cumsum(seg)]
-    s = (np.arange(n) + 0.5) / n * cum[-1]
-    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(v) - 1)
-    t = (s - cum[k]) / seg[k]
-    return v[k] + t[:, None] * (nxt[k] - v[k])
 
 
 __all__ = ["IdentifyConfig", "Identification", "PartIdentifier", "RecipeVision", "TypeScore", "UNKNOWN"]

@@ -248,6 +248,18 @@ def find_silhouette(gray: np.ndarray, cam: CameraModel, cfg: PoseConfig,
     return contour
 
 
+def resample_closed(v: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points evenly spaced by arc length (at the middles of n equal pieces) along the closed polygon
+    ``v`` (k x 2, no repeated vertex)."""
+    nxt = np.roll(v, -1, axis=0)
+    seg = np.hypot(*(nxt - v).T)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    s = (np.arange(n) + 0.5) / n * cum[-1]
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(v) - 1)
+    t = (s - cum[k]) / seg[k]
+    return v[k] + t[:, None] * (nxt[k] - v[k])
+
+
 class PoseEstimator:
     """Estimates the pose of one known part from back-lit images of one camera."""
 
@@ -279,14 +291,7 @@ class PoseEstimator:
 
     # -- model sampling -------------------------------------------------------------------------------
     def _resample_outline(self, n: int) -> np.ndarray:
-        v = self._verts
-        nxt = np.roll(v, -1, axis=0)
-        seg = np.hypot(*(nxt - v).T)
-        cum = np.r_[0.0, np.cumsum(seg)]
-        s = (np.arange(n) + 0.5) / n * cum[-1]
-        k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(v) - 1)
-        t = (s - cum[k]) / seg[k]
-        return v[k] + t[:, None] * (nxt[k] - v[k])
+        return resample_closed(self._verts, n)
 
     def _edge_samples(self, clearance: float, extend: bool = True) -> _EdgeSamples:
         """Points along the model edges whose normal profile stays ``clearance`` (m) away from other edges
@@ -617,4 +622,4 @@ def part_in_region(image: np.ndarray, camera: CameraModel, region: tuple[float, 
 
 
 __all__ = ["FenceMask", "PoseConfig", "PoseEstimate", "PoseEstimator", "Rejection", "RejectReason",
-           "VisionError", "VisionResult", "find_silhouette", "part_in_region", "to_gray"]
+           "VisionError", "VisionResult", "find_silhouette", "part_in_region", "resample_closed", "to_gray"]
