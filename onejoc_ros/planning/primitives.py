@@ -468,9 +468,9 @@ def fence_gap(ctx: FeedContext, hull: np.ndarray, q) -> tuple[np.ndarray, np.nda
     sn, hn = s[..., nxt], h[..., nxt]
     for line in (0.0, ctx.L):
         cross = (s - line) * (sn - line) < 0
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):     # lam is inf/nan only where there is no crossing
             lam = (line - s) / (sn - s)
-        hc = np.where(cross, h + lam * (hn - h), np.inf)
+            hc = np.where(cross, h + lam * (hn - h), np.inf)
         hcm = hc.min(axis=-1)
         better = hcm < best
         best = np.where(better, hcm, best)
