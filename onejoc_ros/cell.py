@@ -128,10 +128,18 @@ def _unwrap_ros_parameters(data: Mapping[str, Any]) -> Mapping[str, Any]:
     """Return the cell mapping of a plain cell file or of a ROS 2 parameter file."""
     if "ros__parameters" in data:
         data = data["ros__parameters"]
+        if not isinstance(data, Mapping):
+            raise CellError(f"cell ros__parameters must be a mapping, got {type(data).__name__}")
     elif len(data) >= 1 and all(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
-        for node_params in data.values():
-            if "cell" in node_params["ros__parameters"]:
-                return node_params["ros__parameters"]["cell"]
+        for node, node_params in data.items():
+            params = node_params["ros__parameters"]
+            if not isinstance(params, Mapping):
+                raise CellError(f"ROS parameter file: {node}.ros__parameters must be a mapping, "
+                                f"got {type(params).__name__}")
+            if "cell" in params:
+                if not isinstance(params["cell"], Mapping):
+                    raise CellError(f"ROS parameter file: {node}.ros__parameters.cell must be a mapping")
+                return params["cell"]
         raise CellError("ROS parameter file has no 'cell' parameters")
     if "cell" in data and isinstance(data["cell"], Mapping):
         data = data["cell"]
@@ -145,7 +153,7 @@ def cell_from_dict(data: Mapping[str, Any]) -> Cell:
     data = _unwrap_ros_parameters(data)
     unknown = set(data) - set(_SECTIONS) - {"name"}
     if unknown:
-        raise CellError(f"unknown cell section(s): {', '.join(sorted(unknown))}")
+        raise CellError(f"unknown cell section(s): {', '.join(map(str, sorted(unknown, key=str)))}")
     sections: dict[str, Any] = {}
     for section, cls in _SECTIONS.items():
         raw = data.get(section, {}) or {}
@@ -154,14 +162,17 @@ def cell_from_dict(data: Mapping[str, Any]) -> Cell:
         names = {f.name: f for f in fields(cls)}
         bad = set(raw) - set(names)
         if bad:
-            raise CellError(f"unknown field(s) in cell {section}: {', '.join(sorted(bad))}")
+            raise CellError(f"unknown field(s) in cell {section}: {', '.join(map(str, sorted(bad, key=str)))}")
         kwargs = {}
         for key, value in raw.items():
             default = getattr(cls(), key)
             if isinstance(default, float):
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise CellError(f"cell {section}.{key} must be a number, got {value!r}")
-                value = float(value)
+                try:
+                    value = float(value)
+                except OverflowError:
+                    raise CellError(f"cell {section}.{key} = {str(value)[:12]}... is too large") from None
             elif isinstance(default, str) and not isinstance(value, str):
                 raise CellError(f"cell {section}.{key} must be a string, got {value!r}")
             kwargs[key] = value
@@ -187,9 +198,11 @@ def load_cell(path: str | Path) -> Cell:
     """Load a cell file (plain or ROS parameter YAML). Raises CellError naming the problem."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8-sig"))
     except OSError as exc:
         raise CellError(f"cannot read cell file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise CellError(f"cell file {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
     except yaml.YAMLError as exc:
         raise CellError(f"cell file {path} is not valid YAML: {exc}") from exc
     if data is None:

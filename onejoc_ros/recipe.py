@@ -109,7 +109,7 @@ def _entry(raw: Any, index: int, base: Path | None, where: str) -> RecipePart:
         raise RecipeError(f"{at}: expected a mapping with 'part' (a part file), got {type(raw).__name__}")
     unknown = set(raw) - _PART_KEYS
     if unknown:
-        raise RecipeError(f"{at}: unknown key(s) {sorted(unknown)} (allowed: {sorted(_PART_KEYS)})")
+        raise RecipeError(f"{at}: unknown key(s) {sorted(unknown, key=str)} (allowed: {sorted(_PART_KEYS)})")
     if "part" not in raw or not isinstance(raw["part"], str) or not raw["part"].strip():
         raise RecipeError(f"{at}: 'part' must name a part file (e.g. parts/right_triangle.yaml)")
     path = _resolve_part(raw["part"], base, at)
@@ -163,7 +163,7 @@ def recipe_from_dict(d: Any, base: Path | None = None, where: str = "recipe") ->
         raise RecipeError(f"{where}: expected a mapping with 'name' and 'parts', got {type(d).__name__}")
     unknown = set(d) - _TOP_KEYS
     if unknown:
-        raise RecipeError(f"{where}: unknown key(s) {sorted(unknown)} (allowed: {sorted(_TOP_KEYS)})")
+        raise RecipeError(f"{where}: unknown key(s) {sorted(unknown, key=str)} (allowed: {sorted(_TOP_KEYS)})")
     name = d.get("name")
     if not isinstance(name, str) or not name.strip():
         raise RecipeError(f"{where}: 'name' must be a non-empty string, got {name!r}")

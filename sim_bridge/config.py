@@ -99,11 +99,34 @@ class SimConfig:
         return d
 
 
+MAX_IMAGE_SIDE = 10_000       # px: a larger camera image would not fit in memory at the frame rate
+MAX_SOLVER_ITERATIONS = 10_000
+_NAN_MEANS_DEFAULT = {"y_remove", "arrivals.x_min", "arrivals.x_max"}   # NaN: "from the cell"
+
+
+def _finite_fields(c: SimConfig) -> None:
+    """Every float field finite (NaN allowed where it means "from the cell", never inf)."""
+    for owner, obj in (("", c), ("camera.", c.camera), ("barrier.", c.barrier), ("arrivals.", c.arrivals)):
+        for f in fields(obj):
+            v = getattr(obj, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                if math.isnan(v) and owner + f.name in _NAN_MEANS_DEFAULT:
+                    continue
+                raise SimConfigError(f"sim {owner}{f.name} must be finite, got {v}")
+    bad = [i for i, v in enumerate(c.arrivals.poses) if not math.isfinite(v)]
+    if bad:
+        raise SimConfigError(f"sim arrivals.poses[{bad[0]}] must be finite, got {c.arrivals.poses[bad[0]]}")
+
+
 def _validate(c: SimConfig) -> None:
+    _finite_fields(c)
+    if c.seed < 0:
+        raise SimConfigError(f"sim seed must be >= 0, got {c.seed}")
     if not (0 < c.time_step <= 0.02):
         raise SimConfigError(f"sim time_step must be in (0, 0.02] s, got {c.time_step}")
-    if c.solver_iterations < 1:
-        raise SimConfigError(f"sim solver_iterations must be >= 1, got {c.solver_iterations}")
+    if not 1 <= c.solver_iterations <= MAX_SOLVER_ITERATIONS:
+        raise SimConfigError(f"sim solver_iterations must be in [1, {MAX_SOLVER_ITERATIONS}], "
+                             f"got {c.solver_iterations}")
     for name in ("density", "gravity", "fence_thickness", "stop_thickness", "wall_thickness",
                  "contact_time_constant"):
         v = getattr(c, name)
@@ -114,6 +137,8 @@ def _validate(c: SimConfig) -> None:
     cam = c.camera
     if cam.width < 8 or cam.height < 8:
         raise SimConfigError(f"sim camera width/height must be >= 8 px, got {cam.width}x{cam.height}")
+    if cam.width > MAX_IMAGE_SIDE or cam.height > MAX_IMAGE_SIDE:
+        raise SimConfigError(f"sim camera width/height must be <= {MAX_IMAGE_SIDE} px, got {cam.width}x{cam.height}")
     for name in ("fx", "fy", "mount_height"):
         if not getattr(cam, name) > 0:
             raise SimConfigError(f"sim camera.{name} must be > 0, got {getattr(cam, name)}")
@@ -153,7 +178,10 @@ def _coerce(owner: str, key: str, default: Any, value: Any) -> Any:
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SimConfigError(f"sim {owner}{key} must be a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise SimConfigError(f"sim {owner}{key} = {str(value)[:12]}... is too large") from None
     if isinstance(default, str):
         if not isinstance(value, str):
             raise SimConfigError(f"sim {owner}{key} must be a string, got {value!r}")
@@ -161,12 +189,16 @@ def _coerce(owner: str, key: str, default: Any, value: Any) -> Any:
     if isinstance(default, tuple):
         if not isinstance(value, (list, tuple)):
             raise SimConfigError(f"sim {owner}{key} must be a list of numbers, got {value!r}")
-        if isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
-            value = [float(x) for row in value for x in row]       # accept [[x, y, theta], ...] too
+        if value and isinstance(value[0], (list, tuple)):         # accept [[x, y, theta], ...] too
+            if not all(isinstance(row, (list, tuple)) for row in value):
+                raise SimConfigError(f"sim {owner}{key} must be a list of numbers or of [x, y, theta] lists")
+            value = [x for row in value for x in row]
+        if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in value):
+            raise SimConfigError(f"sim {owner}{key} must be a list of numbers, got {value!r}")
         try:
             return tuple(float(x) for x in value)
-        except (TypeError, ValueError) as exc:
-            raise SimConfigError(f"sim {owner}{key} must be a list of numbers") from exc
+        except OverflowError:
+            raise SimConfigError(f"sim {owner}{key} holds a number too large") from None
     return value
 
 
@@ -177,10 +209,14 @@ def sim_config_from_dict(data: Mapping[str, Any]) -> SimConfig:
     if "ros__parameters" in data:
         data = data["ros__parameters"]
     elif data and all(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
+        if not all(isinstance(v["ros__parameters"], Mapping) for v in data.values()):
+            raise SimConfigError("ROS parameter file: every ros__parameters must be a mapping")
         found = [v["ros__parameters"]["sim"] for v in data.values() if "sim" in v["ros__parameters"]]
         if not found:
             raise SimConfigError("ROS parameter file has no 'sim' parameters")
         data = found[0]
+    if not isinstance(data, Mapping):
+        raise SimConfigError(f"sim parameters must be a mapping, got {type(data).__name__}")
     if "sim" in data and isinstance(data["sim"], Mapping):
         data = data["sim"]
     top = {f.name: f for f in fields(SimConfig)}
@@ -195,7 +231,7 @@ def sim_config_from_dict(data: Mapping[str, Any]) -> SimConfig:
             names = {f.name for f in fields(cls)}
             bad = set(value) - names
             if bad:
-                raise SimConfigError(f"unknown field(s) in sim {key}: {', '.join(sorted(bad))}")
+                raise SimConfigError(f"unknown field(s) in sim {key}: {', '.join(map(str, sorted(bad, key=str)))}")
             base = cls()
             kwargs[key] = cls(**{k: _coerce(key + ".", k, getattr(base, k), v) for k, v in value.items()})
         else:
@@ -207,9 +243,11 @@ def load_sim_config(path: str | Path) -> SimConfig:
     """Load a sim file (plain or ROS parameter YAML). Raises SimConfigError naming the problem."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8-sig"))
     except OSError as exc:
         raise SimConfigError(f"cannot read sim file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise SimConfigError(f"sim file {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
     except yaml.YAMLError as exc:
         raise SimConfigError(f"sim file {path} is not valid YAML: {exc}") from exc
     if data is None:

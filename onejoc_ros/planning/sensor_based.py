@@ -1218,6 +1218,10 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
           start_fence_angle: float, progress: Callable[..., None] | None, check: bool, free_radius: bool) -> Plan:
     report = progress or (lambda *a, **k: None)
     report("checking the request", 0.0)
+    if goal_edge is not None and (isinstance(goal_edge, (bool, np.bool_))
+                                  or not isinstance(goal_edge, (int, np.integer))):
+        raise PlanningError(f"infeasible goal: the goal edge must be an integer index (or None), got {goal_edge!r}",
+                            Refusal("bad_goal", {"stable_edges": ctx.k}))
     if goal_edge is not None and not (0 <= int(goal_edge) < ctx.k):
         raise PlanningError(f"infeasible goal: edge {goal_edge} does not exist; the part has {ctx.k} stable "
                             f"edges (0..{ctx.k - 1})", Refusal("bad_goal", {"stable_edges": ctx.k}))

@@ -925,6 +925,8 @@ def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "unifo
         raise PlanningError("stop too low: fence.stop_height is 0, there is no stop to push against")
     if pressure not in SP.PRESSURES:
         raise PlanningError(f"pressure must be one of {SP.PRESSURES}, got {pressure!r}")
+    if isinstance(min_tilt, bool) or not isinstance(min_tilt, (int, float)) or not 0 <= min_tilt < math.pi / 2:
+        raise PlanningError(f"min_tilt must be a number of radians in [0, pi/2), got {min_tilt!r}")
     P = _Planner(part, cell, pressure, min_tilt)
     for i in range(len(P.edges)):       # every edge must fit on the fence at both stops
         P.pof(i, -1), P.pof(i, 1)

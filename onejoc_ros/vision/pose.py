@@ -109,6 +109,13 @@ class FenceMask:
     half_width: float = 0.006
     pivot: tuple[float, float] = (0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        values = (self.angle, self.start, self.end, self.half_width, *self.pivot)
+        if not all(isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v) for v in values):
+            raise VisionError(f"fence mask: angle, start, end, half_width and pivot must be finite numbers, got "
+                              f"angle={self.angle}, start={self.start}, end={self.end}, "
+                              f"half_width={self.half_width}, pivot={self.pivot}")
+
     def polygon(self) -> np.ndarray:
         d = np.array([math.cos(self.angle), math.sin(self.angle)])
         n = np.array([-d[1], d[0]]) * self.half_width
@@ -160,7 +167,12 @@ class PoseConfig:
 
 def to_gray(image: np.ndarray) -> np.ndarray:
     """A 2-D grey image (uint8 or float32) from a grey, BGR or BGRA numpy image."""
-    img = np.asarray(image)
+    try:
+        img = np.asarray(image)
+    except (TypeError, ValueError) as exc:   # ragged nested lists and the like
+        raise VisionError(f"an image must be a numeric H x W (x 3) array: {exc}") from exc
+    if img.dtype.kind not in "biuf":
+        raise VisionError(f"an image must hold numbers (bool, integer or float pixels), got dtype {img.dtype}")
     if img.ndim == 3 and img.shape[2] == 1:
         img = img[:, :, 0]
     if img.ndim == 3 and img.shape[2] in (3, 4):
