@@ -1,0 +1,97 @@
+"""Bad input to the nodes (issue 11 item 5; docs/robustness.md): planner_node aborts bad action goals with a
+reason and serves the next valid goal; vision_node turns bad images into named diagnostics and publishes the
+pose of the next good image; a parameter set at run time outside its range is refused and the node keeps
+running. One node per test, in process (the pure loaders are fuzzed in test_fuzz_inputs.py)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from rclpy.parameter import Parameter
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+from onejoc_interfaces.action import PlanFeed, PlanSensorless
+from onejoc_interfaces.msg import PartDescription
+
+from onejoc_ros.nodes.conversions import Pose2D, pose_to_msg
+from ros_helpers import spin_until
+from test_node_planner import TIMEOUT, call, part_msg, planner  # noqa: F401 (planner: the fixture)
+from test_node_vision import harness, image_msg, render  # noqa: F401 (harness: the fixture)
+
+TRIANGLE = [(0.0, 0.0), (0.06, 0.0), (0.0, 0.04)]
+
+
+def _circle(n: int) -> list[tuple[float, float]]:
+    a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    return list(zip(0.03 * np.cos(a), 0.03 * np.sin(a)))
+
+
+def test_planner_aborts_bad_goals_with_a_reason_and_keeps_serving(planner):
+    node, client, executor = planner(cell_file="cell_sensor_based.yaml")
+    start = pose_to_msg(Pose2D(0.1, 0.0, 0.0))
+    many = _circle(10_000)
+    many.insert(7000, many[1234])                                   # 10 001 vertices, one a duplicate
+    bad_goals = [
+        (PlanFeed.Goal(part=part_msg([(0.0, 0.0), (math.nan, 0.0), (0.0, 0.04)]), start=start), "non-finite"),
+        (PlanFeed.Goal(part=part_msg([(0.0, 0.0), (math.inf, 0.0), (0.0, 0.04)]), start=start), "non-finite"),
+        (PlanFeed.Goal(part=part_msg(many), start=start), "repeats vertex 1234"),
+        (PlanFeed.Goal(part=part_msg(TRIANGLE[:2]), start=start), "at least 3 vertices"),
+        (PlanFeed.Goal(part=part_msg([(0.0, 0.0)] * 3), start=start), "same point"),
+        (PlanFeed.Goal(part=PartDescription(name="gear"), start=start), "no vertices"),
+        (PlanFeed.Goal(start=pose_to_msg(Pose2D(math.nan, 0.0, math.inf))), "invalid start pose"),
+        (PlanFeed.Goal(start=pose_to_msg(Pose2D(1e9, 1e9, 0.0))), "start pose is not"),
+        (PlanFeed.Goal(start=start, goal_edge=2 ** 31 - 1), "does not exist"),
+        (PlanFeed.Goal(start=start, goal_radius=math.inf), "invalid goal radius"),
+        (PlanFeed.Goal(start=start, goal_radius=-1e-9), "invalid goal radius"),
+    ]
+    for goal, words in bad_goals:
+        result, _, status = call(executor, client, PlanFeed, "plan_feed", goal)
+        assert not result.success and words in result.reason, (words, result.reason)
+        assert status == 6  # GoalStatus.STATUS_ABORTED
+    bad = call(executor, client, PlanSensorless, "plan_sensorless",
+               PlanSensorless.Goal(part=part_msg([(0.0, 0.0), (1e-9, 0.0), (2e-9, 0.0)]), check_cell=False))[0]
+    assert not bad.success and "collinear" in bad.reason
+    # a parameter outside its descriptor's range, set at run time: refused, the value is kept
+    refused = node.set_parameters([Parameter("feedback_period", value=-1.0)])[0]
+    assert not refused.successful and node.get_parameter("feedback_period").value == 0.2
+    assert not node.set_parameters([Parameter("sensorless_cache_size", value=10 ** 6)])[0].successful
+    # still serving: a valid goal after all of these succeeds
+    result, _, status = call(executor, client, PlanSensorless, "plan_sensorless",
+                             PlanSensorless.Goal(part=part_msg(TRIANGLE, "triangle"), check_cell=False))
+    assert result.success and result.reason == "" and status == 4
+
+
+def test_vision_names_bad_images_and_publishes_the_next_good_one(harness):
+    h = harness()
+
+    def wait_diag(message: str, detail: str = "") -> None:
+        def seen() -> bool:
+            return any(s.message == message and detail in {kv.key: kv.value for kv in s.values}.get("detail", "")
+                       for s in h.diagnostics)
+        spin_until(h.executor, seen, TIMEOUT, f"a diagnostic {message!r} ({detail})")
+
+    good = render("parts/right_triangle.yaml", (0.12, 0.10, 0.5))
+    cases = [
+        (image_msg(good, Time(sec=1), encoding="mono8"), "yuv422", "frame ignored: bad_image", "encoding"),
+        (image_msg(good[:100, :90].copy(), Time(sec=2)), None, "frame ignored: bad_image",
+         "camera model expects 640 x 480"),
+        (image_msg(good, Time(sec=3)), "truncate", "frame ignored: bad_image", "bytes"),
+        (image_msg(np.zeros_like(good), Time(sec=4)), None, "frame ignored: at_border", ""),
+        (image_msg(np.full_like(good, 255), Time(sec=5)), None, "frame ignored: no_part", ""),
+    ]
+    for msg, change, message, detail in cases:
+        if change == "truncate":
+            msg.data = bytes(msg.data)[: len(msg.data) // 2]
+        elif change is not None:
+            msg.encoding = change
+        h.frame = msg
+        wait_diag(message, detail)
+    assert h.poses == []
+    # a parameter outside its range at run time: refused, the node keeps going
+    assert not h.node.set_parameters([Parameter("part_level", value=1000.0)])[0].successful
+    assert not h.node.set_parameters([Parameter("min_blob_area", value=0)])[0].successful
+    stamp = Time(sec=10)
+    h.show(good, stamp)
+    pose = h.wait_pose(stamp)
+    assert abs(pose.x - 0.12) < 1e-3 and abs(pose.y - 0.10) < 1e-3
