@@ -17,6 +17,7 @@ from onejoc_interfaces.msg import PartDescription
 from onejoc_ros.nodes.conversions import Pose2D, pose_to_msg
 from ros_helpers import spin_until
 from test_node_planner import TIMEOUT, call, part_msg, planner  # noqa: F401 (planner: the fixture)
+from test_node_executor import rig  # noqa: F401 (the fixture)
 from test_node_vision import harness, image_msg, render  # noqa: F401 (harness: the fixture)
 
 TRIANGLE = [(0.0, 0.0), (0.06, 0.0), (0.0, 0.04)]
@@ -95,3 +96,27 @@ def test_vision_names_bad_images_and_publishes_the_next_good_one(harness):
     h.show(good, stamp)
     pose = h.wait_pose(stamp)
     assert abs(pose.x - 0.12) < 1e-3 and abs(pose.y - 0.10) < 1e-3
+
+
+def test_executor_aborts_bad_goals_with_a_reason_and_keeps_serving(rig):
+    from rclpy.action import ActionClient
+    from onejoc_interfaces.action import ExecuteFeed
+    from ros_helpers import wait_for
+    from test_node_executor import WALL_TIMEOUT, run_goal
+    _proc, _harness, client = rig()
+    for goal, words in [(ExecuteFeed.Goal(timeout=math.nan), "timeout must be a finite"),
+                        (ExecuteFeed.Goal(timeout=math.inf), "timeout must be a finite"),
+                        (ExecuteFeed.Goal(recipe="cell_sensor_based.yaml"), "neither a recipe"),
+                        (ExecuteFeed.Goal(recipe="parts/../../no/such.yaml"), "recipe")]:
+        result, _, status = run_goal(client, goal)
+        assert not result.success and result.outcome == "aborted" and status == 6
+        assert words in result.reason, (words, result.reason)
+    # an unknown mode is rejected at once (the goal is not accepted)
+    action = ActionClient(client, ExecuteFeed, "execute_feed")
+    future = action.send_goal_async(ExecuteFeed.Goal(mode="bogus"))
+    wait_for(future.done, WALL_TIMEOUT, "goal response")
+    assert not future.result().accepted
+    action.destroy()
+    # still serving: a valid goal runs (and times out in simulated time: no part comes)
+    result, _, _ = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=1.0))
+    assert result.outcome == "timed_out" and result.parts_fed == 0

@@ -128,6 +128,11 @@ class FeedGoal:
     timeout: float = 0.0      # s per part; <= 0: part_timeout
     recipe: Recipe | None = None   # the part types of this goal (None: the core's current recipe)
 
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.timeout):     # NaN would silently mean the default, inf wait for ever
+            raise ValueError(f"goal timeout must be a finite number of seconds per part (0: the default), "
+                             f"got {self.timeout}")
+
 
 @dataclass(frozen=True)
 class PlanRequest:

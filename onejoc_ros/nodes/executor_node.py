@@ -314,7 +314,13 @@ class ExecutorNode(Node):
                 goal_handle.abort()
                 return ExecuteFeed.Result(success=False, outcome="aborted", reason=f"recipe: {exc}")
         try:
-            self.core.start(FeedGoal(goal.mode, goal.part_count, goal.timeout, recipe), self.now(), time.monotonic())
+            feed_goal = FeedGoal(goal.mode, goal.part_count, goal.timeout, recipe)
+        except ValueError as exc:
+            self._goal_handle, self._done, self._busy = None, None, False
+            goal_handle.abort()
+            return ExecuteFeed.Result(success=False, outcome="aborted", reason=str(exc))
+        try:
+            self.core.start(feed_goal, self.now(), time.monotonic())
             self._tick()
             result = await self._done
             msg = ExecuteFeed.Result(success=result.success, outcome=result.outcome, reason=result.reason,
