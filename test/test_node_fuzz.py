@@ -120,3 +120,32 @@ def test_executor_aborts_bad_goals_with_a_reason_and_keeps_serving(rig):
     # still serving: a valid goal runs (and times out in simulated time: no part comes)
     result, _, _ = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=1.0))
     assert result.outcome == "timed_out" and result.parts_fed == 0
+
+
+def test_image_conversion_of_any_message_is_an_array_or_a_named_error():
+    """sensor_msgs/Image fields drawn at random (encoding, sizes up to 2**31, step, data length): the conversion
+    gives an H x W (x C) uint8 array or an ImageEncodingError, never a raw numpy error."""
+    from types import SimpleNamespace
+
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from onejoc_ros.nodes.vision_node import ImageEncodingError, image_to_array
+
+    side = st.one_of(st.integers(0, 12), st.sampled_from([2 ** 31 - 1, 2 ** 32 - 1]))
+    message = st.builds(SimpleNamespace, encoding=st.sampled_from(["mono8", "mono16", "bgr8", "rgb8", "bgra8",
+                                                                   "rgba8", "MONO8", "yuv422", "", "32FC1"]),
+                        height=side, width=side, step=st.one_of(st.integers(0, 64), st.just(2 ** 32 - 1)),
+                        is_bigendian=st.integers(0, 1), data=st.binary(max_size=600))
+
+    @settings(max_examples=150, deadline=None, derandomize=True)
+    @given(message)
+    def check(msg):
+        try:
+            arr = image_to_array(msg)
+        except ImageEncodingError as exc:
+            assert str(exc)
+            return
+        assert arr.dtype == np.uint8 and arr.shape[:2] == (msg.height, msg.width)
+
+    check()

@@ -110,8 +110,15 @@ class FenceMask:
     pivot: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        values = (self.angle, self.start, self.end, self.half_width, *self.pivot)
-        if not all(isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v) for v in values):
+        def finite(v: object) -> bool:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                return False
+            try:
+                return math.isfinite(float(v))
+            except OverflowError:                   # an integer beyond the float range
+                return False
+
+        if not all(finite(v) for v in (self.angle, self.start, self.end, self.half_width, *self.pivot)):
             raise VisionError(f"fence mask: angle, start, end, half_width and pivot must be finite numbers, got "
                               f"angle={self.angle}, start={self.start}, end={self.end}, "
                               f"half_width={self.half_width}, pivot={self.pivot}")
