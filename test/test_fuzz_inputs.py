@@ -22,7 +22,9 @@ from hypothesis import strategies as st
 from onejoc_ros.cell import CellError, cell_from_dict, default_cell, load_cell
 from onejoc_ros.mechanics import PartError, load_part, part_from_dict, part_from_vertices
 from onejoc_ros.mechanics.part import part_from_msg
+from onejoc_ros.cad.importer import CadError, import_drawing
 from onejoc_ros.recipe import RecipeError, load_recipe, recipe_from_dict
+from onejoc_ros.vision.calibration import CalibrationError, load_camera_info_yaml
 from sim_bridge.config import SimConfigError, load_sim_config, sim_config_from_dict
 from sim_bridge.parts import SimPartError
 from sim_bridge.parts import load_part as sim_load_part
@@ -57,9 +59,9 @@ def _mapping(fields: dict[str, st.SearchStrategy]) -> st.SearchStrategy:
         lambda t: {**t[0], **t[1]} if t[2] else t[0])
 
 
-def _refused(exc: BaseException, kind: type[Exception]) -> None:
-    assert isinstance(exc, kind), f"raw {type(exc).__name__} instead of {kind.__name__}: {exc}"
-    assert str(exc).strip(), f"{kind.__name__} without a message"
+def _refused(exc: BaseException, kind: type[Exception] | tuple[type[Exception], ...]) -> None:
+    assert isinstance(exc, kind), f"raw {type(exc).__name__} instead of {kind}: {exc}"
+    assert str(exc).strip(), f"{type(exc).__name__} without a message"
 
 
 def _check(fn, kind: type[Exception], *args, **kwargs):
@@ -197,6 +199,32 @@ def test_files_of_any_bytes_are_loaded_or_refused(tmp_path_factory, data):
     _check(load_cell, CellError, path)
     _check(load_sim_config, SimConfigError, path)
     _check(load_recipe, RecipeError, path)
+    _check(load_camera_info_yaml, CalibrationError, path)
+    for suffix in (".dxf", ".svg"):                     # CAD drawings: CadError, or PartError for the outline
+        drawing = path.with_suffix(suffix)
+        drawing.write_bytes(data)
+        _check(import_drawing, (CadError, PartError), drawing)
+
+
+CAMERA_INFO = _mapping({"camera_matrix": _mapping({"data": st.one_of(st.lists(NUMBER, min_size=9, max_size=9),
+                                                                     YAMLISH)}),
+                        "distortion_coefficients": _mapping({"data": st.lists(NUMBER, max_size=5)}),
+                        "image_width": NUMBER, "image_height": NUMBER, "distortion_model": YAMLISH})
+
+
+@SLOW
+@given(CAMERA_INFO)
+def test_camera_info_file_accepted_finite_or_refused(tmp_path_factory, doc):
+    import yaml
+    path = tmp_path_factory.mktemp("ci") / "camera_info.yaml"
+    try:
+        path.write_text(yaml.safe_dump(doc))
+    except (yaml.YAMLError, OverflowError, ValueError):   # not representable as YAML: nothing to test
+        return
+    info = _check(load_camera_info_yaml, CalibrationError, path)
+    if info is not None:
+        assert len(info.k) == 9 and all(math.isfinite(v) for v in info.k + info.d)
+        assert info.width > 0 and info.height > 0
 
 
 # ------------------------------------------------------------------------------------------------- cell

@@ -192,9 +192,11 @@ def load_camera_info_yaml(path: str | Path) -> CameraInfoFile:
     """Read a camera_calibration_parsers YAML; raises :class:`CalibrationError` naming a missing field."""
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = yaml.safe_load(path.read_text(encoding="utf-8-sig"))
     except OSError as exc:
         raise CalibrationError(f"cannot read camera info {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise CalibrationError(f"camera info {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
     except yaml.YAMLError as exc:
         raise CalibrationError(f"camera info {path} is not valid YAML: {exc}") from exc
     try:
@@ -202,10 +204,15 @@ def load_camera_info_yaml(path: str | Path) -> CameraInfoFile:
         d = tuple(float(v) for v in doc.get("distortion_coefficients", {}).get("data", []))
         out = CameraInfoFile(k=k, d=d, width=int(doc["image_width"]), height=int(doc["image_height"]),
                              distortion_model=str(doc.get("distortion_model", "plumb_bob")))
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError, AttributeError) as exc:
         raise CalibrationError(f"camera info {path}: missing or bad field ({exc})") from exc
     if len(out.k) != 9:
         raise CalibrationError(f"camera info {path}: camera_matrix must have 9 entries, got {len(out.k)}")
+    if not all(math.isfinite(v) for v in out.k + out.d):
+        raise CalibrationError(f"camera info {path}: camera_matrix and distortion_coefficients must be finite")
+    if out.width <= 0 or out.height <= 0:
+        raise CalibrationError(f"camera info {path}: image_width and image_height must be positive, "
+                               f"got {out.width} x {out.height}")
     return out
 
 
