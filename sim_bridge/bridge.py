@@ -70,6 +70,7 @@ from sim_bridge.world import SimWorldError, World
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 FENCE_JOINT = "fence"
+SERIAL_SWITCH_INTERVAL = 0.001   # s: the interpreter's thread switch interval with the emulated servo (below)
 DIRECT_STALE = 0.05       # s: fence_follow direct without a setpoint for this long stops the fence where it is
 
 
@@ -169,6 +170,10 @@ class SimBridge(Node):
             from sim_bridge.dynamixel_emulator import DynamixelEmulator
 
             shaft0 = self.servo_zero + initial_angle / self.servo_direction
+            # the emulator serves the pty from its own thread; while this (stepping) thread computes in Python,
+            # a thread that wakes up for a packet waits up to the interpreter's switch interval (5 ms by
+            # default) for each of its turns (read, dispatch, write): 1 ms keeps an answer within a few ms
+            sys.setswitchinterval(min(sys.getswitchinterval(), SERIAL_SWITCH_INTERVAL))
             self.emulator = DynamixelEmulator(servo_ids=(self.servo_id,), initial_positions_rad=[shaft0],
                                               clock="external").start()
             self.world.set_fence_state(initial_angle, 0.0)
@@ -397,10 +402,10 @@ class SimBridge(Node):
             n = max(1, int(math.ceil(self.clock_period / w.config.time_step - 1e-9)))
             h = self.clock_period / n
             for _ in range(n):
-                self.emulator.step(h)
-                q = self.servo_direction * (self.emulator.present_angle_rad - self.servo_zero)
-                v = self.servo_direction * self.emulator.present_velocity_rad_s
-                w.set_fence_state(q, v)
+                # one short critical section: the emulator's own thread serves the pty (docs/servo.md)
+                shaft, shaft_velocity = self.emulator.step(h)
+                w.set_fence_state(self.servo_direction * (shaft - self.servo_zero),
+                                  self.servo_direction * shaft_velocity)
                 w.step(h)
         self.steps += 1
         t = w.time

@@ -24,6 +24,10 @@ What is modelled (details and sources in docs/servo.md; the e-Manual pages of th
 Time: with ``clock="external"`` (the plant) the servo's time moves only in :meth:`step`; with
 ``clock="wall"`` it follows ``time.monotonic()`` (standalone use), advanced lazily before every packet and
 every query, so no extra thread is needed.
+
+Threads: the pty is served by the emulator's own thread (read, framing, CRC, unstuffing, Return Delay Time,
+write, all without the lock); the lock is held only to carry out one instruction packet and by :meth:`step`,
+so the plant's stepping thread never waits for the serial line (docs/servo.md, "Threads").
 """
 from __future__ import annotations
 
@@ -622,6 +626,7 @@ class DynamixelEmulator:
         self._lock = threading.RLock()
         self._parser = PacketParser()
         self._link_lost = False
+        self._clear_parser = False
         self._reply_delay = 0.0
         self._last_rx_wall = 0.0
         self._master: int | None = None
@@ -665,8 +670,13 @@ class DynamixelEmulator:
         self.stop()
 
     # -- time -----------------------------------------------------------------------------------------
-    def step(self, dt: float) -> None:
-        """Advance every servo by ``dt`` seconds of plant time (``clock="external"``)."""
+    def step(self, dt: float) -> tuple[float, float]:
+        """Advance every servo by ``dt`` seconds of plant time (``clock="external"``); return the first servo's
+        shaft angle (rad) and velocity (rad/s) after the step, read in the same short critical section.
+
+        This is all the plant's stepping thread does with the emulator: it never touches the pty, never parses
+        a packet and never waits for the bus (the serving thread holds the lock only while it carries out one
+        instruction packet, never while it reads, parses, waits the Return Delay Time or writes)."""
         if not (dt >= 0 and math.isfinite(dt)):
             raise ValueError(f"emulator time step must be finite and >= 0, got {dt}")
         if self.clock != "external":
@@ -675,6 +685,8 @@ class DynamixelEmulator:
             self.time += dt
             for s in self.servos:
                 s.advance_to(self.time)
+            first = self.servos[0]
+            return first.present_angle_rad, first.present_velocity_rad_s
 
     def _sync_time(self) -> None:
         if self.clock == "wall":
@@ -731,7 +743,7 @@ class DynamixelEmulator:
         """A cut cable: while lost, nothing sent reaches the servos and nothing comes back."""
         with self._lock:
             self._link_lost = lost
-            self._parser.clear()
+            self._clear_parser = True         # the serving thread drops its partial packet (it owns the parser)
 
     def _line_speed_matches(self) -> bool:
         """Whether the pty's line speed (what the client set) is the servos' Baud Rate (8)."""
@@ -767,36 +779,47 @@ class DynamixelEmulator:
                 self.feed(data)
 
     def feed(self, data: bytes) -> None:
-        """Process bytes as if they arrived on the bus (the reader thread calls this)."""
+        """Process bytes as if they arrived on the bus (the serving thread calls this).
+
+        Threads: reception (pty read, framing, CRC, unstuffing) and the answer (Return Delay Time, pty write)
+        run without the lock; only carrying out the complete packets (the control table, the motor's goal)
+        holds it, so the plant's :meth:`step` waits at most for one instruction, never for the serial line."""
         replies: list[bytes] = []
         delay = 0.0
-        with self._lock:
-            now = time.monotonic()
-            if self._parser.buffer and now - self._last_rx_wall > 0.1:
-                self._parser.clear()      # a stale partial packet: the servo's receive timeout
-            self._last_rx_wall = now
-            if self._link_lost:
-                self.stats.dropped_while_link_lost += len(data)
-                return
-            if self.check_baud and not self._line_speed_matches():
-                self.stats.dropped_wrong_baud += len(data)
-                return
-            self._sync_time()
-            for item in self._parser.feed(data):
-                if isinstance(item, tuple):
-                    self.stats.bad_crc += 1
-                    if self.reply_to_bad_crc:
+        now = time.monotonic()
+        with self._lock:                  # the fault switches, set from other threads
+            link_lost, clear = self._link_lost, self._clear_parser
+            self._clear_parser = False
+        if clear or (self._parser.buffer and now - self._last_rx_wall > 0.1):
+            self._parser.clear()          # a stale partial packet: the servo's receive timeout
+        self._last_rx_wall = now
+        if link_lost:
+            self.stats.dropped_while_link_lost += len(data)
+            return
+        if self.check_baud and not self._line_speed_matches():
+            self.stats.dropped_wrong_baud += len(data)
+            return
+        items = self._parser.feed(data)
+        for item in items:
+            if isinstance(item, tuple):
+                self.stats.bad_crc += 1
+                if self.reply_to_bad_crc:
+                    with self._lock:
                         for s in self.servos:
                             if s.servo_id == item[1]:
                                 replies.append(status_packet(s.servo_id, ERR_CRC | (ERRBIT_ALERT if s.alert else 0)))
-                    continue
-                self.stats.packets += 1
-                self.wire.append(("rx", item.raw))
-                if self.packet_hook is not None:
-                    self.packet_hook(item)
+                continue
+            self.stats.packets += 1
+            self.wire.append(("rx", item.raw))
+            if self.packet_hook is not None:
+                self.packet_hook(item)
+            with self._lock:              # one instruction at a time: the only section shared with step()
+                if self._link_lost:
+                    break
+                self._sync_time()
                 replies.extend(self._dispatch(item))
-            if replies and self.apply_return_delay:
-                delay = self.servos[0].values["return_delay_time"] * 2e-6
+                if replies and self.apply_return_delay:
+                    delay = self.servos[0].values["return_delay_time"] * 2e-6
         if replies and self._master is not None:
             delay += self._reply_delay
             if delay > 0:

@@ -6,6 +6,9 @@ from the emulator: CRCs of the documented packets, model number 1020, addresses,
 from __future__ import annotations
 
 import math
+import os
+import select
+import threading
 import time
 
 import dynamixel_sdk as sdk
@@ -300,6 +303,76 @@ def test_lost_link_answers_nothing(bus):
     emu.set_link_lost(False)
     assert emu.servo(1).value("led") == 0                   # the write never arrived
     assert ph.ping(port, 1)[0] == 1020
+
+
+# -- threads: the serving thread owns the pty, the plant's thread only steps ------------------------------------
+
+def _raw_exchange(fd: int, packet: bytes, timeout: float = 10.0) -> bytes:
+    """Write an instruction packet to the pty and read the answer's bytes (until 10 bytes at least)."""
+    os.write(fd, packet)
+    out = b""
+    deadline = time.monotonic() + timeout
+    while len(out) < 10 and time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 0.05)
+        if ready:
+            out += os.read(fd, 64)
+    return out
+
+
+def test_the_bus_is_served_by_its_own_thread_without_any_step():
+    """Pings, writes and reads are answered while the plant does not step at all; the packets are handled on
+    the emulator's thread, not the caller's."""
+    emu = DynamixelEmulator(servo_ids=(1,)).start()
+    seen: list[str] = []
+    emu.packet_hook = lambda _p: seen.append(threading.current_thread().name)
+    port = sdk.PortHandler(emu.port_name)
+    try:
+        assert port.openPort() and port.setBaudRate(57600)
+        ph = sdk.PacketHandler(2.0)
+        for k in range(20):
+            assert ph.ping(port, 1)[:2] == (1020, sdk.COMM_SUCCESS)
+            assert ph.write1ByteTxRx(port, 1, ADDR_LED, k % 2) == (sdk.COMM_SUCCESS, 0)
+            assert ph.read1ByteTxRx(port, 1, ADDR_LED)[:2] == (k % 2, sdk.COMM_SUCCESS)
+        assert emu.time == 0.0                                   # no plant time passed
+        assert len(seen) == 60 and set(seen) == {"dynamixel-emulator"}
+    finally:
+        port.closePort()
+        emu.stop()
+
+
+def test_stepping_does_not_wait_for_the_serial_line():
+    """While the serving thread is stuck in the middle of receiving a packet (a hook that blocks there, as a
+    starved or slow reception would), the plant's thread steps the motor on and reads its state; once the
+    reception goes on, the packet is answered. Only carrying out an instruction shares the lock with step()."""
+    emu = DynamixelEmulator(servo_ids=(1,), initial_positions_rad=(1.0,)).start()
+    inside, release = threading.Event(), threading.Event()
+
+    def hook(_packet):
+        inside.set()
+        release.wait(10.0)
+
+    emu.packet_hook = hook
+    fd = os.open(emu.port_name, os.O_RDWR | os.O_NOCTTY)
+    answer: list[bytes] = []
+    try:
+        client = threading.Thread(target=lambda: answer.append(_raw_exchange(fd, instruction_packet(1, 0x01))))
+        client.start()
+        assert inside.wait(10.0)                                 # the ping is being received
+        states = []
+        stepper = threading.Thread(target=lambda: states.extend(emu.step(0.002) for _ in range(500)))
+        stepper.start()
+        stepper.join(5.0)
+        assert not stepper.is_alive(), "step() waited for the serial line"
+        assert len(states) == 500 and emu.time == pytest.approx(1.0)
+        assert states[-1] == (pytest.approx(1.0), 0.0)           # torque off: the shaft stays where it is
+        assert not answer                                        # the ping is still held in reception
+        release.set()
+        client.join(10.0)
+        assert answer and answer[0].startswith(bytes.fromhex("fffffd0001070055")) and answer[0][9:11] == b"\xfc\x03"
+    finally:
+        release.set()
+        os.close(fd)
+        emu.stop()
 
 
 # -- watchdog --------------------------------------------------------------------------------------------------
