@@ -2,7 +2,7 @@
 by the simulator's ground truth, and writes a summary and plots.
 
     onejoc-feed [--mode sensor_based|sensorless] [--parts 5] [--seed N] [--part config/parts/right_triangle.yaml]
-                [--out out/] [--rtf 3] [--timeout 120] [--verbose]
+                [--out out/] [--rtf 3] [--timeout 120] [--servo sim|dynamixel] [--verbose]
 
 For each part: the plant's belt is cleared (``sim/reset``), an ``execute_feed`` goal for one part is sent, and
 the next part is put on the belt upstream (``sim/spawn_next``: a seeded random pose). The executor senses it
@@ -52,6 +52,10 @@ RADIUS_TOL = 0.005               # m: the true contact radius vs the goal radius
 CONTACT_TOL = 0.002              # m: the part's lowest point vs the fence's working face
 STOP_TOL = 0.004                 # m: the part's end vs the stop (sensorless)
 STACKS = {"sensor_based": "stack_sim.yaml", "sensorless": "stack_sim_sensorless.yaml"}
+# --servo dynamixel: the same stacks with the driver's real `dynamixel` backend against the plant's emulated
+# XM430-W350 on a pty (dynamixel-sdk, Protocol 2.0; docs/servo.md)
+DYNAMIXEL_STACKS = {"sensor_based": "stack_sim_dynamixel.yaml", "sensorless": "stack_sim_sensorless_dynamixel.yaml"}
+SERVOS = ("sim", "dynamixel")
 
 
 class FeedJobError(ValueError):
@@ -333,7 +337,8 @@ class FeedJob:
     rtf: float | None = None          # None: the stack's (bridge.yaml: 3; the dynamixel stack: 1, wall-time serial)
     timeout: float = 120.0            # s of simulated time per part
     verbose: bool = False
-    stack_file: str | None = None
+    stack_file: str | None = None     # None: the mode's and servo's (STACKS, DYNAMIXEL_STACKS)
+    servo: str = "sim"                # sim (the plant's sim channel) or dynamixel (emulated servo on a pty)
     startup_timeout: float = 90.0     # s (wall) for the stack to come up
     echo: bool = True                 # print per-part lines and the summary
     record: str | None = None         # bag folder: record the feed's topics (rosbag2, MCAP); "" = <out>/bag
@@ -342,6 +347,10 @@ class FeedJob:
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
             raise FeedJobError(f"--mode must be sensor_based or sensorless, got {self.mode!r}")
+        if self.servo not in SERVOS:
+            raise FeedJobError(f"--servo must be one of {', '.join(SERVOS)}, got {self.servo!r}")
+        if self.stack_file and self.servo != "sim":
+            raise FeedJobError("--servo picks a stack of its own: give --servo or --stack, not both")
         if self.parts < 1:
             raise FeedJobError(f"--parts must be >= 1, got {self.parts}")
         if self.rtf is not None and not self.rtf >= 0:
@@ -354,7 +363,8 @@ class FeedJob:
         self.out = Path(self.out)
 
     def stack(self):
-        path = Path(self.stack_file) if self.stack_file else CONFIG_DIR / STACKS[self.mode]
+        stacks = DYNAMIXEL_STACKS if self.servo == "dynamixel" else STACKS
+        path = Path(self.stack_file) if self.stack_file else CONFIG_DIR / stacks[self.mode]
         stack = load_stack(path)
         overrides: dict[str, dict[str, Any]] = {}
         for node in stack.nodes:
@@ -603,6 +613,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="real-time factor of the plant (default: the stack's, 3; 0 = as fast as possible)")
     p.add_argument("--timeout", type=float, default=120.0, help="simulated s allowed per part (default 120)")
     p.add_argument("--stack", default=None, help="stack description (default config/stack_sim*.yaml by mode)")
+    p.add_argument("--servo", default="sim", choices=SERVOS,
+                   help="fence actuation: sim (the plant's sim channel, default) or dynamixel (the driver's real "
+                        "dynamixel backend against the plant's emulated XM430-W350 on a pty; real-time factor 1)")
     p.add_argument("--verbose", action="store_true", help="echo every node's log")
     p.add_argument("--record", nargs="?", const="", default=None, metavar="BAG_DIR",
                    help="record the feed's topics into a rosbag2 bag in MCAP storage (default OUT/bag)")
@@ -611,7 +624,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         job = FeedJob(mode=args.mode, parts=args.parts, seed=args.seed, part_file=args.part, out=Path(args.out),
                       rtf=args.rtf, timeout=args.timeout, verbose=args.verbose, stack_file=args.stack,
-                      record=args.record)
+                      record=args.record, servo=args.servo)
         summary = job.run()
         if args.record is not None:
             print(f"onejoc-feed: bag {job.bag} (rosbag2, MCAP storage)")
