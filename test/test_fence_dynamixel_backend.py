@@ -237,3 +237,37 @@ def test_a_mismatched_answer_is_a_communication_failure_not_a_crash(servo):
     b._ph.readTxRx = real
     assert b.read().position == pytest.approx(0.0)
     b.disconnect()
+
+
+def test_a_stale_answer_is_asked_again_and_counted(servo):
+    """One late status of an earlier write taken for the state read's answer: the read is asked again (the SDK
+    drops what is waiting first) and returns the servo's state; the stale answer is counted, not a failure."""
+    b = make(servo)
+    b.connect()
+    real, calls = b._ph.readTxRx, []
+
+    def once_stale(port, sid, address, length):
+        calls.append(address)
+        return ([0x12, 0x34], 0, 0) if len(calls) == 1 else real(port, sid, address, length)   # a write's CRC
+
+    b._ph.readTxRx = once_stale
+    state = b.read()
+    assert state.position == pytest.approx(0.0) and len(calls) == 2
+    assert b.stale_answers == 1 and b.retried == 1
+    assert b.describe()["stale_answers"] == "1"
+    b._ph.readTxRx = real
+    b.disconnect()
+
+
+def test_a_serial_port_that_fails_is_a_communication_failure_not_a_crash(servo):
+    """The plant's pty closed under a connected driver (the plant stopped; on hardware: the adapter unplugged):
+    pyserial raises SerialException inside the SDK; the backend reports a FenceCommError naming the port."""
+    b = make(servo)
+    b.connect()
+    servo.stop()
+    with pytest.raises(FenceCommError, match="serial port error"):
+        for _ in range(3):              # the first read may still find the last answer's bytes
+            b.read()
+    with pytest.raises(FenceCommError, match="serial port error|failed"):
+        b.write(0.1)
+    b.disconnect()                      # best effort, quiet

@@ -27,6 +27,12 @@ from onejoc_ros.fence.backend import (
 )
 from onejoc_ros.fence.limits import MotionLimits
 
+try:                                          # POSIX serial ports: pyserial's tcflush raises termios.error
+    import termios as _termios
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, _termios.error)
+except ImportError:                           # pragma: no cover - not POSIX
+    _PORT_ERRORS = (OSError,)
+
 try:                                          # a driver without the SDK still imports (sim backend only)
     import dynamixel_sdk as _sdk
 except ImportError:                           # pragma: no cover - exercised only on machines without it
@@ -162,18 +168,37 @@ class DynamixelBackend(FenceBackend):
         self.model_number: int | None = None
         self.firmware_version: int | None = None
         self._last_goal_ticks: int | None = None
+        # link quality, for the diagnostics: attempts that were tried again (a missed or corrupt answer, a
+        # stale answer of an earlier request), and the slowest answer that still came in time (s)
+        self.retried = 0
+        self.stale_answers = 0
+        self.slowest_answer = 0.0
 
     # -- helpers -------------------------------------------------------------------------------------------
     def _where(self) -> str:
         return f"servo id {self.servo_id} on {self.port_name} at {self.baud_rate} baud"
+
+    def _sdk_call(self, what: str, call: Callable, *args):
+        """One SDK transaction; a serial port that fails under it (pyserial's SerialException is an OSError, its
+        input flush a termios.error: a pty whose other end closed, an unplugged adapter) is a communication failure, not a crash."""
+        start = time.monotonic()
+        try:
+            out = call(self._port, self.servo_id, *args)
+        except _PORT_ERRORS as exc:
+            raise FenceCommError(f"{self._where()}: {what} failed: serial port error: {exc}") from exc
+        if out[-2] == _sdk.COMM_SUCCESS:
+            self.slowest_answer = max(self.slowest_answer, time.monotonic() - start)
+        return out
 
     def _txrx(self, what: str, call: Callable, *args):
         """Run one SDK transaction with retries; return (value or None, error byte)."""
         if self._port is None:
             raise FenceCommError(f"{self._where()}: not connected ({what})")
         result, out = None, None
-        for _ in range(self.retries + 1):
-            out = call(self._port, self.servo_id, *args)
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.retried += 1
+            out = self._sdk_call(what, call, *args)
             result = out[-2]
             if result == _sdk.COMM_SUCCESS:
                 break
@@ -356,21 +381,33 @@ class DynamixelBackend(FenceBackend):
     def read(self) -> FenceState:
         with self._lock:
             data, result, error = None, None, 0
-            for _ in range(self.retries + 1):
+            raw = b""
+            for attempt in range(self.retries + 1):
                 if self._port is None:
                     raise FenceCommError(f"{self._where()}: not connected (read of state)")
-                data, result, error = self._ph.readTxRx(self._port, self.servo_id, ADDR_MOVING, STATE_BLOCK_LENGTH)
-                if result == _sdk.COMM_SUCCESS or result not in _RETRY_RESULTS:
+                if attempt:
+                    self.retried += 1
+                data, result, error = self._sdk_call("read of state", self._ph.readTxRx, ADDR_MOVING,
+                                                     STATE_BLOCK_LENGTH)
+                if result == _sdk.COMM_SUCCESS:
+                    raw = bytes(data)
+                    if len(raw) == STATE_BLOCK_LENGTH:
+                        break
+                    # the SDK matches an answer by servo id only: the late status of an earlier request (a
+                    # write whose first answer came after its timeout, answered twice after the retry) that
+                    # arrives after this request is taken for its answer. Asked again, the SDK first drops
+                    # what is waiting, so the next answer is this read's
+                    self.stale_answers += 1
+                    continue
+                if result not in _RETRY_RESULTS:
                     break
             if result != _sdk.COMM_SUCCESS:
                 raise FenceCommError(f"{self._where()}: read of state failed: {self._ph.getTxRxResult(result)} "
                                      f"(no valid answer; cable, power, id or baud rate?)")
-            raw = bytes(data)
             if len(raw) != STATE_BLOCK_LENGTH:
-                # the SDK matches an answer by servo id only: a late answer to an earlier (timed-out)
-                # transaction that arrives after this request is taken for its answer
                 raise FenceCommError(f"{self._where()}: read of state got a {len(raw)}-byte answer, not "
-                                     f"{STATE_BLOCK_LENGTH} (a late answer to an earlier request?)")
+                                     f"{STATE_BLOCK_LENGTH}, {self.retries + 1} times (late answers to earlier "
+                                     f"requests?)")
             moving = bool(raw[0])
             velocity_units = _s32(int.from_bytes(raw[6:10], "little"))
             ticks = _s32(int.from_bytes(raw[10:14], "little"))
@@ -419,7 +456,10 @@ class DynamixelBackend(FenceBackend):
                 pass                       # a servo that does not answer may still reboot; ping decides below
             deadline = time.monotonic() + self.reboot_timeout
             while True:
-                out = self._ph.ping(self._port, self.servo_id)
+                try:
+                    out = self._sdk_call("ping after reboot", self._ph.ping)
+                except FenceCommError:
+                    out = (None, None, 0)
                 if out[1] == _sdk.COMM_SUCCESS:
                     break
                 if time.monotonic() > deadline:
@@ -432,4 +472,5 @@ class DynamixelBackend(FenceBackend):
                 "servo_id": str(self.servo_id),
                 "model": self.known_models.get(self.model_number, str(self.model_number)),
                 "firmware": str(self.firmware_version), "joint_zero_ticks": f"{self.joint_zero_ticks:.1f}",
-                "joint_direction": str(self.joint_direction)}
+                "joint_direction": str(self.joint_direction), "retried": str(self.retried),
+                "stale_answers": str(self.stale_answers), "slowest_answer": f"{self.slowest_answer:.4f}"}

@@ -433,6 +433,11 @@ class FenceDriverNode(Node):
             _shut_down_under_us = True
         controller, self.controller = self.controller, None
         if controller is not None:
+            link = controller.backend.describe()
+            if "slowest_answer" in link:       # the serial link's quality over the run (dynamixel)
+                self._log_quietly(f"serial link over the run: {link['retried']} attempt(s) tried again, "
+                                  f"{link['stale_answers']} stale answer(s), slowest answer in time "
+                                  f"{float(link['slowest_answer']) * 1e3:.1f} ms", info=True)
             try:
                 controller.stop()
             except (FenceBackendError, ValueError) as exc:
@@ -441,9 +446,12 @@ class FenceDriverNode(Node):
                 pass
         super().destroy_node()
 
-    def _log_quietly(self, text: str) -> None:
+    def _log_quietly(self, text: str, info: bool = False) -> None:
         try:
-            self.get_logger().warning(text)
+            if info:
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warning(text)
         except Exception:                     # logging may already be finalised at shutdown  # noqa: BLE001
             pass
 
