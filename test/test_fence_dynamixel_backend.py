@@ -271,3 +271,20 @@ def test_a_serial_port_that_fails_is_a_communication_failure_not_a_crash(servo):
     with pytest.raises(FenceCommError, match="serial port error|failed"):
         b.write(0.1)
     b.disconnect()                      # best effort, quiet
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_a_full_turn_range_is_driven_in_extended_position_mode(servo, direction):
+    """The sensorless cell's [-pi, pi] spans ticks 0..4096, more than mode 3's single turn: the backend drives it
+    in Extended Position Control (mode 4) and the fence reaches both ends of the range through the servo."""
+    full = MotionLimits(angle_min=-math.pi, angle_max=math.pi, max_speed=3.0, max_acceleration=10.0)
+    b = make(servo, limits=full, joint_direction=direction)
+    b.connect()
+    assert servo.register("operating_mode", 7) == 4 and b.describe()["operating_mode"] == "4"
+    for q in (math.pi - 1e-3, 0.5, -math.pi + 1e-3):
+        b.write(q)
+        settle(servo, b, 3.0)
+        assert b.read().position == pytest.approx(q, abs=1.5 * TICK)
+    with pytest.raises(FenceConfigError, match="outside the joint range"):
+        b.write(math.pi + 0.1)
+    b.disconnect()

@@ -56,6 +56,7 @@ STATE_BLOCK_LENGTH = 14              # 128 present velocity, 132 present positio
 ADDR_PRESENT_POSITION = 132
 
 POSITION_CONTROL_MODE = 3
+EXTENDED_POSITION_CONTROL_MODE = 4   # multi-turn (+-256 turns); Min/Max Position Limit do not apply
 TICKS_PER_REV = 4096
 RAD_PER_TICK = 2.0 * math.pi / TICKS_PER_REV
 RAD_S_PER_VELOCITY_UNIT = 0.229 * 2.0 * math.pi / 60.0
@@ -168,6 +169,8 @@ class DynamixelBackend(FenceBackend):
         self.model_number: int | None = None
         self.firmware_version: int | None = None
         self._last_goal_ticks: int | None = None
+        self.operating_mode = POSITION_CONTROL_MODE     # EXTENDED_POSITION_CONTROL_MODE for a full-turn range
+        self._range_ticks: tuple[int, int] | None = None
         # link quality, for the diagnostics: attempts that were tried again (a missed or corrupt answer, a
         # stale answer of an earlier request), and the slowest answer that still came in time (s)
         self.retried = 0
@@ -244,10 +247,21 @@ class DynamixelBackend(FenceBackend):
         return ticks_to_joint(ticks, self.joint_zero_ticks, self.joint_direction)
 
     def _position_limit_ticks(self) -> tuple[int, int] | None:
+        """The servo's Min/Max Position Limit for the cell's joint range (Position Control, mode 3), or None.
+
+        A range of a full turn or more (the sensorless cell's [-pi, pi] is ticks 0..4096) cannot be held in mode
+        3's single turn 0..4095: it is driven in Extended Position Control (mode 4, +-256 turns), where the
+        servo does not bound goals itself (the position limits apply in mode 3 only); the driver's limiter
+        bounds every setpoint to the range, and :meth:`write` refuses a goal outside it."""
+        self.operating_mode, self._range_ticks = POSITION_CONTROL_MODE, None
         if self.limits is None:
             return None
         a, b = self.joint_to_ticks(self.limits.angle_min), self.joint_to_ticks(self.limits.angle_max)
         lo, hi = min(a, b), max(a, b)
+        self._range_ticks = lo, hi
+        if hi - lo > TICKS_PER_REV - 1:
+            self.operating_mode = EXTENDED_POSITION_CONTROL_MODE
+            return None
         if lo < 0 or hi > TICKS_PER_REV - 1:
             raise FenceConfigError(
                 f"joint range [{self.limits.angle_min:.4f}, {self.limits.angle_max:.4f}] rad maps to servo ticks "
@@ -324,8 +338,8 @@ class DynamixelBackend(FenceBackend):
             raise FenceHardwareError(f"{self._where()}: {describe_hardware_error(status)}; torque is off until "
                                      f"the servo reboots (reset the driver to reboot it)")
         self._write("torque off", 1, ADDR_TORQUE_ENABLE, 0)
-        if self._read1(ADDR_OPERATING_MODE, "read of operating mode") != POSITION_CONTROL_MODE:
-            self._write("set position control mode", 1, ADDR_OPERATING_MODE, POSITION_CONTROL_MODE)
+        if self._read1(ADDR_OPERATING_MODE, "read of operating mode") != self.operating_mode:
+            self._write("set position control mode", 1, ADDR_OPERATING_MODE, self.operating_mode)
         if limit_ticks is not None:
             self._write("set min position limit", 4, ADDR_MIN_POSITION_LIMIT, limit_ticks[0])
             self._write("set max position limit", 4, ADDR_MAX_POSITION_LIMIT, limit_ticks[1])
@@ -341,7 +355,7 @@ class DynamixelBackend(FenceBackend):
         self._write("set profile acceleration", 4, ADDR_PROFILE_ACCELERATION, acc_units)
         self._write("clear bus watchdog", 1, ADDR_BUS_WATCHDOG, 0)
         present = self._read_present_ticks()
-        if limit_ticks is not None and not limit_ticks[0] <= present <= limit_ticks[1]:
+        if self._range_ticks is not None and not self._range_ticks[0] <= present <= self._range_ticks[1]:
             raise FenceConfigError(
                 f"{self._where()}: the fence is at {self.ticks_to_joint(present):.4f} rad (tick {present}), outside "
                 f"the joint range [{self.limits.angle_min:.4f}, {self.limits.angle_max:.4f}] rad: move it into "
@@ -427,8 +441,12 @@ class DynamixelBackend(FenceBackend):
         if not (math.isfinite(position) and math.isfinite(velocity)):
             raise FenceConfigError(f"setpoint must be finite, got position={position}, velocity={velocity}")
         ticks = self.joint_to_ticks(position)
-        if not 0 <= ticks <= TICKS_PER_REV - 1:
+        if self.operating_mode == POSITION_CONTROL_MODE and not 0 <= ticks <= TICKS_PER_REV - 1:
             raise FenceConfigError(f"{self._where()}: joint angle {position:.4f} rad is tick {ticks}, outside 0..4095")
+        if (self.operating_mode == EXTENDED_POSITION_CONTROL_MODE and self._range_ticks is not None
+                and not self._range_ticks[0] <= ticks <= self._range_ticks[1]):
+            raise FenceConfigError(f"{self._where()}: joint angle {position:.4f} rad is tick {ticks}, outside the "
+                                   f"joint range's ticks {self._range_ticks}")
         with self._lock:
             self._write(f"goal position {position:.4f} rad (tick {ticks})", 4, ADDR_GOAL_POSITION, ticks)
             self._last_goal_ticks = ticks
@@ -473,4 +491,5 @@ class DynamixelBackend(FenceBackend):
                 "model": self.known_models.get(self.model_number, str(self.model_number)),
                 "firmware": str(self.firmware_version), "joint_zero_ticks": f"{self.joint_zero_ticks:.1f}",
                 "joint_direction": str(self.joint_direction), "retried": str(self.retried),
-                "stale_answers": str(self.stale_answers), "slowest_answer": f"{self.slowest_answer:.4f}"}
+                "stale_answers": str(self.stale_answers),
+                "operating_mode": str(self.operating_mode), "slowest_answer": f"{self.slowest_answer:.4f}"}
