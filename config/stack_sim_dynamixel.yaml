@@ -23,6 +23,10 @@ nodes:
       # of fence lag at x1, 40 ms at x3, 95 ms at x5), so fast moves (4.5 rad/s) look like following errors
       following_error_limit: 1.0
       backend: dynamixel
+      # an answer may take 2 x 50 ms + transmission (the SDK's 16 ms suits an FTDI adapter alone): on the loaded
+      # 2-core test host answers over the pty took up to 160 ms (docs/servo.md); a shorter budget retries them
+      # and the late first answer is then taken for the next request's
+      latency_timer: 0.05
       port_topic: sim/servo_port
       servo_id: 1
       joint_zero: 3.141592653589793

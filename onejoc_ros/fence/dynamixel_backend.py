@@ -18,6 +18,7 @@ Every failure raises a :class:`FenceBackendError` subclass whose message names p
 from __future__ import annotations
 
 import math
+import select
 import threading
 import time
 from typing import Callable
@@ -97,6 +98,15 @@ def _port_handler(port: str, latency_timer: float):
         def setPacketTimeout(self, packet_length):          # noqa: N802 (the SDK's name)
             self.packet_start_time = self.getCurrentTime()
             self.packet_timeout = self.tx_time_per_byte * packet_length + 2000.0 * latency_timer + 2.0
+
+        def readPort(self, length):                           # noqa: N802 (the SDK's name)
+            # the SDK polls a non-blocking port in a loop until the answer or the timeout: 100 % of a core
+            # for as long as an answer takes, on a loaded host taken from the very process that has to answer
+            # (the plant's emulated servo). Wait in select for the first bytes instead (at most the time left).
+            left = (self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)) / 1000.0
+            if left > 0 and not self.ser.in_waiting:
+                select.select([self.ser.fileno()], [], [], min(left, 0.1))
+            return self.ser.read(length)
 
     return PortHandler(port)
 
