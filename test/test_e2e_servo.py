@@ -11,7 +11,27 @@ import json
 
 import pytest
 
-from onejoc_ros.stack.feed import FeedJob
+from onejoc_ros.stack.feed import FeedJob, FeedJobError
+
+@pytest.mark.parametrize("mode, cell", [("sensor_based", "cell_sensor_based.yaml"),
+                                        ("sensorless", "cell_sensorless.yaml")])
+def test_servo_dynamixel_picks_the_mode_s_stack_with_the_emulated_servo(tmp_path, mode, cell):
+    """Cheap (no ROS run): --servo dynamixel gives the mode's stack with the pty servo and the dynamixel backend,
+    at the stack's own x1; bad choices are refused by name."""
+    job = FeedJob(mode=mode, parts=1, out=tmp_path, servo="dynamixel", echo=False)
+    stack = job.stack()
+    nodes = {n.executable: n.parameters for n in stack.nodes}
+    assert nodes["sim_bridge"]["servo"] == "dynamixel_pty" and nodes["fence_driver_node"]["backend"] == "dynamixel"
+    assert nodes["fence_driver_node"]["port_topic"] == "sim/servo_port"
+    assert nodes["sim_bridge"]["cell_file"] == nodes["fence_driver_node"]["cell_file"] == cell
+    assert nodes["executor_node"]["mode"] == mode and job.rtf == 1.0
+    plain = {n.executable: n.parameters for n in FeedJob(mode=mode, out=tmp_path, echo=False).stack().nodes}
+    assert plain["fence_driver_node"]["backend"] == "sim"
+    with pytest.raises(FeedJobError, match="--servo must be one of sim, dynamixel"):
+        FeedJob(mode=mode, out=tmp_path, servo="can")
+    with pytest.raises(FeedJobError, match="not both"):
+        FeedJob(mode=mode, out=tmp_path, servo="dynamixel", stack_file="stack_sim.yaml")
+
 
 CASES = [("sensor_based", 1, "operating_mode=3"), ("sensorless", 1, "operating_mode=4")]
 
