@@ -237,3 +237,54 @@ def test_a_mismatched_answer_is_a_communication_failure_not_a_crash(servo):
     b._ph.readTxRx = real
     assert b.read().position == pytest.approx(0.0)
     b.disconnect()
+
+
+def test_a_stale_answer_is_asked_again_and_counted(servo):
+    """One late status of an earlier write taken for the state read's answer: the read is asked again (the SDK
+    drops what is waiting first) and returns the servo's state; the stale answer is counted, not a failure."""
+    b = make(servo)
+    b.connect()
+    real, calls = b._ph.readTxRx, []
+
+    def once_stale(port, sid, address, length):
+        calls.append(address)
+        return ([0x12, 0x34], 0, 0) if len(calls) == 1 else real(port, sid, address, length)   # a write's CRC
+
+    b._ph.readTxRx = once_stale
+    state = b.read()
+    assert state.position == pytest.approx(0.0) and len(calls) == 2
+    assert b.stale_answers == 1 and b.retried == 1
+    assert b.describe()["stale_answers"] == "1"
+    b._ph.readTxRx = real
+    b.disconnect()
+
+
+def test_a_serial_port_that_fails_is_a_communication_failure_not_a_crash(servo):
+    """The plant's pty closed under a connected driver (the plant stopped; on hardware: the adapter unplugged):
+    pyserial raises SerialException inside the SDK; the backend reports a FenceCommError naming the port."""
+    b = make(servo)
+    b.connect()
+    servo.stop()
+    with pytest.raises(FenceCommError, match="serial port error"):
+        for _ in range(3):              # the first read may still find the last answer's bytes
+            b.read()
+    with pytest.raises(FenceCommError, match="serial port error|failed"):
+        b.write(0.1)
+    b.disconnect()                      # best effort, quiet
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_a_full_turn_range_is_driven_in_extended_position_mode(servo, direction):
+    """The sensorless cell's [-pi, pi] spans ticks 0..4096, more than mode 3's single turn: the backend drives it
+    in Extended Position Control (mode 4) and the fence reaches both ends of the range through the servo."""
+    full = MotionLimits(angle_min=-math.pi, angle_max=math.pi, max_speed=3.0, max_acceleration=10.0)
+    b = make(servo, limits=full, joint_direction=direction)
+    b.connect()
+    assert servo.register("operating_mode", 7) == 4 and b.describe()["operating_mode"] == "4"
+    for q in (math.pi - 1e-3, 0.5, -math.pi + 1e-3):
+        b.write(q)
+        settle(servo, b, 3.0)
+        assert b.read().position == pytest.approx(q, abs=1.5 * TICK)
+    with pytest.raises(FenceConfigError, match="outside the joint range"):
+        b.write(math.pi + 0.1)
+    b.disconnect()

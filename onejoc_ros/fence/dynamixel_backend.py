@@ -18,6 +18,7 @@ Every failure raises a :class:`FenceBackendError` subclass whose message names p
 from __future__ import annotations
 
 import math
+import select
 import threading
 import time
 from typing import Callable
@@ -26,6 +27,12 @@ from onejoc_ros.fence.backend import (
     FenceBackend, FenceBackendError, FenceCommError, FenceConfigError, FenceHardwareError, FenceState,
 )
 from onejoc_ros.fence.limits import MotionLimits
+
+try:                                          # POSIX serial ports: pyserial's tcflush raises termios.error
+    import termios as _termios
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, _termios.error)
+except ImportError:                           # pragma: no cover - not POSIX
+    _PORT_ERRORS = (OSError,)
 
 try:                                          # a driver without the SDK still imports (sim backend only)
     import dynamixel_sdk as _sdk
@@ -50,6 +57,7 @@ STATE_BLOCK_LENGTH = 14              # 128 present velocity, 132 present positio
 ADDR_PRESENT_POSITION = 132
 
 POSITION_CONTROL_MODE = 3
+EXTENDED_POSITION_CONTROL_MODE = 4   # multi-turn (+-256 turns); Min/Max Position Limit do not apply
 TICKS_PER_REV = 4096
 RAD_PER_TICK = 2.0 * math.pi / TICKS_PER_REV
 RAD_S_PER_VELOCITY_UNIT = 0.229 * 2.0 * math.pi / 60.0
@@ -90,6 +98,15 @@ def _port_handler(port: str, latency_timer: float):
         def setPacketTimeout(self, packet_length):          # noqa: N802 (the SDK's name)
             self.packet_start_time = self.getCurrentTime()
             self.packet_timeout = self.tx_time_per_byte * packet_length + 2000.0 * latency_timer + 2.0
+
+        def readPort(self, length):                           # noqa: N802 (the SDK's name)
+            # the SDK polls a non-blocking port in a loop until the answer or the timeout: 100 % of a core
+            # for as long as an answer takes, on a loaded host taken from the very process that has to answer
+            # (the plant's emulated servo). Wait in select for the first bytes instead (at most the time left).
+            left = (self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)) / 1000.0
+            if left > 0 and not self.ser.in_waiting:
+                select.select([self.ser.fileno()], [], [], min(left, 0.1))
+            return self.ser.read(length)
 
     return PortHandler(port)
 
@@ -162,18 +179,39 @@ class DynamixelBackend(FenceBackend):
         self.model_number: int | None = None
         self.firmware_version: int | None = None
         self._last_goal_ticks: int | None = None
+        self.operating_mode = POSITION_CONTROL_MODE     # EXTENDED_POSITION_CONTROL_MODE for a full-turn range
+        self._range_ticks: tuple[int, int] | None = None
+        # link quality, for the diagnostics: attempts that were tried again (a missed or corrupt answer, a
+        # stale answer of an earlier request), and the slowest answer that still came in time (s)
+        self.retried = 0
+        self.stale_answers = 0
+        self.slowest_answer = 0.0
 
     # -- helpers -------------------------------------------------------------------------------------------
     def _where(self) -> str:
         return f"servo id {self.servo_id} on {self.port_name} at {self.baud_rate} baud"
+
+    def _sdk_call(self, what: str, call: Callable, *args):
+        """One SDK transaction; a serial port that fails under it (pyserial's SerialException is an OSError, its
+        input flush a termios.error: a pty whose other end closed, an unplugged adapter) is a communication failure, not a crash."""
+        start = time.monotonic()
+        try:
+            out = call(self._port, self.servo_id, *args)
+        except _PORT_ERRORS as exc:
+            raise FenceCommError(f"{self._where()}: {what} failed: serial port error: {exc}") from exc
+        if out[-2] == _sdk.COMM_SUCCESS:
+            self.slowest_answer = max(self.slowest_answer, time.monotonic() - start)
+        return out
 
     def _txrx(self, what: str, call: Callable, *args):
         """Run one SDK transaction with retries; return (value or None, error byte)."""
         if self._port is None:
             raise FenceCommError(f"{self._where()}: not connected ({what})")
         result, out = None, None
-        for _ in range(self.retries + 1):
-            out = call(self._port, self.servo_id, *args)
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.retried += 1
+            out = self._sdk_call(what, call, *args)
             result = out[-2]
             if result == _sdk.COMM_SUCCESS:
                 break
@@ -219,10 +257,21 @@ class DynamixelBackend(FenceBackend):
         return ticks_to_joint(ticks, self.joint_zero_ticks, self.joint_direction)
 
     def _position_limit_ticks(self) -> tuple[int, int] | None:
+        """The servo's Min/Max Position Limit for the cell's joint range (Position Control, mode 3), or None.
+
+        A range of a full turn or more (the sensorless cell's [-pi, pi] is ticks 0..4096) cannot be held in mode
+        3's single turn 0..4095: it is driven in Extended Position Control (mode 4, +-256 turns), where the
+        servo does not bound goals itself (the position limits apply in mode 3 only); the driver's limiter
+        bounds every setpoint to the range, and :meth:`write` refuses a goal outside it."""
+        self.operating_mode, self._range_ticks = POSITION_CONTROL_MODE, None
         if self.limits is None:
             return None
         a, b = self.joint_to_ticks(self.limits.angle_min), self.joint_to_ticks(self.limits.angle_max)
         lo, hi = min(a, b), max(a, b)
+        self._range_ticks = lo, hi
+        if hi - lo > TICKS_PER_REV - 1:
+            self.operating_mode = EXTENDED_POSITION_CONTROL_MODE
+            return None
         if lo < 0 or hi > TICKS_PER_REV - 1:
             raise FenceConfigError(
                 f"joint range [{self.limits.angle_min:.4f}, {self.limits.angle_max:.4f}] rad maps to servo ticks "
@@ -299,8 +348,8 @@ class DynamixelBackend(FenceBackend):
             raise FenceHardwareError(f"{self._where()}: {describe_hardware_error(status)}; torque is off until "
                                      f"the servo reboots (reset the driver to reboot it)")
         self._write("torque off", 1, ADDR_TORQUE_ENABLE, 0)
-        if self._read1(ADDR_OPERATING_MODE, "read of operating mode") != POSITION_CONTROL_MODE:
-            self._write("set position control mode", 1, ADDR_OPERATING_MODE, POSITION_CONTROL_MODE)
+        if self._read1(ADDR_OPERATING_MODE, "read of operating mode") != self.operating_mode:
+            self._write("set position control mode", 1, ADDR_OPERATING_MODE, self.operating_mode)
         if limit_ticks is not None:
             self._write("set min position limit", 4, ADDR_MIN_POSITION_LIMIT, limit_ticks[0])
             self._write("set max position limit", 4, ADDR_MAX_POSITION_LIMIT, limit_ticks[1])
@@ -316,7 +365,7 @@ class DynamixelBackend(FenceBackend):
         self._write("set profile acceleration", 4, ADDR_PROFILE_ACCELERATION, acc_units)
         self._write("clear bus watchdog", 1, ADDR_BUS_WATCHDOG, 0)
         present = self._read_present_ticks()
-        if limit_ticks is not None and not limit_ticks[0] <= present <= limit_ticks[1]:
+        if self._range_ticks is not None and not self._range_ticks[0] <= present <= self._range_ticks[1]:
             raise FenceConfigError(
                 f"{self._where()}: the fence is at {self.ticks_to_joint(present):.4f} rad (tick {present}), outside "
                 f"the joint range [{self.limits.angle_min:.4f}, {self.limits.angle_max:.4f}] rad: move it into "
@@ -356,21 +405,33 @@ class DynamixelBackend(FenceBackend):
     def read(self) -> FenceState:
         with self._lock:
             data, result, error = None, None, 0
-            for _ in range(self.retries + 1):
+            raw = b""
+            for attempt in range(self.retries + 1):
                 if self._port is None:
                     raise FenceCommError(f"{self._where()}: not connected (read of state)")
-                data, result, error = self._ph.readTxRx(self._port, self.servo_id, ADDR_MOVING, STATE_BLOCK_LENGTH)
-                if result == _sdk.COMM_SUCCESS or result not in _RETRY_RESULTS:
+                if attempt:
+                    self.retried += 1
+                data, result, error = self._sdk_call("read of state", self._ph.readTxRx, ADDR_MOVING,
+                                                     STATE_BLOCK_LENGTH)
+                if result == _sdk.COMM_SUCCESS:
+                    raw = bytes(data)
+                    if len(raw) == STATE_BLOCK_LENGTH:
+                        break
+                    # the SDK matches an answer by servo id only: the late status of an earlier request (a
+                    # write whose first answer came after its timeout, answered twice after the retry) that
+                    # arrives after this request is taken for its answer. Asked again, the SDK first drops
+                    # what is waiting, so the next answer is this read's
+                    self.stale_answers += 1
+                    continue
+                if result not in _RETRY_RESULTS:
                     break
             if result != _sdk.COMM_SUCCESS:
                 raise FenceCommError(f"{self._where()}: read of state failed: {self._ph.getTxRxResult(result)} "
                                      f"(no valid answer; cable, power, id or baud rate?)")
-            raw = bytes(data)
             if len(raw) != STATE_BLOCK_LENGTH:
-                # the SDK matches an answer by servo id only: a late answer to an earlier (timed-out)
-                # transaction that arrives after this request is taken for its answer
                 raise FenceCommError(f"{self._where()}: read of state got a {len(raw)}-byte answer, not "
-                                     f"{STATE_BLOCK_LENGTH} (a late answer to an earlier request?)")
+                                     f"{STATE_BLOCK_LENGTH}, {self.retries + 1} times (late answers to earlier "
+                                     f"requests?)")
             moving = bool(raw[0])
             velocity_units = _s32(int.from_bytes(raw[6:10], "little"))
             ticks = _s32(int.from_bytes(raw[10:14], "little"))
@@ -390,8 +451,12 @@ class DynamixelBackend(FenceBackend):
         if not (math.isfinite(position) and math.isfinite(velocity)):
             raise FenceConfigError(f"setpoint must be finite, got position={position}, velocity={velocity}")
         ticks = self.joint_to_ticks(position)
-        if not 0 <= ticks <= TICKS_PER_REV - 1:
+        if self.operating_mode == POSITION_CONTROL_MODE and not 0 <= ticks <= TICKS_PER_REV - 1:
             raise FenceConfigError(f"{self._where()}: joint angle {position:.4f} rad is tick {ticks}, outside 0..4095")
+        if (self.operating_mode == EXTENDED_POSITION_CONTROL_MODE and self._range_ticks is not None
+                and not self._range_ticks[0] <= ticks <= self._range_ticks[1]):
+            raise FenceConfigError(f"{self._where()}: joint angle {position:.4f} rad is tick {ticks}, outside the "
+                                   f"joint range's ticks {self._range_ticks}")
         with self._lock:
             self._write(f"goal position {position:.4f} rad (tick {ticks})", 4, ADDR_GOAL_POSITION, ticks)
             self._last_goal_ticks = ticks
@@ -419,7 +484,10 @@ class DynamixelBackend(FenceBackend):
                 pass                       # a servo that does not answer may still reboot; ping decides below
             deadline = time.monotonic() + self.reboot_timeout
             while True:
-                out = self._ph.ping(self._port, self.servo_id)
+                try:
+                    out = self._sdk_call("ping after reboot", self._ph.ping)
+                except FenceCommError:
+                    out = (None, None, 0)
                 if out[1] == _sdk.COMM_SUCCESS:
                     break
                 if time.monotonic() > deadline:
@@ -432,4 +500,6 @@ class DynamixelBackend(FenceBackend):
                 "servo_id": str(self.servo_id),
                 "model": self.known_models.get(self.model_number, str(self.model_number)),
                 "firmware": str(self.firmware_version), "joint_zero_ticks": f"{self.joint_zero_ticks:.1f}",
-                "joint_direction": str(self.joint_direction)}
+                "joint_direction": str(self.joint_direction), "retried": str(self.retried),
+                "stale_answers": str(self.stale_answers),
+                "operating_mode": str(self.operating_mode), "slowest_answer": f"{self.slowest_answer:.4f}"}
