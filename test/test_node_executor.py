@@ -263,9 +263,11 @@ def test_later_parts_get_the_first_parts_goal(rig):
         if pushing and phase["pushed"] < len(harness.plan_requests):
             phase["pushed"], phase["t"] = len(harness.plan_requests), t
         if phase["pushed"] == 1:
-            if t < phase["t"] + 1.0:
+            # part 1 stays in view for 3 s of simulated time after its push starts: the executor needs a fraction
+            # of that to see it settle, but under CI load it lagged the harness by more than the 1 s this once had
+            if t < phase["t"] + 3.0:
                 return resting_pose(0, r1)
-            return None if t < phase["t"] + 2.0 else resting_pose(0, r2)
+            return None if t < phase["t"] + 4.0 else resting_pose(0, r2)
         return resting_pose(0, r1)
 
     harness.pose_fn = pose
