@@ -47,5 +47,7 @@ def test_sigint_shuts_the_context_down_without_a_keyboard_interrupt():
 
 
 def test_without_it_sigint_raises_in_running_code():
-    """The control: Python's own handler interrupts the loop (what quiet_sigint prevents)."""
-    assert _run("default", 0).startswith("KeyboardInterrupt")
+    """The control: Python's own handler raises KeyboardInterrupt in whatever runs (what quiet_sigint prevents):
+    caught by the loop, or, seen in CI, inside rclpy's Future.__del__ ("Exception ignored in ...")."""
+    for seed in range(3):
+        assert "KeyboardInterrupt" in _run("default", seed)
