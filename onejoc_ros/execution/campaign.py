@@ -63,7 +63,7 @@ from onejoc_ros.fence.sim_backend import SimBackend
 from onejoc_ros.mechanics import Part, PartError, load_part
 from onejoc_ros.recipe import Recipe, RecipeError, load_recipe
 from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
-from onejoc_ros.stack.feed import STACKS, FeedRecord, judge, record_dict
+from onejoc_ros.stack.feed import STACKS, FeedRecord, judge, record_dict, take_plan
 from onejoc_ros.stack.records import RECORDS, RecordLog, jsonable, sigint_deferred
 
 CLOCK_PERIOD = 0.005        # s, the bridge's step (config/bridge.yaml clock_period)
@@ -384,13 +384,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     stop_side = 0.0
     plan = result.last_plan
     if plan is not None:
-        rec.plan = plan.to_dict()
-        rec.goal_edge, rec.goal_radius = plan.goal_edge, plan.goal_radius
-        rec.final_orientations, rec.period = plan.final_orientations, plan.period
-        rec.plan_types = tuple(p.type for p in plan.primitives)
-        rec.plan_duration = plan.duration
-        if plan.primitives and plan.primitives[-1].type == "tilt":
-            stop_side = float(plan.primitives[-1].parameters.get("stop_side", 0.0))
+        stop_side = take_plan(rec, plan)
     if trace["t"]:
         rec.final_pose = (trace["x"][-1], trace["y"][-1], trace["theta"][-1])
     rec.fence_angle = trace["q"][-1] if trace["q"] else world.fence_angle

@@ -105,6 +105,19 @@ def record_dict(record: FeedRecord) -> dict[str, Any]:
 
 
 # -- judging by ground truth ------------------------------------------------------------------------------
+def take_plan(record: FeedRecord, plan: Any) -> float:
+    """Copy the part's plan (planning.plan.Plan) into ``record``; return the stop side of its final tilt
+    (0: none), which :func:`judge` needs."""
+    record.plan = plan.to_dict()
+    record.goal_edge, record.goal_radius = plan.goal_edge, plan.goal_radius
+    record.final_orientations, record.period = plan.final_orientations, plan.period
+    record.plan_types = tuple(p.type for p in plan.primitives)
+    record.plan_duration = plan.duration
+    if plan.primitives and plan.primitives[-1].type == "tilt":
+        return float(plan.primitives[-1].parameters.get("stop_side", 0.0))
+    return 0.0
+
+
 def fence_geometry(cell: Cell, q: float) -> tuple[np.ndarray, np.ndarray, float, float]:
     """(direction along the fence, working-face normal, fence start, fence end) at angle q (plain pivot)."""
     t = np.array([math.cos(q), math.sin(q)])
@@ -483,14 +496,7 @@ class FeedJob:
                 rec.executed[f.replans].append(f.primitive_type)
         stop_side = 0.0
         if result.last_plan.mode:       # the part's plan, also when the feed failed
-            plan = plan_from_msg(result.last_plan)
-            rec.plan = plan.to_dict()
-            rec.goal_edge, rec.goal_radius = plan.goal_edge, plan.goal_radius
-            rec.final_orientations, rec.period = plan.final_orientations, plan.period
-            rec.plan_types = tuple(p.type for p in plan.primitives)
-            rec.plan_duration = plan.duration
-            if plan.primitives and plan.primitives[-1].type == "tilt":
-                stop_side = float(plan.primitives[-1].parameters.get("stop_side", 0.0))
+            stop_side = take_plan(rec, plan_from_msg(result.last_plan))
         rec.trace = client.trace()
         if rec.trace["t"]:
             rec.final_pose = (rec.trace["x"][-1], rec.trace["y"][-1], rec.trace["theta"][-1])
