@@ -33,10 +33,11 @@ _BUSY = textwrap.dedent("""
 """)
 
 
-def _run(mode: str, seed: int) -> str:
+def _run(mode: str, seed: int, *, must_exit_cleanly: bool = True) -> str:
     proc = subprocess.run([sys.executable, "-c", _BUSY, mode, str(seed)], cwd=REPO_ROOT, env=ros_env(),
                           capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    if must_exit_cleanly:
+        assert proc.returncode == 0, proc.stdout + proc.stderr
     return proc.stdout.strip() + proc.stderr
 
 
@@ -48,6 +49,8 @@ def test_sigint_shuts_the_context_down_without_a_keyboard_interrupt():
 
 def test_without_it_sigint_raises_in_running_code():
     """The control: Python's own handler raises KeyboardInterrupt in whatever runs (what quiet_sigint prevents):
-    caught by the loop, or, seen in CI, inside rclpy's Future.__del__ ("Exception ignored in ...")."""
+    caught by the loop, or, seen in CI, inside rclpy's Future.__del__ ("Exception ignored in ..."). The process
+    need not exit cleanly here: the interrupt can come before rclpy's signal thread has shut the context down, and
+    the script's own try_shutdown then races that thread (seen in CI: "rcl_shutdown already called")."""
     for seed in range(3):
-        assert "KeyboardInterrupt" in _run("default", seed)
+        assert "KeyboardInterrupt" in _run("default", seed, must_exit_cleanly=False)
