@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -22,7 +23,7 @@ import pytest
 
 from onejoc_ros.execution import campaign as campaign_mod
 from onejoc_ros.stack.feed import FeedJob, FeedJobError, FeedRecord
-from onejoc_ros.stack.records import RECORDS, RecordLog, read_records, stopped_text
+from onejoc_ros.stack.records import RECORDS, RecordLog, read_records, sigint_deferred, stopped_text
 
 SCHEMA = set(asdict(FeedRecord(index=0, initial_pose=(0.0, 0.0, 0.0)))) - {"trace"}
 
@@ -192,6 +193,28 @@ def test_onejoc_feed_stopped_by_a_node_that_exited_keeps_the_parts_before(tmp_pa
     assert job.stopped.startswith("stopped by an error after part 2 of 5: FeedJobError: vision_node exited")
     _, last = check_journal(tmp_path, 2, 5)
     assert "vision_node exited" in last["error"]
+
+
+def test_sigint_taken_by_another_thread_still_waits_for_the_block():
+    """The kernel gives a process-directed SIGINT to any thread that does not block it; Python then raises in
+    the main thread. Sent straight to another thread (as a worker pool's thread may take it), inside the block:
+    the block still runs to its end, and the KeyboardInterrupt comes after it, once."""
+    parked = threading.Event()
+    other = threading.Thread(target=parked.wait, daemon=True)
+    other.start()
+    steps = []
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with sigint_deferred():
+                steps.append("written")
+                signal.pthread_kill(other.ident, signal.SIGINT)
+                for _ in range(1000):          # many bytecode boundaries: where a pending handler would run
+                    time.sleep(0)
+                steps.append("counted")
+        assert steps == ["written", "counted"]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is back
+    finally:
+        parked.set()
 
 
 def test_a_journal_cut_short_by_a_kill_reads_back_to_its_last_whole_record(tmp_path):

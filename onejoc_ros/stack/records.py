@@ -66,15 +66,28 @@ def stopped_text(exc: BaseException, done: int, total: int, last: int | None = N
 @contextlib.contextmanager
 def sigint_deferred():
     """Ctrl-C (SIGINT) waits until the block is done (in the main thread; elsewhere nothing changes): a record
-    is journaled and counted as one step, never half."""
+    is journaled and counted as one step, never half.
+
+    The deferral is at Python level: for the block, SIGINT's Python handler only notes the signal, and the
+    handler that was there runs after the block. Blocking the signal with ``pthread_sigmask`` is not enough:
+    it blocks it in the calling thread only, and in a process with other threads (a worker pool's, rclpy's)
+    the kernel hands SIGINT to one of those; Python then still runs its handler in the main thread, inside
+    the block (seen: a journal line written but not counted)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    pending: list[tuple[int, Any]] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append((signum, frame)))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        # None: a handler not installed from Python; SIG_DFL is what it does anyway
+        signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
+        if pending:
+            if callable(previous):
+                previous(*pending[0])
+            elif previous in (signal.SIG_DFL, None):
+                raise KeyboardInterrupt
 
 
 class RecordLog:
