@@ -3,7 +3,8 @@
 ROS isolation, set here before any test module can import rclpy:
 - ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: discovery stays on this machine;
 - a free ROS_DOMAIN_ID for the whole test session, picked with `domain_coordinator` the way ament's
-  isolated tests do (run_test_isolated.py): an ROS_DOMAIN_ID already set is respected, as there.
+  isolated tests do (run_test_isolated.py): an ROS_DOMAIN_ID already set is respected, as there. Under
+  pytest-xdist (`./run test` runs the suite on 2 workers) each worker picks its own.
   The id is held (domain_coordinator keeps a lock on it) until the session ends, so two test runs
   at once on this machine never share a domain.
 
@@ -33,14 +34,22 @@ os.environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; would conflic
 _domain_stack = contextlib.ExitStack()
 
 
+_PICKED = "ONEJOC_TEST_PICKED_DOMAIN_ID"   # the id this conftest picked, as the environment passes it on
+
+
 def _pick_domain_id() -> None:
-    if "ROS_DOMAIN_ID" in os.environ or "DISABLE_ROS_ISOLATION" in os.environ:
+    if "DISABLE_ROS_ISOLATION" in os.environ:
         return
+    inherited = os.environ.get("ROS_DOMAIN_ID")
+    if inherited is not None and os.environ.get(_PICKED) != inherited:
+        return                           # set by whoever runs the tests: respected
+    # unset, or picked by the pytest-xdist controller this worker inherited its environment from: every worker
+    # takes a domain of its own, so the nodes of two tests running at once never meet
     try:
         import domain_coordinator
     except ImportError:  # no ROS in this environment: nothing will use a domain
         return
-    os.environ["ROS_DOMAIN_ID"] = str(_domain_stack.enter_context(domain_coordinator.domain_id()))
+    os.environ["ROS_DOMAIN_ID"] = os.environ[_PICKED] = str(_domain_stack.enter_context(domain_coordinator.domain_id()))
 
 
 _pick_domain_id()

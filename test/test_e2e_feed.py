@@ -1,10 +1,11 @@
 """End to end: the whole simulated stack (plant, driver, vision, planner, executor as processes) feeds parts,
-judged by the plant's ground truth (never seen by the stack), in both modes, for the right triangle and one
-more part each. Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal
-contact radius (within feed.RADIUS_TOL, 5 mm), resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless:
-every part ends on one of the plan's final orientations (up to the push function's period) against the stop
-of the final tilt (feed.STOP_TOL, 4 mm). Each run is bounded (simulated time per part, wall time overall) and
-the stack's processes are stopped by the job (the runner kills whatever is left)."""
+judged by the plant's ground truth (never seen by the stack), in both modes (sensor-based: the right triangle
+and the rectangle; sensorless: the L bracket; the default part's sensorless job is in test_e2e_servo.py).
+Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal contact radius
+(within feed.RADIUS_TOL, 5 mm), resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless: every part ends on
+one of the plan's final orientations (up to the push function's period) against the stop of the final tilt
+(feed.STOP_TOL, 4 mm). Each run is bounded (simulated time per part, wall time overall) and the stack's
+processes are stopped by the job (the runner kills whatever is left)."""
 from __future__ import annotations
 
 import json
@@ -13,15 +14,20 @@ import pytest
 
 from onejoc_ros.stack.feed import EDGE_TOL, RADIUS_TOL, FeedJob, edge_period
 
+# whole stacks (five processes, CPU-bound at x3): one at a time, on one pytest-xdist worker (./run test)
+pytestmark = pytest.mark.xdist_group("stack")
+
+
 CASES = [
     # the ROS wiring is the same for every part: these cases are the default part (two parts: the second gets the
     # first's goal), the rectangle's seed 3 (a long turn with a steep catch that the stack's once jerky fence
     # made slide 30 mm too far, docs/stack.md; the rectangle is symmetric, so its goal edge is judged up to that
-    # symmetry, feed.edge_period) and a second sensorless part. Every config part in both modes is fed by the
-    # same core, planners and plant in one process in test_campaign_parts.py (seconds a part, not a minute).
+    # symmetry, feed.edge_period) and a sensorless part other than the default (the default part's sensorless
+    # main job runs end to end through the emulated servo in test_e2e_servo.py). Every config part in both modes
+    # is fed by the same core, planners and plant in one process in test_campaign_parts.py (seconds a part, not
+    # a minute).
     ("sensor_based", "parts/right_triangle.yaml", 2, 1),
     ("sensor_based", "parts/rectangle.yaml", 1, 3),
-    ("sensorless", "parts/right_triangle.yaml", 1, 1),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
 ]
 

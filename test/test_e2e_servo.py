@@ -13,6 +13,10 @@ import pytest
 
 from onejoc_ros.stack.feed import FeedJob, FeedJobError
 
+# whole stacks (five processes, CPU-bound at x3): one at a time, on one pytest-xdist worker (./run test)
+pytestmark = pytest.mark.xdist_group("stack")
+
+
 @pytest.mark.parametrize("mode, cell", [("sensor_based", "cell_sensor_based.yaml"),
                                         ("sensorless", "cell_sensorless.yaml")])
 def test_servo_dynamixel_picks_the_mode_s_stack_with_the_emulated_servo(tmp_path, mode, cell):
