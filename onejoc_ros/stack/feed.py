@@ -291,9 +291,26 @@ class FeedClient:
         end = self.now() + duration
         self._wait(lambda: self.now() >= end, timeout, "simulated time")
 
-    def feed_one(self, mode: str, timeout: float, wall_timeout: float) -> tuple[Any, dict, float, float, Any]:
-        """Reset the belt, send a one-part goal, spawn the part; return (result, spawn pose, sim s, wall s,
-        status) when the goal ends."""
+    def wait_simulated(self, condition, sim_timeout: float, stall_timeout: float, what: str) -> None:
+        """Wait until ``condition()``, at most ``sim_timeout`` of simulated time, or ``stall_timeout`` wall s in
+        which simulated time does not advance. The budget is simulated: a stack on a loaded machine that reaches
+        only a fraction of its real-time factor is slow, not stuck (seen: x0.2 on 2 cores at a load of 19)."""
+        start = last = self.now()
+        last_wall = time.monotonic()
+        while not condition():
+            now = self.now()
+            if now > last:
+                last, last_wall = now, time.monotonic()
+            elif time.monotonic() - last_wall > stall_timeout:
+                raise TimeoutError(f"simulated time stood still for {stall_timeout:.0f} s (wall) waiting for {what}")
+            if now - start > sim_timeout:
+                raise TimeoutError(f"timed out after {sim_timeout:.0f} s of simulated time waiting for {what}")
+            time.sleep(0.05)
+
+    def feed_one(self, mode: str, timeout: float, stall_timeout: float = 60.0) -> tuple[Any, dict, float, float, Any]:
+        """Reset the belt, send a one-part goal (``timeout``: simulated s for the part), spawn the part; return
+        (result, spawn pose, sim s, wall s, status) when the goal ends. The goal is canceled when it outlives
+        its own timeout by 30 simulated s, or when simulated time stands still for ``stall_timeout`` wall s."""
         reply = self.call(self.reset)
         if not reply.success:
             raise FeedJobError(f"sim/reset failed: {reply.message}")
@@ -316,7 +333,7 @@ class FeedClient:
         spawn = json.loads(reply.message)
         result_future = handle.get_result_async()
         try:
-            self._wait(result_future.done, wall_timeout, "the feed result", period=0.05)
+            self.wait_simulated(result_future.done, timeout + 30.0, stall_timeout, "the feed result")
         except TimeoutError:
             handle.cancel_goal_async()
             self._wait(result_future.done, 30.0, "the canceled feed")
@@ -481,8 +498,7 @@ class FeedJob:
     def _feed(self, client: FeedClient, index: int) -> FeedRecord:
         from onejoc_ros.nodes.conversions import plan_from_msg
 
-        wall_timeout = self.timeout / max(self.rtf, 1.0) * 3 + 60.0
-        result, spawn, sim_s, wall_s, _status = client.feed_one(self.mode, self.timeout, wall_timeout)
+        result, spawn, sim_s, wall_s, _status = client.feed_one(self.mode, self.timeout)
         rec = FeedRecord(index=index, initial_pose=(spawn["x"], spawn["y"], spawn["theta"]), outcome=result.outcome,
                          reason=result.reason, feed_time=sim_s, wall_time=wall_s)
         rec.replans = max((f.replans for f in client.feedback), default=0)
