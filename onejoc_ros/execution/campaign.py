@@ -1,8 +1,8 @@
 """``onejoc-campaign``: many feeds in one process per worker, as fast as the CPU allows (no ROS, no pacing).
 
-    onejoc-campaign [--mode sensor_based|sensorless] [--part config/parts/right_triangle.yaml] [--parts 20]
+    onejoc-campaign [--mode sensor_based|sensorless|combined] [--part config/parts/right_triangle.yaml] [--parts 20]
                     [--seed 0] [--out out/campaign] [--jobs 1] [--timeout 120]
-                    [--recipe recipes/mixed_three.yaml [--unknown-every K]]
+                    [--recipe recipes/mixed_three.yaml [--unknown-every K]] [--cell combined [--vision-lost P]]
 
 Each feed is one part: the same :class:`~onejoc_ros.execution.FeedCore` as ``executor_node`` (with the stack's
 executor parameters, ``config/executor.yaml``) runs against the plant's :class:`sim_bridge.World` (the stack's
@@ -33,7 +33,10 @@ campaign stopped early (Ctrl-C, an exception in a feed) ends that journal with w
 ("interrupted after part 7 of 20") and writes ``summary.json`` of the feeds done (``"complete": false``). ``--jobs K`` runs K worker processes. Speed is quoted as
 simulated s / wall s of each worker. With ``--recipe`` the stream is mixed (feed i of type i mod n, every K-th
 a seeded random part not in the recipe), vision identifies each part first (``RecipeVision``), and the summary
-has ``per_type`` (feeds, right, identified as, failures; a foreign part is right when let pass). Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
+has ``per_type`` (feeds, right, identified as, failures; a foreign part is right when let pass). ``--mode combined``
+runs the combined cell's stack (``config/stack_sim_combined.yaml``, docs/combined.md): the combined plan, no camera,
+judged like a sensor-based feed (goal edge and radius). ``--cell combined`` runs a sensor-based feed in that cell,
+with the vision fallback; ``--vision-lost P``: the camera is silent for a seeded share P of the feeds (P = 1: all). Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
 """
 from __future__ import annotations
 
@@ -64,6 +67,10 @@ from onejoc_ros.mechanics import Part, PartError, load_part
 from onejoc_ros.recipe import Recipe, RecipeError, load_recipe
 from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
 from onejoc_ros.stack.feed import STACKS, FeedRecord, judge, record_dict, take_plan
+
+COMBINED_STACK = "stack_sim_combined.yaml"      # the combined cell (docs/combined.md)
+MODES = ("sensor_based", "sensorless", "combined")
+CELLS = ("", "combined")        # '' : the mode's own cell (combined mode: the combined cell)
 from onejoc_ros.stack.records import RECORDS, RecordLog, jsonable, sigint_deferred
 
 CLOCK_PERIOD = 0.005        # s, the bridge's step (config/bridge.yaml clock_period)
@@ -105,9 +112,12 @@ class Setup:
     perturb: tuple[str, ...] = ()             # the plant's perturbations switched on (perturb.NAMES)
     recipe_path: Path | None = None           # a recipe: a mixed stream of its types (feed i: type i mod n)
     unknown_every: int = 0                    # with a recipe: every k-th feed is a seeded random part not in it
+    cell_name: str = ""                       # '' : the mode's own stack; combined: the combined cell's
+    vision_lost: float = 0.0                  # share of the feeds whose camera is silent (seeded per feed)
 
     def __post_init__(self) -> None:
-        stack = load_stack(CONFIG_DIR / STACKS[self.mode])
+        combined = self.mode == "combined" or self.cell_name == "combined"
+        stack = load_stack(CONFIG_DIR / (COMBINED_STACK if combined else STACKS[self.mode]))
         bridge = next(n for n in stack.nodes if n.executable == "sim_bridge")
         executor = next(n for n in stack.nodes if n.executable == "executor_node")
         self.cell: Cell = load_cell(resolve_config_path(executor.parameters["cell_file"]))
@@ -152,7 +162,7 @@ def feed_type(setup: Setup, index: int) -> tuple[str, Part, dict[str, Any] | Non
 
 
 def _prepare(setup: Setup) -> dict[str, Any]:
-    key = f"{setup.mode}:{setup.part_path}:{setup.recipe_path}"
+    key = f"{setup.mode}:{setup.cell_name}:{setup.part_path}:{setup.recipe_path}"
     if _CACHE.get("key") == key:
         return _CACHE
     from sim_bridge.config import load_sim_config
@@ -178,8 +188,10 @@ def _prepare(setup: Setup) -> dict[str, Any]:
         camera = CameraModel.from_camera_info((cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0),
                                               cam.width, cam.height, x, y, h, yaw)
         _CACHE["vision"] = PoseEstimator(load_outline(setup.part_path), camera)
+        from onejoc_ros.planning.combined import sensor_based_cell
+
         try:
-            _CACHE["context"] = FeedContext(setup.part, setup.cell)
+            _CACHE["context"] = FeedContext(setup.part, sensor_based_cell(setup.cell))
         except ValueError as exc:         # no sensor-based plan for this part in this cell: every feed says so
             _CACHE["context"] = exc
         if setup.recipe is not None:
@@ -194,8 +206,24 @@ def _prepare(setup: Setup) -> dict[str, Any]:
 def plan_in_process(setup: Setup, request: PlanRequest) -> PlanResult:
     """Answer a core's plan request with the planners, in process (the planner node's call and error text)."""
     cache = _prepare(setup)
-    what = "plan_feed" if request.kind == "feed" else "plan_sensorless"
+    what = {"feed": "plan_feed", "sensorless": "plan_sensorless", "combined": "plan_combined"}[request.kind]
     try:
+        if request.kind == "combined":
+            from onejoc_ros.planning import combined, sensorless
+
+            if "combined_sensorless" not in cache:      # the stages to the +u stop: one per part and cell
+                try:
+                    cache["combined_sensorless"] = sensorless.plan_sensorless(
+                        setup.part, setup.cell, final_stop=combined.HANDOVER_STOP)
+                except (ValueError, ArithmeticError) as exc:
+                    cache["combined_sensorless"] = exc
+            if isinstance(cache["combined_sensorless"], Exception):
+                raise cache["combined_sensorless"]
+            key = ("combined", request.goal_edge, request.goal_radius)
+            if key not in cache:
+                cache[key] = combined.plan_combined(setup.part, setup.cell, request.goal_edge, request.goal_radius,
+                                                    sensorless_plan=cache["combined_sensorless"]).plan
+            return PlanResult(request.id, cache[key])
         if request.kind == "sensorless":
             if "sensorless_plan" not in cache:
                 from onejoc_ros.planning import sensorless
@@ -254,6 +282,10 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                                                              .generate_state(1)[0]))
     drop_rng = np.random.default_rng(np.random.SeedSequence([perturb.SEED_TAG + 1, setup.seed, index]))
     direct_delay = DIRECT_DELAY + perturbation.latency
+    # --vision-lost: this feed's camera is silent (seeded per feed; the vision fallback must take over)
+    camera_lost = setup.vision_lost > 0 and bool(
+        np.random.default_rng(np.random.SeedSequence([perturb.SEED_TAG + 2, setup.seed, index])).random()
+        < setup.vision_lost)
     world.reset_fence(0.0)
     for _ in range(index):           # onejoc-feed's part index + 1 starts from the (index + 1)-th arrival pose
         world.next_arrival_pose()
@@ -327,7 +359,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             core.on_arrival(stamp)
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
-            wanted = vision is not None and core.wants_poses(t) and _in_view(world)
+            wanted = vision is not None and not camera_lost and core.wants_poses(t) and _in_view(world)
             # --perturb dropped_frames: the frame is lost on its way to the vision
             if wanted and not (perturbation.dropped_frames and drop_rng.random() < perturbation.dropped_frames):
                 w0 = time.perf_counter()
@@ -395,7 +427,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
         rec.code = "passed" if rec.success else (result.code.value if result.outcome != "succeeded"
                                                  else "fed_unknown")
     else:
-        judge(rec, part, cell, mode, stop_side)
+        judge(rec, part, cell, "sensorless" if mode == "sensorless" else "sensor_based", stop_side)
         if result.parts_passed:
             rec.success, rec.judgement = False, f"let pass as unknown: {result.reason}"
         rec.code = (Reason.FED.value if rec.success else "passed_known" if result.parts_passed else
@@ -404,7 +436,8 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     return {"record": rec, "sim_time": world.time, "cpu_time": time.process_time() - cpu0, "frames": frames,
             "plans": plans, "plan_wall": plan_wall,
             "vision_wall": vision_wall, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid(),
-            "type": type_name, "identified": result.part_types}
+            "type": type_name, "identified": result.part_types, "camera_lost": camera_lost,
+            "fallbacks": result.fallbacks}
 
 
 def _in_view(world: Any) -> bool:
@@ -452,10 +485,21 @@ class Campaign:
     recovery_attempts: int | None = None    # the core's recovery_attempts (None: the executor's parameter)
     recipe: str | None = None        # a recipe file: a mixed stream of its part types
     unknown_every: int = 0           # with a recipe: every k-th feed is a random part not in it (0: none)
+    cell: str = ""                   # '' : the mode's own cell; combined: the combined cell (docs/combined.md)
+    vision_lost: float = 0.0         # share of the feeds whose camera is silent (seeded per feed)
 
     def __post_init__(self) -> None:
-        if self.mode not in STACKS:
-            raise CampaignError(f"--mode must be sensor_based or sensorless, got {self.mode!r}")
+        if self.mode not in MODES:
+            raise CampaignError(f"--mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.cell not in CELLS:
+            raise CampaignError(f"--cell must be combined or empty (the mode's own cell), got {self.cell!r}")
+        if self.cell == "combined" and self.mode == "sensorless":
+            raise CampaignError("--cell combined runs --mode sensor_based (with the vision fallback) or combined")
+        if not (0.0 <= self.vision_lost <= 1.0):
+            raise CampaignError(f"--vision-lost must be a share in [0, 1], got {self.vision_lost}")
+        if self.vision_lost > 0 and not (self.mode == "sensor_based" and self.cell == "combined"):
+            raise CampaignError("--vision-lost needs --mode sensor_based --cell combined (the fallback needs a cell "
+                                "where the combined plan can run)")
         if self.parts < 1:
             raise CampaignError(f"--parts must be >= 1, got {self.parts}")
         if self.jobs < 1:
@@ -488,15 +532,16 @@ class Campaign:
 
     def run(self) -> dict[str, Any]:
         setup = Setup(self.mode, self.part_path, self.seed, self.timeout, perturb=self.perturb_names,
-                      recipe_path=self.recipe_path, unknown_every=self.unknown_every)
+                      recipe_path=self.recipe_path, unknown_every=self.unknown_every, cell_name=self.cell,
+                      vision_lost=self.vision_lost)
         if self.recovery_attempts is not None:
             setup.core_config = replace(setup.core_config, recovery_attempts=self.recovery_attempts)
         try:
             _prepare(setup)                     # the workers inherit the warm caches (fork)
         except ValueError as exc:               # the plant or the vision cannot use the part
             raise CampaignError(f"--part {self.part_file}: {exc}") from exc
-        if self.mode == "sensorless":
-            plan_in_process(setup, PlanRequest(0, "sensorless"))
+        if self.mode in ("sensorless", "combined"):     # the part's one plan (combined: to the planner's goal)
+            plan_in_process(setup, PlanRequest(0, self.mode))
         wall0 = time.perf_counter()
         results: list[dict[str, Any]] = []
         self.journal = RecordLog(self.out, self.parts, job="onejoc-campaign", mode=self.mode, part=setup.part.name,
@@ -532,7 +577,7 @@ class Campaign:
                 results.append(res)
             self._progress(results, wall0)
 
-        if self.mode == "sensor_based" and setup.goal is None and setup.recipe is None:
+        if self.mode != "sensorless" and setup.goal is None and setup.recipe is None:
             # the feed's goal is the planner's choice for the first part, then the same for every part
             done(run_feed(setup, todo.pop(0)))
             edge, radius = results[0]["goal"]
@@ -593,7 +638,10 @@ class Campaign:
         if setup.goal is not None:
             goal = {"edge": setup.goal[0], "radius": setup.goal[1]}
         summary = {
-            "mode": self.mode, "part": setup.part.name, "part_file": str(self.part_path), "seed": self.seed,
+            "mode": self.mode, "cell": setup.cell.name, "vision_lost": setup.vision_lost,
+            "camera_lost_feeds": int(sum(r.get("camera_lost", False) for r in results)),
+            "fallbacks": int(sum(r.get("fallbacks", 0) for r in results)),
+            "part": setup.part.name, "part_file": str(self.part_path), "seed": self.seed,
             "perturb": list(setup.perturb), "recovery_attempts": setup.core_config.recovery_attempts,
             "parts": n, "succeeded": fed, "success_rate": fed / n, "success_rate_95": [lo, hi],
             "goal": goal, "feed_time": dist(times), "feed_time_fed": dist(fed_times),
@@ -693,7 +741,12 @@ def plot_campaign(records: list[FeedRecord], summary: dict[str, Any], out: Path)
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="onejoc-campaign", description=__doc__.split("\n\n")[0])
-    p.add_argument("--mode", default="sensor_based", help="sensor_based (default) or sensorless")
+    p.add_argument("--mode", default="sensor_based", help="sensor_based (default), sensorless or combined "
+                   "(the combined cell: sensorless stages, then known-start primitives, no camera)")
+    p.add_argument("--cell", default="", help="combined: a sensor_based feed in the combined cell, with the "
+                   "vision fallback (default: the mode's own cell)")
+    p.add_argument("--vision-lost", type=float, default=0.0, help="with --cell combined: the camera is silent "
+                   "for this seeded share of the feeds (default 0; 1: every feed)")
     p.add_argument("--part", default="parts/right_triangle.yaml", help="part file (default the right triangle)")
     p.add_argument("--parts", type=int, default=20, help="feeds (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the start poses (default 0, as onejoc-feed)")
@@ -716,7 +769,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
                             out=Path(args.out), jobs=args.jobs, timeout=args.timeout, plots=not args.no_plots,
                             perturb=args.perturb, recovery_attempts=args.recovery_attempts,
-                            recipe=args.recipe, unknown_every=args.unknown_every)
+                            recipe=args.recipe, unknown_every=args.unknown_every, cell=args.cell,
+                            vision_lost=args.vision_lost)
         summary = campaign.run()
     except (CampaignError, StackError) as exc:
         print(f"onejoc-campaign: {exc}", file=sys.stderr)

@@ -17,7 +17,11 @@ plan, streams it in sections (:func:`plan_sections`) that end after each catch (
 rolling) and after primitives that end with a caught part (compare the settled pose with the prediction: off
 it, replan from the measured pose, at most ``max_replans`` times). Sensorless: the part's plan is asked for
 once and started ``barrier_distance / v`` (plus the drop onto an edge and ``catch_margin``) after the arrival
-stamp. Cancel, a timeout or any failure brakes the fence at the acceleration limit and holds it. Every wait is
+stamp. Combined (a combined cell, planning.combined): the same, with the combined plan (the sensorless stages, a
+hand-over back to 0 against the +u stop, and the sensor-based primitives from the start that leaves the part in,
+to the feed's goal edge and radius), no camera. With ``vision_fallback`` a sensor-based feed that gets no pose for
+a part that crossed the barrier (by its open-loop start time + ``vision_timeout``) runs that combined plan instead.
+Cancel, a timeout or any failure brakes the fence at the acceleration limit and holds it. Every wait is
 bounded by the per-part timeout (the clock given to step: simulated time in simulation); the waits for a clock
 and for a first fence state by ``plan_timeout`` of the adapter's wall clock.
 
@@ -40,7 +44,8 @@ from onejoc_ros.planning.plan import FenceMotion, Plan
 from onejoc_ros.planning.trajectory import trajectory_from_motions
 from onejoc_ros.recipe import Recipe, single_part_recipe
 
-MODES = ("sensor_based", "sensorless")
+MODES = ("sensor_based", "sensorless", "combined")   # combined: sensorless stages, then known-start primitives
+VISION_LOST = "vision lost"   # _wait_identified: no pose came for a part that crossed the barrier (fallback)
 UNKNOWN_PART = "unknown"      # part_name of a pose of a part vision found in none of the recipe's types
 CATCH_UNSEEN_TIMEOUT = 0.5   # s after a catch's hold without any pose: the part is out of view, do not wait for it
 
@@ -115,10 +120,14 @@ class CoreConfig:
     clear_time: float = 0.5
     pass_radius: float = 0.08                # m, an unknown part's largest reach from its silhouette centroid
     unknown_frames: int = 3                  # frames of an unknown part before it is let pass
+    vision_fallback: bool = False            # sensor-based: no pose for an arrived part -> the combined plan
+    vision_timeout: float = 2.0              # s beyond the sensorless start time without any pose: vision is lost
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if not (math.isfinite(self.vision_timeout) and self.vision_timeout >= 0):
+            raise ValueError(f"vision_timeout must be a finite number of seconds >= 0, got {self.vision_timeout}")
 
 
 @dataclass(frozen=True)
@@ -136,11 +145,12 @@ class FeedGoal:
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """Ask the planner: ``kind`` feed (from ``start`` to the goal edge index / radius, None: its choice) or
-    sensorless. Answer with :meth:`FeedCore.on_plan_result` and the same ``id``."""
+    """Ask the planner: ``kind`` feed (from ``start`` to the goal edge index / radius, None: its choice),
+    sensorless, or combined (the sensorless stages, then from the start they leave the part in to the goal edge
+    index / radius: planning.combined). Answer with :meth:`FeedCore.on_plan_result` and the same ``id``."""
 
     id: int
-    kind: str                            # "feed" | "sensorless"
+    kind: str                            # "feed" | "sensorless" | "combined"
     start: Pose2D | None = None
     goal_edge: int | None = None
     goal_radius: float | None = None
@@ -189,7 +199,8 @@ class Attempt:
 
     ``kind``: ``plan`` (the part's first plan), ``replan`` (a primitive in the middle of the previous plan ended off
     it), ``recovery`` (the previous plan ended off the feed's goal: the part was re-caught and fed again), ``step``
-    (the previous plan reached its own end, a step toward a goal radius it could not reach directly). ``code``: how
+    (the previous plan reached its own end, a step toward a goal radius it could not reach directly), ``fallback``
+    (sensor-based: no pose came for the arrived part, the combined plan ran instead). ``code``: how
     it ended: ``fed``, ``off_plan``, ``off_goal``, ``step``, ``ran`` (sensorless: nothing senses the end), or the
     failure's :class:`Reason` value."""
 
@@ -214,6 +225,7 @@ class FeedResult:
     last_plan: Plan | None = None
     attempts: list[Attempt] = field(default_factory=list)    # every plan run, part by part, and how it ended
     parts_passed: int = 0                    # parts let pass (not in the recipe, or not fed in this mode)
+    fallbacks: int = 0                       # parts fed by the combined plan because vision was lost
     part_types: list[str] = field(default_factory=list)   # the type of each part in turn (UNKNOWN_PART: let pass)
 
 
@@ -254,7 +266,8 @@ class FeedCore:
         self._last_command: tuple[float, float] | None = None
         self._sent: deque[tuple[float, float]] = deque(maxlen=2000)     # (stamp, q) of recent commands
         self.commands_sent = 0
-        self._sensorless_plans: dict[tuple[str, int], Plan] = {}
+        self._sensorless_plans: dict[tuple, Plan] = {}       # sensorless and combined plans, per type (and goal)
+        self._lost_arrival = math.nan       # the arrival of the part vision did not see (fallback)
         self._current_plan: Plan | None = None
         self._tracking_misses = 0
         self._accepted_at = 0.0
@@ -621,6 +634,19 @@ class FeedCore:
             self._sensorless_plans[key] = result.plan
         return self._sensorless_plans[key]
 
+    def _request_combined_plan(self):
+        """The combined plan of the current type to the feed's goal (one per type and goal; the first fixes a goal
+        the configuration left to the planner)."""
+        key = ("combined", self.part_type, id(self.part), self.feed_goal)
+        if key not in self._sensorless_plans:
+            edge, radius = self.feed_goal
+            result = yield from self._ask(PlanRequest(self._new_id(), "combined", None, edge, radius,
+                                                      self._request_part()), "plan_combined")
+            self._latch_goal(result.plan)
+            self._sensorless_plans[key] = self._sensorless_plans[("combined", self.part_type, id(self.part),
+                                                                  self.feed_goal)] = result.plan
+        return self._sensorless_plans[key]
+
     # -- running a plan ------------------------------------------------------------------------------------------
     def _plan_duration(self, plan: Plan) -> float:
         return trajectory_from_motions(plan.motions, 0.0, self.cell.fence.max_speed,
@@ -773,7 +799,13 @@ class FeedCore:
         yield from self._move_to(cfg.home_angle, deadline)
         self.phase = "waiting for a part"
         since = self.now
-        name = yield from self._wait_identified(since, deadline)
+        name = yield from self._wait_identified(
+            since, deadline, (self._accepted_at if index == 0 else self._part_done_at) if cfg.vision_fallback else None)
+        if name == VISION_LOST:
+            self._log(f"part {index}: vision lost: no pose {cfg.vision_timeout:g} s after the part (arrival at "
+                      f"{self._lost_arrival:.3f} s) can have come to rest on the fence; the combined plan instead "
+                      "(sensorless stages, then the known-start primitives)", "warning")
+            return (yield from self._feed_combined(index, deadline, self._lost_arrival))
         if name is None:
             yield from self._let_pass(index, deadline, f"not in recipe {self.recipe.name!r}")
             return None
@@ -945,15 +977,18 @@ class FeedCore:
             return -fence.length / 2, fence.length / 2
         return 0.0, fence.length
 
-    def _wait_identified(self, since: float, deadline: float):
+    def _wait_identified(self, since: float, deadline: float, arrivals_since: float | None = None):
         """Until the last ``settle_frames`` poses since ``since`` are of one recipe type (that type becomes the
         current one; returns its name) or the last ``unknown_frames`` sightings are of a part in none of its
-        types (returns None)."""
+        types (returns None). With ``arrivals_since`` (the vision fallback): VISION_LOST when a part crossed the
+        barrier after it and no pose at all came by its sensorless start time + ``vision_timeout``."""
         cfg = self.config
         self._want_poses_from = min(self._want_poses_from, since)
         seen = -1
         try:
             while True:
+                if arrivals_since is not None and self._vision_lost(since, arrivals_since):
+                    return VISION_LOST
                 if self._pose_count != seen:
                     seen = self._pose_count
                     recent = sorted([p for p in self._poses if p.stamp >= since]
@@ -970,6 +1005,28 @@ class FeedCore:
                 yield
         finally:
             self._want_poses_from = math.inf
+
+    def _open_loop_start(self, arrival: float) -> float:
+        """When a plan without a camera may start for a part whose front crossed the beam at ``arrival``: it
+        touches the fence barrier_distance / v later and has turned onto a stable edge once its centre of mass
+        has come down by at most r_max - r_min; plus ``catch_margin``."""
+        v = self.cell.belt.speed
+        drop = self.part.max_support_distance - min(e.distance for e in self.edges)
+        return arrival + self.config.barrier_distance / v + drop / v + self.config.catch_margin
+
+    def _vision_lost(self, since: float, arrivals_since: float) -> bool:
+        """A part crossed the barrier after ``arrivals_since``, and no pose (of any type) has come since
+        ``since`` by its open-loop start time + ``vision_timeout``: the camera is silent or blind."""
+        arrivals = [t for t in self._arrivals if t >= arrivals_since - 1e-3]
+        if not arrivals or len(self.recipe.parts) > 1:    # several types: nothing tells which one arrived
+            return False
+        if (self._poses and self._poses[-1].stamp >= since) or (self._unknown and self._unknown[-1].stamp >= since):
+            return False
+        if self.now < self._open_loop_start(arrivals[0]) + self.config.vision_timeout:
+            return False
+        self._lost_arrival = arrivals[0]
+        self._arrivals = deque((t for t in self._arrivals if t > arrivals[0]), maxlen=100)
+        return True
 
     def _let_pass(self, index: int, deadline: float, why: str):
         """Park the fence out of the part's way (the fence's lower limit: along the belt, downstream of the pivot)
@@ -989,39 +1046,47 @@ class FeedCore:
         self._unknown.clear()
 
     def _feed_sensorless(self, index: int, deadline: float):
+        return (yield from self._feed_open_loop(index, deadline, "sensorless"))
+
+    def _feed_combined(self, index: int, deadline: float, arrival: float | None = None):
+        return (yield from self._feed_open_loop(index, deadline, "combined", arrival))
+
+    def _feed_open_loop(self, index: int, deadline: float, kind: str, arrival: float | None = None):
+        """A plan without a camera (sensorless, or combined: the sensorless stages, then the known-start
+        primitives to the feed's goal), started after the part's arrival (``arrival``: already taken, the
+        vision fallback; else the next one)."""
         cfg = self.config
         # from the goal's acceptance (first part) or the previous part's end: the part may cross the barrier
         # while the planner works
         since = self._accepted_at if index == 0 else self._part_done_at
         if len(self.recipe.parts) > 1:
-            raise FeedFailure(ABORTED, f"a sensorless feed cannot tell part types apart: recipe "
+            raise FeedFailure(ABORTED, f"a {kind} feed cannot tell part types apart: recipe "
                               f"{self.recipe.name!r} has {len(self.recipe.parts)} ({', '.join(self.recipe.names)}); "
                               "name one part or a recipe of one", Reason.PLAN_FAILED)
-        plan = yield from self._request_sensorless_plan()
+        plan = yield from (self._request_sensorless_plan() if kind == "sensorless"
+                           else self._request_combined_plan())
         self._current_plan = plan
         self.feedback.primitive_count = len(plan.primitives)
         self.phase = "homing"
         yield from self._move_to(cfg.home_angle, deadline)
-        self.phase = "waiting for a part to arrive"
-        while True:
-            arrivals = [t for t in self._arrivals if t >= since - 1e-3]
-            if arrivals:
-                arrival = arrivals[0]
-                self._arrivals = deque((t for t in self._arrivals if t > arrival), maxlen=100)
-                break
-            self._check(deadline, "waiting for a part to arrive (part/arrival)", Reason.TIMEOUT_PART)
-            yield
-        # the part's front crossed the beam at `arrival`; it touches the fence barrier_distance / v later and has
-        # turned onto a stable edge once its centre of mass has come down by at most r_max - r_min
-        v = self.cell.belt.speed
-        drop = self.part.max_support_distance - min(e.distance for e in self.edges)
-        start = arrival + cfg.barrier_distance / v + drop / v + cfg.catch_margin
-        self._log(f"part {index}: arrival at {arrival:.3f} s; plan starts at {start:.3f} s")
+        if arrival is None:
+            self.phase = "waiting for a part to arrive"
+            while True:
+                arrivals = [t for t in self._arrivals if t >= since - 1e-3]
+                if arrivals:
+                    arrival = arrivals[0]
+                    self._arrivals = deque((t for t in self._arrivals if t > arrival), maxlen=100)
+                    break
+                self._check(deadline, "waiting for a part to arrive (part/arrival)", Reason.TIMEOUT_PART)
+                yield
+        start = max(self._open_loop_start(arrival), self.now)
+        self._log(f"part {index}: arrival at {arrival:.3f} s; {kind} plan starts at {start:.3f} s")
         self.phase = "waiting for the part to reach the fence"
         yield from self._sleep_until(start, deadline, "waiting for the part to reach the fence", Reason.TIMEOUT_PART)
         # no pose sensor: the plan runs open loop and nothing can see whether it ended off the goal (no recovery)
-        attempt = Attempt(index, "plan", (math.nan, math.nan, math.nan), tuple(p.type for p in plan.primitives),
-                          t_start=self.now)
+        fallback = self.running_mode == "sensor_based"
+        attempt = Attempt(index, "fallback" if fallback else "plan", (math.nan, math.nan, math.nan),
+                          tuple(p.type for p in plan.primitives), t_start=self.now)
         self.attempts.append(attempt)
         try:
             if plan.motions:
@@ -1030,7 +1095,9 @@ class FeedCore:
         except FeedFailure as failure:
             self._end_attempt(attempt, failure.code.value, failure.reason)
             raise
-        self._end_attempt(attempt, "ran", "sensorless: no pose sensor checks the end")
+        self._end_attempt(attempt, "ran", f"{kind}: no pose sensor checks the end")
+        if kind == "combined":
+            return self._with_feed_goal(plan)
         return plan
 
     def _run_goal(self, goal: FeedGoal):
@@ -1060,7 +1127,8 @@ class FeedCore:
                 self._current_plan = None
                 self.feedback.part_index = index
                 deadline = self.now + per_part
-                run = self._feed_sensor_based if mode == "sensor_based" else self._feed_sensorless
+                run = {"sensor_based": self._feed_sensor_based, "sensorless": self._feed_sensorless,
+                       "combined": self._feed_combined}[mode]
                 plan = yield from run(index, deadline)
                 self._part_done_at = self.now
                 if plan is None:          # let pass
@@ -1081,8 +1149,8 @@ class FeedCore:
             self.brake()
             result.outcome, result.reason, result.code = failure.outcome, failure.reason, failure.code
             plan = self._current_plan
-            if plan is None and mode == "sensor_based" and None not in self.feed_goal:
-                plan = self._with_feed_goal(Plan(mode="sensor_based", part_name=self.part.name, primitives=(),
+            if plan is None and mode != "sensorless" and None not in self.feed_goal:
+                plan = self._with_feed_goal(Plan(mode=mode, part_name=self.part.name, primitives=(),
                                                  notes=("no plan for this part; the feed's goal",)))
             result.last_plan = plan
             result.duration = self.now - t_start if math.isfinite(t_start) else 0.0
@@ -1092,6 +1160,7 @@ class FeedCore:
             result.outcome, result.reason, result.code = ABORTED, f"{type(exc).__name__}: {exc}", Reason.INTERNAL_ERROR
             self._log(f"feed failed: {result.reason}", "error")
         result.attempts = list(self.attempts)
+        result.fallbacks = sum(a.kind == "fallback" and a.code == "ran" for a in self.attempts)
         if any(a.kind != "plan" for a in result.attempts):
             self._log("attempts: " + "; ".join(f"part {a.part_index} {a.kind}: {a.code}" for a in result.attempts))
         self._want_poses_from = math.inf
@@ -1102,4 +1171,4 @@ class FeedCore:
 
 __all__ = ["ABORTED", "Attempt", "CANCELED", "CancelPlan", "CoreConfig", "Done", "FeedCore", "FeedFailure", "FeedGoal",
            "FeedResult", "Feedback", "Log", "MODES", "Output", "PlanRequest", "PlanResult", "Reason", "SUCCEEDED",
-           "TIMED_OUT", "UNKNOWN_PART"]
+           "TIMED_OUT", "UNKNOWN_PART", "VISION_LOST"]

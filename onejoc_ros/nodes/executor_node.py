@@ -84,6 +84,10 @@ PARAMETERS = (   # name, default, description, range (the CoreConfig fields take
      "rolling onto an edge (vision), at most this long beyond the plan's own settle hold, s (a roll of 25-50 deg "
      "takes 1-1.5 s in the plant)", (0.0, 60.0)),
     ("clear_time", 0.5, "sensor-based: no pose for this long means the previous part is gone, s", (0.0, 60.0)),
+    ("vision_fallback", False, "sensor-based in a combined cell: a part that crossed the barrier and was not seen "
+     "(vision lost) is fed by the combined plan instead (docs/combined.md)", None),
+    ("vision_timeout", 2.0, "with vision_fallback: no pose this long after the part can have come to rest on the "
+     "fence means vision is lost, s", (0.0, 600.0)),
 )
 ACTIONS = {"feed": "plan_feed", "sensorless": "plan_sensorless"}
 CATCH_UP = 5              # command periods a late timer callback sends at most

@@ -16,7 +16,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from onejoc_ros.planning.trajectory import FenceTrajectory
 
 NAN = float("nan")
-MODES = ("sensor_based", "sensorless")
+MODES = ("sensor_based", "sensorless", "combined")   # combined: planning.combined
 SENSOR_BASED_TYPES = ("stable_push", "turn", "jog_in", "jog_out", "convergent_turn")
 SENSORLESS_TYPES = ("catch", "tilt", "push")
 

@@ -1249,6 +1249,9 @@ def feed_context(part: Part, cell: Cell) -> FeedContext:
     only on the part and the cell (stable edges, push function, push-radius tables, the memo of model
     predictions, which are deterministic functions of their arguments), so every plan of the same part in the
     same cell (the executor's replans, another start) reuses it."""
+    from onejoc_ros.planning.combined import sensor_based_cell
+
+    cell = sensor_based_cell(cell)     # a combined cell (centre pivot): its +u half
     key = (part.name, part.hull.tobytes(), part.center_of_mass.tobytes(), part.vertices.tobytes(), repr(cell))
     ctx = _CONTEXTS.get(key)
     if ctx is None:

@@ -915,9 +915,14 @@ def evaluate_stage(part: Part, cell: Cell, edge_indices, alpha: float, regime: s
 
 
 def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "uniform",
-                    min_tilt: float = MIN_TILT) -> SensorlessPlan:
-    """The shortest sensorless plan for ``part`` in ``cell`` (default: the sensorless cell), or PlanningError."""
+                    min_tilt: float = MIN_TILT, final_stop: int = 0) -> SensorlessPlan:
+    """The shortest sensorless plan for ``part`` in ``cell`` (default: the sensorless cell), or PlanningError.
+
+    ``final_stop``: 0, the final tilt goes to the last stage's stop side if it can (else the other); +1 / -1: it
+    must end the part against that stop (the combined cell hands the part on from the +u stop, planning.combined)."""
     cell = default_cell(sensorless=True) if cell is None else cell
+    if final_stop not in (0, 1, -1) or isinstance(final_stop, bool):
+        raise PlanningError(f"final_stop must be 0 (either stop), +1 or -1, got {final_stop!r}")
     fe = cell.fence
     if fe.pivot != "center":
         raise PlanningError(f"cell {cell.name!r} has fence.pivot={fe.pivot!r}: the sensorless plan needs 'center'")
@@ -937,7 +942,7 @@ def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "unifo
         raise search.refusal(cell.name)
     bc = _backchain_plan(search, path)
     log = {(k + 1, tuple(X)): m for k, (X, _, m, _, _) in enumerate(path)}
-    return _assemble(P, bc, log, search.unrestricted)
+    return _assemble(P, bc, log, search.unrestricted, final_stop)
 
 
 def _backchain_plan(search: "_Search", path) -> BackchainPlan:
@@ -956,7 +961,8 @@ def _backchain_plan(search: "_Search", path) -> BackchainPlan:
         initial_spread=_arc(search.per.o, search.per.T)[1])
 
 
-def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | None = None) -> SensorlessPlan:
+def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | None = None,
+              final_stop: int = 0) -> SensorlessPlan:
     cell, fe = P.cell, P.fe
     normals = P.pf.stable_orientations
     prims: list[Primitive] = [Primitive(type="catch", parameters={"fence_angle": 0.0},
@@ -988,7 +994,8 @@ def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | Non
             margin=st.margin, slide_time=m.tilt.slide_time, drift_time=m.drift_time, regime=m.regime,
             speed_window=m.window, tilt_speed=m.tilt.speed, rotation=m.rotation, interval=st.interval,
             roll_time=m.roll_time))
-    final = _final_tilt(P, bc.final_edges, stages[-1].stop_side if stages else -1)
+    final = _final_tilt(P, bc.final_edges, final_stop or (stages[-1].stop_side if stages else -1),
+                        only=bool(final_stop))
     final_normals = tuple(float(normals[i]) for i in bc.final_edges)
     prims.append(Primitive(type="tilt", parameters={"tilt": final.beta, "stop_side": float(-np.sign(final.beta)),
                                                      "tilt_speed": final.speed},
@@ -1016,9 +1023,9 @@ def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | Non
                           unrestricted_length=len(stages) if unrestricted is None else unrestricted)
 
 
-def _final_tilt(P: _Planner, indices, prefer_side: int) -> _Tilt:
+def _final_tilt(P: _Planner, indices, prefer_side: int, only: bool = False) -> _Tilt:
     errors = []
-    for side in (prefer_side, -prefer_side):
+    for side in (prefer_side,) if only else (prefer_side, -prefer_side):
         try:
             return P.tilt(indices, side, f"the final tilt to stop {side:+d}")
         except PlanningError as exc:
