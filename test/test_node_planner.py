@@ -15,7 +15,7 @@ from geometry_msgs.msg import Point
 from onejoc_interfaces.action import PlanFeed, PlanSensorless
 from onejoc_interfaces.msg import PartDescription
 
-from onejoc_ros.cell import default_cell
+from onejoc_ros.cell import default_cell, load_cell
 from onejoc_ros.mechanics import load_part, stable_edges
 from onejoc_ros.nodes.conversions import Pose2D, plan_from_msg, pose_to_msg
 from onejoc_ros.nodes.planner_node import PlannerNode
@@ -194,3 +194,28 @@ def test_infeasible_goal_radius_is_aborted_with_the_reason(planner):
     result, _, status = call(executor, client, PlanFeed, "plan_feed", goal)
     assert not result.success and status == 6
     assert "goal radius" in result.reason
+
+
+def test_combined_plan_is_served_in_a_combined_cell_and_refused_elsewhere(planner):
+    """plan_sensorless with combined = true: the combined plan (planning.combined) to the requested goal radius,
+    the same as the planner's in process; a sensorless cell without fence friction refuses it, naming why."""
+    from onejoc_ros.planning.combined import plan_combined
+
+    _node, client, executor = planner("cell_combined.yaml", "parts/rectangle.yaml")
+    goal = PlanSensorless.Goal(check_cell=True, combined=True, goal_edge=-1, goal_radius=0.09)
+    result, _, _ = call(executor, client, PlanSensorless, "plan_sensorless", goal)
+    assert result.success, result.reason
+    plan = plan_from_msg(result.plan)
+    want = plan_combined(load_part(resolve_config_path("parts/rectangle.yaml")),
+                         load_cell(resolve_config_path("cell_combined.yaml")), None, 0.09).plan
+    assert plan.mode == "combined" and plan.goal_radius == pytest.approx(0.09)
+    assert [p.type for p in plan.primitives] == [p.type for p in want.primitives]
+    assert plan.duration == pytest.approx(want.duration, rel=1e-6)
+
+
+def test_combined_request_in_a_frictionless_sensorless_cell_is_infeasible(planner):
+    _node, client, executor = planner()
+    goal = PlanSensorless.Goal(check_cell=True, combined=True)
+    result, _, status = call(executor, client, PlanSensorless, "plan_sensorless", goal)
+    assert not result.success and "infeasible" in result.reason and "fence friction" in result.reason
+    assert status == 6

@@ -89,7 +89,7 @@ PARAMETERS = (   # name, default, description, range (the CoreConfig fields take
     ("vision_timeout", 2.0, "with vision_fallback: no pose this long after the part can have come to rest on the "
      "fence means vision is lost, s", (0.0, 600.0)),
 )
-ACTIONS = {"feed": "plan_feed", "sensorless": "plan_sensorless"}
+ACTIONS = {"feed": "plan_feed", "sensorless": "plan_sensorless", "combined": "plan_sensorless"}
 CATCH_UP = 5              # command periods a late timer callback sends at most
 
 
@@ -158,6 +158,7 @@ class ExecutorNode(Node):
         self._wake = self.create_guard_condition(lambda: None)
         self._planners = {"feed": ActionClient(self, PlanFeed, "plan_feed"),
                          "sensorless": ActionClient(self, PlanSensorless, "plan_sensorless")}
+        self._planners["combined"] = self._planners["sensorless"]      # plan_sensorless with combined = true
         self._server = ActionServer(self, ExecuteFeed, "execute_feed", execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=lambda _g: CancelResponse.ACCEPT)
         self.get_logger().info(f"ready: mode {mode}, part {part.name}, cell {cell.name}, "
@@ -282,10 +283,12 @@ class ExecutorNode(Node):
     @staticmethod
     def _plan_goal(request: PlanRequest) -> Any:
         """The action goal of a core's plan request."""
-        if request.kind == "sensorless":
-            goal = PlanSensorless.Goal(check_cell=True)
+        if request.kind in ("sensorless", "combined"):
+            goal = PlanSensorless.Goal(check_cell=True, combined=request.kind == "combined")
             if request.part is not None:
                 goal.part = part_to_msg(request.part)
+            goal.goal_edge = -1 if request.goal_edge is None else int(request.goal_edge)
+            goal.goal_radius = 0.0 if request.goal_radius is None else float(request.goal_radius)
             return goal
         goal = PlanFeed.Goal()
         if request.part is not None:           # a recipe's type other than the planner's configured part
@@ -341,7 +344,7 @@ class ExecutorNode(Node):
 
     def destroy_node(self) -> None:
         self._server.destroy()
-        for client in self._planners.values():
+        for client in set(self._planners.values()):
             client.destroy()
         super().destroy_node()
 

@@ -1,4 +1,5 @@
-"""planner_node: the action servers ``plan_feed`` (sensor-based) and ``plan_sensorless``.
+"""planner_node: the action servers ``plan_feed`` (sensor-based) and ``plan_sensorless`` (with ``combined``: the
+combined cell's plan, docs/combined.md).
 
 Parameters (declared with descriptors and ranges):
 - ``part_file`` (string): the configured part (YAML, ``config/parts/*.yaml``), used when a goal's part has no
@@ -33,6 +34,7 @@ from onejoc_ros.cell import Cell, CellError, load_cell
 from onejoc_ros.mechanics import Part, PartError, load_part, stable_edges
 from onejoc_ros.nodes.conversions import part_from_msg, plan_to_msg, pose_from_msg
 from onejoc_ros.nodes.parameters import declare, run_node
+from onejoc_ros.planning.combined import CombinedError, check_combined_cell
 from onejoc_ros.planning.plan import Plan
 from onejoc_ros.stack.description import resolve_config_path
 
@@ -86,6 +88,16 @@ def sensorless_planner() -> Callable[..., Plan]:
 
     def plan(part: Part, cell: Cell | None) -> Plan:
         return sensorless.plan_sensorless(part, cell).plan
+
+    return plan
+
+
+def combined_planner() -> Callable[..., Plan]:
+    """The combined planner: ``f(part, cell, goal_edge, goal_radius)`` (planning.combined)."""
+    from onejoc_ros.planning import combined
+
+    def plan(part: Part, cell: Cell, goal_edge: int | None, goal_radius: float | None) -> Plan:
+        return combined.plan_combined(part, cell, goal_edge, goal_radius).plan
 
     return plan
 
@@ -195,9 +207,12 @@ class PlannerNode(Node):
         try:
             part = self._request_part(goal.part)
             if self.cell.sensorless:
-                raise PlanningRequestError(
-                    f"infeasible: cell {self.cell.name!r} is a sensorless cell (pivot in the middle); "
-                    "sensor-based plans need a cell with the pivot at the end")
+                try:                # a combined cell: the sensor-based planner plans in its +u half
+                    check_combined_cell(self.cell)
+                except CombinedError as exc:
+                    raise PlanningRequestError(
+                        f"infeasible: cell {self.cell.name!r} is a sensorless cell (pivot in the middle) and not a "
+                        f"combined one ({exc}); sensor-based plans need a cell with the pivot at the end") from None
             start = pose_from_msg(goal.start)
             if not all(math.isfinite(v) for v in (start.x, start.y, start.theta)):
                 raise PlanningRequestError(f"invalid start pose ({start.x}, {start.y}, {start.theta})")
@@ -228,6 +243,8 @@ class PlannerNode(Node):
         goal_handle.publish_feedback(PlanSensorless.Feedback(stage="checking the request", progress=0.0))
         try:
             part = self._request_part(goal.part)
+            if goal.combined:
+                return self._execute_combined(goal_handle, goal, part, result)
             if goal.check_cell and not self.cell.sensorless:
                 raise PlanningRequestError(
                     f"infeasible: cell {self.cell.name!r} is not a sensorless cell (pivot {self.cell.fence.pivot!r}); "
@@ -256,6 +273,39 @@ class PlannerNode(Node):
             self.get_logger().info(f"plan_sensorless: {part.name}: {len(plan.primitives)} primitives, "
                                    f"{plan.duration:.2f} s")
         return self._finish(goal_handle, result, plan, part, reason)
+
+    def _execute_combined(self, goal_handle: Any, goal: Any, part: Part, result: Any) -> Any:
+        """plan_sensorless with combined = true: the combined plan to the goal (planning.combined), cached."""
+        try:
+            check_combined_cell(self.cell)
+            edges = stable_edges(part)
+            goal_edge = None if goal.goal_edge < 0 else int(goal.goal_edge)
+            if goal_edge is not None and goal_edge >= len(edges):
+                raise PlanningRequestError(f"infeasible: goal edge {goal_edge} does not exist; part {part.name!r} "
+                                           f"has {len(edges)} stable edges (0..{len(edges) - 1})")
+            if not (math.isfinite(goal.goal_radius) and goal.goal_radius >= 0):
+                raise PlanningRequestError(f"invalid goal radius {goal.goal_radius} m")
+            goal_radius = float(goal.goal_radius) if goal.goal_radius > 0 else None
+        except (PlanningRequestError, CombinedError) as exc:
+            return self._finish(goal_handle, result, None, None, f"infeasible: {exc}" if isinstance(
+                exc, CombinedError) else str(exc))
+        key = (_part_key(part), self.cell, "combined", goal_edge, goal_radius)
+        with self._cache_lock:
+            plan = self._cache.get(key)
+        if plan is None:
+            plan, reason = self._run(goal_handle, PlanSensorless.Feedback, combined_planner(), part, self.cell,
+                                     goal_edge, goal_radius)
+            if plan is None:
+                return self._finish(goal_handle, result, None, None, reason)
+            if self.cache_size > 0:
+                with self._cache_lock:
+                    self._cache[key] = plan
+                    while len(self._cache) > self.cache_size:
+                        self._cache.popitem(last=False)
+        goal_handle.publish_feedback(PlanSensorless.Feedback(stage="done", progress=1.0))
+        self.get_logger().info(f"plan_sensorless (combined): {part.name}: {len(plan.primitives)} primitives, "
+                               f"{plan.duration:.2f} s, goal radius {plan.goal_radius:.4f} m")
+        return self._finish(goal_handle, result, plan, part, "")
 
     def destroy_node(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
