@@ -1,6 +1,6 @@
 """End to end: the whole simulated stack (plant, driver, vision, planner, executor as processes) feeds parts,
 judged by the plant's ground truth (never seen by the stack), in both modes, for the right triangle and one
-more part each. Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal
+more part each, and the combined cell's mode (judged like sensor-based). Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal
 contact radius (within feed.RADIUS_TOL, 5 mm), resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless:
 every part ends on one of the plan's final orientations (up to the push function's period) against the stop
 of the final tilt (feed.STOP_TOL, 4 mm). Each run is bounded (simulated time per part, wall time overall) and
@@ -23,6 +23,9 @@ CASES = [
     ("sensor_based", "parts/rectangle.yaml", 1, 3),
     ("sensorless", "parts/right_triangle.yaml", 1, 1),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
+    # the combined cell (docs/combined.md): the sensorless stages, the hand-over at the +u stop, a jog to the
+    # goal radius, no camera; judged like sensor-based (goal edge at the goal radius)
+    ("combined", "parts/rectangle.yaml", 1, 1),
 ]
 
 
@@ -45,7 +48,7 @@ def test_every_part_ends_at_the_goal(tmp_path, mode, part, count, seed):
     period = edge_period(job.part)       # 2 pi, or pi for the rectangle (one pose on either long edge)
     for p in data["parts"]:
         assert p["outcome"] == "succeeded"
-        if mode == "sensor_based":
+        if mode != "sensorless":
             assert abs(p["contact_radius"] - p["goal_radius"]) <= RADIUS_TOL
             assert min(abs(p["edge_normal"] - p["goal_edge"]) % period,
                        period - abs(p["edge_normal"] - p["goal_edge"]) % period) <= EDGE_TOL

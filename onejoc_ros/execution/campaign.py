@@ -68,8 +68,7 @@ from onejoc_ros.recipe import Recipe, RecipeError, load_recipe
 from onejoc_ros.stack.description import CONFIG_DIR, StackError, load_stack, resolve_config_path
 from onejoc_ros.stack.feed import STACKS, FeedRecord, judge, record_dict, take_plan
 
-COMBINED_STACK = "stack_sim_combined.yaml"      # the combined cell (docs/combined.md)
-MODES = ("sensor_based", "sensorless", "combined")
+MODES = tuple(STACKS)      # sensor_based, sensorless, combined (the combined cell, docs/combined.md)
 CELLS = ("", "combined")        # '' : the mode's own cell (combined mode: the combined cell)
 from onejoc_ros.stack.records import RECORDS, RecordLog, jsonable, sigint_deferred
 
@@ -117,7 +116,7 @@ class Setup:
 
     def __post_init__(self) -> None:
         combined = self.mode == "combined" or self.cell_name == "combined"
-        stack = load_stack(CONFIG_DIR / (COMBINED_STACK if combined else STACKS[self.mode]))
+        stack = load_stack(CONFIG_DIR / STACKS["combined" if combined else self.mode])
         bridge = next(n for n in stack.nodes if n.executable == "sim_bridge")
         executor = next(n for n in stack.nodes if n.executable == "executor_node")
         self.cell: Cell = load_cell(resolve_config_path(executor.parameters["cell_file"]))
@@ -427,7 +426,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
         rec.code = "passed" if rec.success else (result.code.value if result.outcome != "succeeded"
                                                  else "fed_unknown")
     else:
-        judge(rec, part, cell, "sensorless" if mode == "sensorless" else "sensor_based", stop_side)
+        judge(rec, part, cell, mode, stop_side)
         if result.parts_passed:
             rec.success, rec.judgement = False, f"let pass as unknown: {result.reason}"
         rec.code = (Reason.FED.value if rec.success else "passed_known" if result.parts_passed else

@@ -1,7 +1,7 @@
 """``onejoc-feed``: the main job. Starts the simulated plant and the stack, feeds a series of parts, judges each
 by the simulator's ground truth, and writes a summary and plots.
 
-    onejoc-feed [--mode sensor_based|sensorless] [--parts 5] [--seed N] [--part config/parts/right_triangle.yaml]
+    onejoc-feed [--mode sensor_based|sensorless|combined] [--parts 5] [--seed N] [--part config/parts/right_triangle.yaml]
                 [--out out/] [--rtf 3] [--timeout 120] [--servo sim|dynamixel] [--verbose]
 
 For each part: the plant's belt is cleared (``sim/reset``), an ``execute_feed`` goal for one part is sent, and
@@ -51,7 +51,8 @@ EDGE_TOL = math.radians(3.0)     # rad: the true edge on the fence vs the goal e
 RADIUS_TOL = 0.005               # m: the true contact radius vs the goal radius (sensor-based)
 CONTACT_TOL = 0.002              # m: the part's lowest point vs the fence's working face
 STOP_TOL = 0.004                 # m: the part's end vs the stop (sensorless)
-STACKS = {"sensor_based": "stack_sim.yaml", "sensorless": "stack_sim_sensorless.yaml"}
+STACKS = {"sensor_based": "stack_sim.yaml", "sensorless": "stack_sim_sensorless.yaml",
+          "combined": "stack_sim_combined.yaml"}      # combined: the combined cell (docs/combined.md)
 # --servo dynamixel: the same stacks with the driver's real `dynamixel` backend against the plant's emulated
 # XM430-W350 on a pty (dynamixel-sdk, Protocol 2.0; docs/servo.md)
 DYNAMIXEL_STACKS = {"sensor_based": "stack_sim_dynamixel.yaml", "sensorless": "stack_sim_sensorless_dynamixel.yaml"}
@@ -169,7 +170,7 @@ def judge(record: FeedRecord, part: Part, cell: Cell, mode: str, stop_side: floa
     problems = []
     if not -CONTACT_TOL <= tc["gap"] <= CONTACT_TOL:
         problems.append(f"not on the fence (gap {tc['gap'] * 1e3:.1f} mm)")
-    if mode == "sensor_based":
+    if mode != "sensorless":          # sensor_based, combined: the goal edge at the goal radius
         if not math.isfinite(record.goal_edge):
             problems.append("no goal edge (no plan)")
         else:
@@ -359,7 +360,9 @@ class FeedJob:
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
-            raise FeedJobError(f"--mode must be sensor_based or sensorless, got {self.mode!r}")
+            raise FeedJobError(f"--mode must be one of {', '.join(STACKS)}, got {self.mode!r}")
+        if self.servo == "dynamixel" and self.mode not in DYNAMIXEL_STACKS:
+            raise FeedJobError(f"--servo dynamixel has no {self.mode} stack (give --stack)")
         if self.servo not in SERVOS:
             raise FeedJobError(f"--servo must be one of {', '.join(SERVOS)}, got {self.servo!r}")
         if self.stack_file and self.servo != "sim":
@@ -511,7 +514,7 @@ class FeedJob:
         final = (f"({r.final_pose[0]:+.4f}, {r.final_pose[1]:+.4f}, {math.degrees(r.final_pose[2]):+7.1f} deg)"
                  if r.final_pose else "(none)")
         where = f"edge {math.degrees(r.edge_normal):5.1f} deg (err {math.degrees(r.edge_error):.1f} deg)"
-        if self.mode == "sensor_based":
+        if self.mode != "sensorless":
             where += f" r {r.contact_radius * 1e3:5.1f} mm (err {r.radius_error * 1e3:+.1f} mm)"
         elif math.isfinite(r.stop_error):
             where += f", {abs(r.stop_error) * 1e3:.1f} mm from the stop"
@@ -542,7 +545,7 @@ class FeedJob:
             normal = goals[0][0]
             index = min(edges, key=lambda e: angle_off(e.normal, normal, 2 * math.pi)).index
             goal = {"edge": index, "edge_normal": normal,
-                    "radius": goals[0][1] if self.mode == "sensor_based" else None,
+                    "radius": goals[0][1] if self.mode != "sensorless" else None,
                     "final_orientations": list(goals[0]) if self.mode == "sensorless" else [],
                     "same_for_every_part": len(goals) == 1}
         summary = {
@@ -610,7 +613,8 @@ def _bridge_rtf(node: Any) -> float:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="onejoc-feed", description=__doc__.split("\n\n")[0])
-    p.add_argument("--mode", default="sensor_based", help="sensor_based (default) or sensorless")
+    p.add_argument("--mode", default="sensor_based", help="sensor_based (default), sensorless or combined (the "
+                   "combined cell, config/stack_sim_combined.yaml: judged like sensor_based)")
     p.add_argument("--parts", type=int, default=5, help="parts to feed (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial poses (default 0)")
     p.add_argument("--part", default="parts/right_triangle.yaml", help="part file (default the right triangle)")
