@@ -43,6 +43,7 @@ nodes:
       mode: combined
       vision_fallback: true     # mode sensor_based: no pose for an arrived part -> the combined plan
       vision_timeout: 2.0
+      plan_fallback: true       # mode sensor_based: no sensor-based plan from the part's pose -> the combined plan
       cell_file: cell_combined.yaml
       part_file: parts/right_triangle.yaml
       barrier_distance: 0.25    # config/sim_combined.yaml barrier.y

@@ -6,7 +6,7 @@
   (sim_bridge.World) leaves the part there after the plan's final tilt and the hand-over;
 - the core: mode combined asks for the combined plan and runs it open loop after the arrival; with
   vision_fallback a sensor-based feed that gets no pose runs it, not before the open-loop start + vision_timeout,
-  and not at all when a pose comes;
+  and not at all when a pose comes; with plan_fallback, also when the sensor-based planner refuses the pose;
 - end to end in process (onejoc-campaign's run_feed: the same core, fence chain and plant): one combined feed and
   one sensor-based feed with the camera lost, both judged on the goal edge and radius by the plant's truth.
 """
@@ -230,6 +230,22 @@ def test_no_fallback_when_vision_sees_the_part_or_when_it_is_off():
     assert not result.success and result.code is Reason.TIMEOUT_PART and not off.requests
     with pytest.raises(ValueError, match="vision_timeout"):
         CoreConfig(vision_timeout=math.nan)
+
+
+def test_plan_fallback_feeds_a_seen_part_the_sensor_based_planner_refuses():
+    start = resting_pose(0, 0.1)
+    for fallback in (True, False):
+        r = _rig("sensor_based", plan_fallback=fallback)
+        r.pose_fn = lambda t: start
+        r.plans.append(("infeasible: part too close to the pivot to be moved", Reason.PLAN_FAILED))
+        result = r.run(FeedGoal(part_count=1, timeout=60.0))
+        if fallback:
+            assert result.success, result.reason
+            assert [q.kind for q in r.requests] == ["feed", "combined"]
+            assert [(a.kind, a.code) for a in result.attempts] == [("plan", "plan_failed"), ("fallback", "ran")]
+            assert result.fallbacks == 1 and result.last_plan.mode == "combined"
+        else:
+            assert not result.success and result.code is Reason.PLAN_FAILED and len(r.requests) == 1
 
 
 # -- end to end in process: the core, the fence chain and the plant (onejoc-campaign's run_feed) ---------------

@@ -20,7 +20,8 @@ once and started ``barrier_distance / v`` (plus the drop onto an edge and ``catc
 stamp. Combined (a combined cell, planning.combined): the same, with the combined plan (the sensorless stages, a
 hand-over back to 0 against the +u stop, and the sensor-based primitives from the start that leaves the part in,
 to the feed's goal edge and radius), no camera. With ``vision_fallback`` a sensor-based feed that gets no pose for
-a part that crossed the barrier (by its open-loop start time + ``vision_timeout``) runs that combined plan instead.
+a part that crossed the barrier (by its open-loop start time + ``vision_timeout``) runs that combined plan instead;
+with ``plan_fallback``, also one whose part the sensor-based planner refuses to plan for from its settled pose.
 Cancel, a timeout or any failure brakes the fence at the acceleration limit and holds it. Every wait is
 bounded by the per-part timeout (the clock given to step: simulated time in simulation); the waits for a clock
 and for a first fence state by ``plan_timeout`` of the adapter's wall clock.
@@ -122,6 +123,7 @@ class CoreConfig:
     unknown_frames: int = 3                  # frames of an unknown part before it is let pass
     vision_fallback: bool = False            # sensor-based: no pose for an arrived part -> the combined plan
     vision_timeout: float = 2.0              # s beyond the sensorless start time without any pose: vision is lost
+    plan_fallback: bool = False              # sensor-based: no plan from the part's settled pose -> the combined plan
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -834,6 +836,12 @@ class FeedCore:
                 plan, part = yield from self._request_feed_plan(pose)
         except FeedFailure as failure:
             self._end_attempt(attempt, failure.code.value, failure.reason)
+            if failure.code is Reason.PLAN_FAILED and cfg.plan_fallback and len(self.recipe.parts) == 1:
+                # the sensor-based planner refuses this pose (e.g. too close to the pivot, no jog sequence to the
+                # radius): the part rests on the fence at home, where the combined plan's stages start
+                self._log(f"part {index}: no sensor-based plan from its pose ({failure.reason}); the combined plan "
+                          "instead", "warning")
+                return (yield from self._feed_combined(index, deadline, start_now=True))
             raise
         replans = mid_replans = recoveries = 0
         while True:
@@ -1048,13 +1056,15 @@ class FeedCore:
     def _feed_sensorless(self, index: int, deadline: float):
         return (yield from self._feed_open_loop(index, deadline, "sensorless"))
 
-    def _feed_combined(self, index: int, deadline: float, arrival: float | None = None):
-        return (yield from self._feed_open_loop(index, deadline, "combined", arrival))
+    def _feed_combined(self, index: int, deadline: float, arrival: float | None = None, start_now: bool = False):
+        return (yield from self._feed_open_loop(index, deadline, "combined", arrival, start_now))
 
-    def _feed_open_loop(self, index: int, deadline: float, kind: str, arrival: float | None = None):
+    def _feed_open_loop(self, index: int, deadline: float, kind: str, arrival: float | None = None,
+                        start_now: bool = False):
         """A plan without a camera (sensorless, or combined: the sensorless stages, then the known-start
         primitives to the feed's goal), started after the part's arrival (``arrival``: already taken, the
-        vision fallback; else the next one)."""
+        vision fallback; else the next one), or at once (``start_now``: the plan fallback, the part seen at rest
+        on the fence at home)."""
         cfg = self.config
         # from the goal's acceptance (first part) or the previous part's end: the part may cross the barrier
         # while the planner works
@@ -1069,7 +1079,9 @@ class FeedCore:
         self.feedback.primitive_count = len(plan.primitives)
         self.phase = "homing"
         yield from self._move_to(cfg.home_angle, deadline)
-        if arrival is None:
+        if start_now:
+            arrival = -math.inf
+        elif arrival is None:
             self.phase = "waiting for a part to arrive"
             while True:
                 arrivals = [t for t in self._arrivals if t >= since - 1e-3]
@@ -1080,7 +1092,8 @@ class FeedCore:
                 self._check(deadline, "waiting for a part to arrive (part/arrival)", Reason.TIMEOUT_PART)
                 yield
         start = max(self._open_loop_start(arrival), self.now)
-        self._log(f"part {index}: arrival at {arrival:.3f} s; {kind} plan starts at {start:.3f} s")
+        self._log(f"part {index}: " + ("at rest on the fence" if start_now else f"arrival at {arrival:.3f} s")
+                  + f"; {kind} plan starts at {start:.3f} s")
         self.phase = "waiting for the part to reach the fence"
         yield from self._sleep_until(start, deadline, "waiting for the part to reach the fence", Reason.TIMEOUT_PART)
         # no pose sensor: the plan runs open loop and nothing can see whether it ended off the goal (no recovery)

@@ -88,6 +88,8 @@ PARAMETERS = (   # name, default, description, range (the CoreConfig fields take
      "(vision lost) is fed by the combined plan instead (docs/combined.md)", None),
     ("vision_timeout", 2.0, "with vision_fallback: no pose this long after the part can have come to rest on the "
      "fence means vision is lost, s", (0.0, 600.0)),
+    ("plan_fallback", False, "sensor-based in a combined cell: a part the sensor-based planner refuses to plan "
+     "for from its settled pose is fed by the combined plan instead (docs/combined.md)", None),
 )
 ACTIONS = {"feed": "plan_feed", "sensorless": "plan_sensorless", "combined": "plan_sensorless"}
 CATCH_UP = 5              # command periods a late timer callback sends at most
