@@ -95,7 +95,10 @@ def sim_file(mode):
 def test_bad_arguments_are_named(capsys):
     for argv, word in ((["--mode", "teleport"], "--mode"), (["--parts", "0"], "--parts"),
                        (["--jobs", "0"], "--jobs"), (["--part", "no/such/part.yaml"], "--part"),
-                       (["--timeout", "nan"], "--timeout")):
+                       (["--timeout", "nan"], "--timeout"), (["--cell", "moon"], "--cell"),
+                       (["--mode", "sensorless", "--cell", "combined"], "--cell combined"),
+                       (["--cell", "combined", "--vision-lost", "1.5"], "--vision-lost"),
+                       (["--vision-lost", "0.5"], "--vision-lost needs")):
         assert main(argv) == 2
         assert word in capsys.readouterr().err
     with pytest.raises(CampaignError):
