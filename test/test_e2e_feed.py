@@ -1,6 +1,6 @@
 """End to end: the whole simulated stack (plant, driver, vision, planner, executor as processes) feeds parts,
 judged by the plant's ground truth (never seen by the stack), in both modes, for the right triangle and one
-more part each, and the combined cell's mode (judged like sensor-based). Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal
+more part each, and the combined cell's mode and vision fallback (judged like sensor-based). Sensor-based: every part ends on the plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal
 contact radius (within feed.RADIUS_TOL, 5 mm), resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless:
 every part ends on one of the plan's final orientations (up to the push function's period) against the stop
 of the final tilt (feed.STOP_TOL, 4 mm). Each run is bounded (simulated time per part, wall time overall) and
@@ -53,3 +53,30 @@ def test_every_part_ends_at_the_goal(tmp_path, mode, part, count, seed):
             assert min(abs(p["edge_normal"] - p["goal_edge"]) % period,
                        period - abs(p["edge_normal"] - p["goal_edge"]) % period) <= EDGE_TOL
     assert summary["succeeded"] == count
+
+
+def test_a_sensor_based_feed_falls_back_when_vision_is_lost(tmp_path):
+    """The combined stack without vision_node (the camera silent): a sensor-based goal gets no pose for the part
+    that crossed the barrier, the executor runs the combined plan instead (vision fallback, docs/combined.md), and
+    the part ends on the goal edge at the goal radius."""
+    import yaml
+
+    from onejoc_ros.stack.description import CONFIG_DIR
+    from onejoc_ros.stack.feed import CONTACT_TOL
+
+    data = yaml.safe_load((CONFIG_DIR / "stack_sim_combined.yaml").read_text())
+    data["nodes"] = [n for n in data["nodes"] if n["executable"] != "vision_node"]
+    for n in data["nodes"]:
+        n["parameter_files"] = [str(CONFIG_DIR / f) for f in n.get("parameter_files", [])]
+    stack = tmp_path / "stack_blind.yaml"
+    stack.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    job = FeedJob(mode="sensor_based", parts=1, seed=1, part_file="parts/rectangle.yaml", out=out, rtf=3.0,
+                  timeout=150.0, echo=False, startup_timeout=90.0, stack_file=str(stack))
+    summary = job.run()
+    part = json.loads((out / "summary.json").read_text())["parts"][0]
+    log = (out / "logs" / "executor_node.log").read_text(errors="replace")
+    assert part["success"], part["judgement"] + "\n" + "\n".join(log.splitlines()[-25:])
+    assert "vision lost" in log and part["plan"]["mode"] == "combined"
+    assert abs(part["contact_radius"] - part["goal_radius"]) <= RADIUS_TOL and abs(part["contact_gap"]) <= CONTACT_TOL
+    assert summary["succeeded"] == 1
