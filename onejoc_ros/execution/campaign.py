@@ -1,7 +1,7 @@
 """``onejoc-campaign``: many feeds in one process per worker, as fast as the CPU allows (no ROS, no pacing).
 
-    onejoc-campaign [--mode sensor_based|sensorless|combined] [--part config/parts/right_triangle.yaml] [--parts 20]
-                    [--seed 0] [--out out/campaign] [--jobs 1] [--timeout 120]
+    onejoc-campaign [--mode sensor_based|sensorless|combined] [--part config/parts/right_triangle.yaml]
+                    [--parts 20] [--seed 0] [--out out/campaign] [--jobs 1] [--timeout 120]
                     [--recipe recipes/mixed_three.yaml [--unknown-every K]] [--cell combined [--vision-lost P]]
 
 Each feed is one part: the same :class:`~onejoc_ros.execution.FeedCore` as ``executor_node`` (with the stack's
@@ -36,7 +36,8 @@ a seeded random part not in the recipe), vision identifies each part first (``Re
 has ``per_type`` (feeds, right, identified as, failures; a foreign part is right when let pass). ``--mode combined``
 runs the combined cell's stack (``config/stack_sim_combined.yaml``, docs/combined.md): the combined plan, no camera,
 judged like a sensor-based feed (goal edge and radius). ``--cell combined`` runs a sensor-based feed in that cell,
-with the vision fallback; ``--vision-lost P``: the camera is silent for a seeded share P of the feeds (P = 1: all). Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
+with the vision fallback; ``--vision-lost P``: the camera is silent for a seeded share P of the feeds (P = 1: all).
+Exit code 0 when every part was fed, 1 otherwise, 2 for bad arguments.
 """
 from __future__ import annotations
 
