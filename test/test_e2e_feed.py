@@ -5,7 +5,8 @@ the combined cell's mode and vision fallback (judged like sensor-based). Sensor-
 plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal contact radius (within feed.RADIUS_TOL, 5 mm),
 resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless: every part ends on one of the plan's final
 orientations (up to the push function's period) against the stop of the final tilt
-(feed.STOP_TOL, 4 mm). Each run is bounded (simulated time per part, wall time overall) and the stack's
+(feed.STOP_TOL, 4 mm). Each run is bounded (simulated time per part; wall time for the start-up and a clock that
+stands still) and the stack's
 processes are stopped by the job (the runner kills whatever is left)."""
 from __future__ import annotations
 
