@@ -52,6 +52,7 @@ class Rig:
     cancels: list = field(default_factory=list)
     result: object = None
     hooks: list = field(default_factory=list)          # (condition(rig), action(rig)) run once each
+    mute_until: float = -1.0                           # no setpoint is sampled before this (a stalled adapter)
 
     def run(self, goal: FeedGoal, limit: float = 200.0):
         core = self.core
@@ -90,7 +91,7 @@ class Rig:
                     self.feedback.append(out)
                 elif isinstance(out, Done):
                     self.result = out.result
-            if k % 5 == 0:
+            if k % 5 == 0 and self.t >= self.mute_until:
                 command = core.setpoint(self.t)
                 if command is not None:
                     self.commands.append((self.t, *command))
@@ -359,6 +360,86 @@ def test_a_fence_that_does_not_follow_aborts_the_feed():
     r.hooks.append((lambda rg: bool(rg.requests), lambda rg: setattr(rg, "stuck", True)))
     result = r.run(FeedGoal(part_count=1, timeout=60.0))
     assert result.outcome == "aborted" and result.code is Reason.FENCE_NOT_FOLLOWING
+
+
+def _slow_push_rig():
+    r = rig()
+    slow = Primitive("stable_push", {"angle": 1.4}, (FenceMotion.move(1.4, 0.8, carrying=True),),
+                     edge_before=EDGES[0].normal, edge_after=EDGES[0].normal, radius_before=0.1, radius_after=0.1)
+    r.plans.append(make_plan([slow]))
+    r.pose_fn = lambda t: resting_pose(0, 0.1)
+    return r
+
+
+def _pushing(rg) -> bool:
+    return bool(rg.commands) and rg.commands[-1][2] > 0.79
+
+
+@pytest.mark.parametrize("state, code", [("estopped", Reason.ESTOP), ("fault", Reason.FENCE_FAULT)])
+def test_an_estop_or_fault_of_the_driver_ends_the_goal_and_nothing_is_commanded_after_it(state, code):
+    r = _slow_push_rig()
+    r.hooks.append((_pushing, lambda rg: rg.core.on_driver_state(state, "e-stop service", rg.t)))
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.outcome == "aborted" and result.code is code and "latched until fence/reset" in result.reason
+    assert r.commands[-1][2] > 0.79                     # no brake of its own: the driver brakes
+    assert r.core.setpoint(r.t + 0.01) is None          # and no hold to move the fence to after a reset
+    # latched: the next goal aborts at once, before it commands anything
+    r.result, n = None, len(r.commands)
+    again = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert again.code is code and len(r.commands) == n and not r.requests[1:]
+    # reset: the next goal starts from where the fence is measured
+    r.core.on_driver_state("waiting", "reset service", r.t)
+    r.result, r.q = None, 0.37
+    r.plans.append(make_plan([push(0.3, 0, 0.1)]))
+    fed = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert fed.code is Reason.FED, fed.reason
+    assert r.commands[n][1] == pytest.approx(0.37, abs=0.02)    # homing starts at the measured fence
+
+
+def test_an_estop_while_planning_withdraws_the_request():
+    r = rig()
+    r.plan_delay = 5.0
+    r.plans.append(make_plan([push(0.3, 0, 0.1)]))
+    r.pose_fn = lambda t: resting_pose(0, 0.1)
+    r.hooks.append((lambda rg: bool(rg.requests), lambda rg: rg.core.on_driver_state("estopped", "button", rg.t)))
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.code is Reason.ESTOP and r.cancels == [r.requests[0].id]
+
+
+def test_an_estop_and_reset_between_two_steps_still_ends_the_goal():
+    r = _slow_push_rig()
+    r.hooks.append((_pushing, lambda rg: (rg.core.on_driver_state("estopped", "button", rg.t),
+                                          rg.core.on_driver_state("waiting", "reset service", rg.t))))
+    assert r.run(FeedGoal(part_count=1, timeout=60.0)).code is Reason.ESTOP
+
+
+def test_a_watchdog_hold_mid_motion_is_a_stalled_stream_a_hold_at_rest_is_not():
+    r = _slow_push_rig()
+    # at rest (homing done, waiting for the plan): the driver's hold is harmless
+    r.hooks.append((lambda rg: bool(rg.requests), lambda rg: rg.core.on_driver_state("timed_out", "no command", rg.t)))
+    r.hooks.append((_pushing, lambda rg: rg.core.on_driver_state("timed_out", "no command", rg.t)))
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.outcome == "aborted" and result.code is Reason.COMMAND_STALLED, result.reason
+    # it holds where the fence is measured, not where its own braked command would go
+    q, w = r.core.setpoint(r.t + 0.01)
+    assert (q, w) == (pytest.approx(r.q, abs=1e-12), 0.0)
+
+
+def test_a_gap_in_its_own_command_stream_mid_motion_ends_the_goal_stalled():
+    r = _slow_push_rig()
+    r.hooks.append((_pushing, lambda rg: setattr(rg, "mute_until", rg.t + 0.3)))   # the adapter samples nothing
+    result = r.run(FeedGoal(part_count=1, timeout=60.0))
+    assert result.code is Reason.COMMAND_STALLED and "no command for" in result.reason, result.reason
+    # a shorter gap than command_stall_timeout is not one
+    r = _slow_push_rig()
+    r.hooks.append((_pushing, lambda rg: setattr(rg, "mute_until", rg.t + 0.15)))
+    short = r.run(FeedGoal(part_count=1, timeout=5.0))     # (it ends waiting for a pose resting at 1.4 rad)
+    assert short.code is Reason.TIMEOUT_SETTLE and max(c[1] for c in r.commands) == pytest.approx(1.4)
+
+
+def test_a_bad_driver_state_is_refused_by_name():
+    with pytest.raises(ValueError, match="fence driver state must be one of"):
+        rig().core.on_driver_state("exploded", "", 0.0)
 
 
 def test_a_fence_that_cannot_get_home_times_out():

@@ -9,6 +9,8 @@ events in                                        outputs out
 - :meth:`on_arrival` (light barrier stamp)         by the adapter on its command grid (``command_rate``)
 - :meth:`on_joint_state` (measured fence)        - :class:`PlanRequest` / :class:`CancelPlan`: a plan to ask for
 - :meth:`on_plan_result` (:class:`PlanResult`)     (its answer comes back through on_plan_result)
+- :meth:`on_driver_state` (the fence driver's
+  supervisor state, on every transition)
 - :meth:`cancel`, :meth:`shutdown`               - :class:`Feedback`, :class:`Log`, :class:`Done` (the result)
 - :meth:`step` (now): the clock tick              returned by :meth:`step`
 
@@ -17,7 +19,13 @@ plan, streams it in sections (:func:`plan_sections`) that end after each catch (
 rolling) and after primitives that end with a caught part (compare the settled pose with the prediction: off
 it, replan from the measured pose, at most ``max_replans`` times). Sensorless: the part's plan is asked for
 once and started ``barrier_distance / v`` (plus the drop onto an edge and ``catch_margin``) after the arrival
-stamp. Cancel, a timeout or any failure brakes the fence at the acceleration limit and holds it. Every wait is
+stamp. Cancel, a timeout or any failure brakes the fence at the acceleration limit and holds it. The fence driver's
+state (:meth:`on_driver_state`) ends a goal at once: an e-stop (code ``estop``) or a driver fault
+(``fence_fault``) at any time of the goal, also one latched before it started (the goal aborts at once until the
+driver is reset), and the driver's watchdog hold while the fence should be moving (``command_stalled``; the core
+also sees the stall itself: its command stream sampled nothing for ``command_stall_timeout`` mid-motion). Those
+three do not command a brake of their own: the driver has braked already, and a hold streamed at the core's
+braked angle would make the fence move there after a reset; the stall holds where the fence is measured. Every wait is
 bounded by the per-part timeout (the clock given to step: simulated time in simulation); the waits for a clock
 and for a first fence state by ``plan_timeout`` of the adapter's wall clock.
 
@@ -70,7 +78,15 @@ class Reason(str, Enum):
     TIMEOUT_FENCE = "timeout_fence"              # the fence did not reach its commanded angle
     TIMEOUT_RUNNING = "timeout_running"          # the per-part time ran out while a plan ran
     TIMEOUT_CLEAR = "timeout_clear"              # the previous part did not leave the fence
+    ESTOP = "estop"                              # the fence driver was e-stopped (latched until fence/reset)
+    FENCE_FAULT = "fence_fault"                  # the fence driver faulted (lost link, hardware error, jam)
+    COMMAND_STALLED = "command_stalled"          # the command stream stopped mid-motion: the watchdog held the fence
+    BAD_GOAL = "bad_goal"                        # the goal itself is invalid (its recipe, its timeout)
     INTERNAL_ERROR = "internal_error"            # a bug (the text is the exception)
+
+
+DRIVER_STATES = ("waiting", "active", "timed_out", "estopped", "fault")   # fence.supervisor.SupervisorState values
+DRIVER_LATCHED = {"estopped": Reason.ESTOP, "fault": Reason.FENCE_FAULT}
 
 
 class FeedFailure(Exception):
@@ -115,6 +131,8 @@ class CoreConfig:
     clear_time: float = 0.5
     pass_radius: float = 0.08                # m, an unknown part's largest reach from its silhouette centroid
     unknown_frames: int = 3                  # frames of an unknown part before it is let pass
+    command_stall_timeout: float = 0.2       # s: no command sampled for this long mid-motion (the driver's
+                                             # watchdog_timeout): the stream stalled, the driver held the fence
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -223,6 +241,7 @@ class Done:
 
 
 Output = PlanRequest | CancelPlan | Feedback | Log | Done
+DRIVER_CODES = (Reason.ESTOP, Reason.FENCE_FAULT, Reason.COMMAND_STALLED)
 
 
 # -- the core ---------------------------------------------------------------------------------------------
@@ -271,6 +290,10 @@ class FeedCore:
         self._results: dict[int, PlanResult] = {}
         self.feedback = Feedback()
         self.attempts: list[Attempt] = []        # of the running (or last) goal
+        self.driver_state: tuple[str, str, float] | None = None    # (state, reason, since) of the fence driver
+        self._driver_events: deque[tuple[str, str, float]] = deque(maxlen=100)
+        self._motion_since: float | None = None  # the fence is streamed a motion since (None: a hold or nothing)
+        self._last_sample: float | None = None   # stamp of the last setpoint sampled
 
     # -- the goal's life -----------------------------------------------------------------------------------
     @property
@@ -295,6 +318,7 @@ class FeedCore:
             self.wall = now if wall is None else wall
         self._goal = goal
         self._cancel = False
+        self._driver_events.clear()          # only the current state counts from before the goal
         self._results.clear()
         self._idle_since = None
         self.feedback = Feedback()
@@ -393,6 +417,16 @@ class FeedCore:
     def on_plan_result(self, result: PlanResult) -> None:
         self._results[result.id] = result
 
+    def on_driver_state(self, state: str, reason: str, stamp: float) -> None:
+        """The fence driver's supervisor state (``DRIVER_STATES``) since ``stamp`` (its clock, s) and why: give
+        every transition, in order. An e-stop or fault during a goal ends it (``estop`` / ``fence_fault``), also one
+        the goal started in; a watchdog hold (``timed_out``) stamped while the fence was moving ends it
+        ``command_stalled``."""
+        if state not in DRIVER_STATES:
+            raise ValueError(f"fence driver state must be one of {DRIVER_STATES}, got {state!r}")
+        self.driver_state = (state, str(reason), float(stamp))
+        self._driver_events.append(self.driver_state)
+
     def wants_poses(self, stamp: float) -> bool:
         """Whether a pose of an image taken at ``stamp`` can matter (an adapter may skip the camera otherwise):
         while the core waits for a pose and over the end of a catch's hold."""
@@ -409,14 +443,17 @@ class FeedCore:
             return None
         q, w = self._source(t - self._source_t0)
         q, w = float(q), float(w)
+        self._last_sample = t
         self._last_command = (q, w)
         self._sent.append((t, q))
         self.commands_sent += 1
         return q, w
 
-    def _stream(self, source: Callable[[float], tuple[float, float]] | None, t0: float | None = None) -> None:
+    def _stream(self, source: Callable[[float], tuple[float, float]] | None, t0: float | None = None,
+                motion: bool = False) -> None:
         self._source = source
         self._source_t0 = self.now if t0 is None else t0
+        self._motion_since = self.now if motion else None
 
     def _hold(self, angle: float) -> None:
         self._stream(lambda _t: (angle, 0.0))
@@ -428,6 +465,19 @@ class FeedCore:
         if self._fence is not None:
             return self._fence[0], self._fence[1]
         return self.config.home_angle, 0.0
+
+    def _stop_after(self, code: Reason) -> None:
+        """Stop the fence after a failure: brake at the acceleration limit from the commanded motion; after an
+        e-stop or a driver fault command nothing (the driver has braked and ignores commands until a reset; a
+        hold streamed at the core's own braked angle would move the fence there after the reset); after a stalled
+        stream hold where the fence is measured (the driver held it there, the plan's timeline is lost)."""
+        if code in DRIVER_LATCHED.values():
+            self._stream(None)
+            self._last_command = None
+        elif code is Reason.COMMAND_STALLED and self._fence is not None:
+            self._hold(self._fence[0])
+        else:
+            self.brake()
 
     def brake(self) -> float:
         """Stop the fence safely from its commanded motion; returns the angle it will hold."""
@@ -444,11 +494,40 @@ class FeedCore:
         self._out.append(replace(self.feedback))
 
     # -- waiting (generators: each ``yield`` waits for the next step) ------------------------------------------
+    def _check_driver(self) -> None:
+        """End the goal on an e-stop or fault of the fence driver (now or since the goal started) and on its
+        watchdog hold, or a stall of the command stream, while the fence should be moving."""
+        state = self.driver_state
+        if state is not None and state[0] in DRIVER_LATCHED:
+            self._raise_driver(state)
+        while self._driver_events:
+            event = self._driver_events.popleft()
+            if event[0] in DRIVER_LATCHED:
+                self._raise_driver(event)
+            if event[0] == "timed_out" and self._motion_since is not None and event[2] >= self._motion_since:
+                raise FeedFailure(ABORTED, f"the command stream stalled mid-motion: the fence driver held the "
+                                  f"fence at {event[2]:.3f} s ({event[1]})", Reason.COMMAND_STALLED)
+        since, last = self._motion_since, self._last_sample
+        if since is not None and last is not None and last >= since:
+            gap = self.now - last
+            if gap > self.config.command_stall_timeout:
+                raise FeedFailure(ABORTED, f"the command stream stalled mid-motion: no command for {gap:.3f} s "
+                                  f"(more than {self.config.command_stall_timeout:g} s: the fence driver's "
+                                  "watchdog holds the fence)", Reason.COMMAND_STALLED)
+
+    @staticmethod
+    def _raise_driver(event: tuple[str, str, float]) -> None:
+        state, reason, stamp = event
+        what = "e-stopped" if state == "estopped" else "faulted"
+        raise FeedFailure(ABORTED, f"the fence driver {what} at {stamp:.3f} s: {reason} (latched until "
+                          "fence/reset)", DRIVER_LATCHED[state])
+
     def _check(self, deadline: float, what: str, code: Reason) -> None:
         if self._cancel:
             raise FeedFailure(CANCELED, "canceled", Reason.CANCELED)
         if self._shutdown:
             raise FeedFailure(ABORTED, "shutting down", Reason.SHUTDOWN)
+        self._check_driver()
         if self.now > deadline:
             raise FeedFailure(TIMED_OUT, f"timed out {what}", code)
 
@@ -493,7 +572,7 @@ class FeedCore:
             traj = trajectory_from_motions([FenceMotion.move(angle, label="home")], q, fence.max_speed,
                                            fence.max_acceleration)
             t0 = self.now
-            self._stream(traj.at, t0)
+            self._stream(traj.at, t0, motion=True)
             yield from self._sleep_until(t0 + traj.duration, deadline, "moving the fence", Reason.TIMEOUT_FENCE)
         self._hold(angle)
         yield from self._wait_fence_at(angle, deadline)
@@ -585,6 +664,11 @@ class FeedCore:
                 raise FeedFailure(CANCELED, "canceled", Reason.CANCELED)
             if self._shutdown:
                 raise FeedFailure(ABORTED, "shutting down", Reason.SHUTDOWN)
+            try:
+                self._check_driver()
+            except FeedFailure:
+                self._out.append(CancelPlan(request.id))
+                raise
             yield
         result = self._results.pop(request.id)
         if result.plan is None:
@@ -659,7 +743,7 @@ class FeedCore:
         offset = trajectory_from_motions(motions[:section.first], 0.0, fence.max_speed, fence.max_acceleration,
                                          indices[:section.first]).duration if section.first else 0.0
         t0 = self.now
-        self._stream(traj.at, t0)
+        self._stream(traj.at, t0, motion=True)
         if section.kind == "catch" and self.running_mode == "sensor_based":
             # the catch's wait counts poses from the end of its hold: the camera must look from then on
             self._want_poses_from = t0 + traj.duration - max(0.0, min(motions[section.last].duration, 0.5))
@@ -679,9 +763,10 @@ class FeedCore:
         try:
             yield from self._sleep_until(t0 + traj.duration, deadline, "running the plan", Reason.TIMEOUT_RUNNING,
                                          publish, 1.0 / self.config.feedback_rate)
-        except FeedFailure:
+        except FeedFailure as failure:
             self._want_poses_from = math.inf
-            self.brake()
+            if failure.code not in DRIVER_CODES:
+                self.brake()
             raise
         self._hold(traj.end_angle)
         publish(self.now)
@@ -1078,7 +1163,7 @@ class FeedCore:
                                                                      if result.parts_passed else "")
                       + f" in {result.duration:.2f} s")
         except FeedFailure as failure:
-            self.brake()
+            self._stop_after(failure.code)
             result.outcome, result.reason, result.code = failure.outcome, failure.reason, failure.code
             plan = self._current_plan
             if plan is None and mode == "sensor_based" and None not in self.feed_goal:
@@ -1100,6 +1185,6 @@ class FeedCore:
         self._out.append(Done(result))
 
 
-__all__ = ["ABORTED", "Attempt", "CANCELED", "CancelPlan", "CoreConfig", "Done", "FeedCore", "FeedFailure", "FeedGoal",
+__all__ = ["ABORTED", "Attempt", "CANCELED", "CancelPlan", "CoreConfig", "DRIVER_STATES", "Done", "FeedCore", "FeedFailure", "FeedGoal",
            "FeedResult", "Feedback", "Log", "MODES", "Output", "PlanRequest", "PlanResult", "Reason", "SUCCEEDED",
            "TIMED_OUT", "UNKNOWN_PART"]
