@@ -2,7 +2,8 @@
 
 A thin adapter of the feed sequencer :class:`onejoc_ros.execution.FeedCore` (wait for a settled pose, plan, run
 sections, hold after catches, check, replan, the sensorless arrival timing, brake, timeouts) to topics/actions:
-``part/pose`` (PartPose), ``part/arrival`` (std_msgs/Header) and ``joint_states`` are the core's events; a timer
+``part/pose`` (PartPose), ``part/arrival`` (std_msgs/Header), ``joint_states`` and the fence driver's
+``fence/status`` (diagnostic_msgs/DiagnosticStatus: e-stop, fault, watchdog hold) are the core's events; a timer
 at ``command_rate`` on the node's clock (sim time with ``use_sim_time``) steps the core and publishes its setpoints
 on ``fence/command`` (FenceCommand) stamped on the command grid, and a wall-clock timer steps it too (the waits
 for a clock, the planner, cancels); the core's plan requests go to ``plan_feed`` / ``plan_sensorless``
@@ -29,6 +30,7 @@ from rclpy.task import Future
 from onejoc_interfaces.action import ExecuteFeed, PlanFeed, PlanSensorless
 from onejoc_interfaces.msg import FenceCommand, PartPose
 from onejoc_interfaces.msg import Plan as PlanMsg
+from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
@@ -42,7 +44,7 @@ from onejoc_ros.recipe import RecipeError, load_recipe_or_part
 from onejoc_ros.nodes.conversions import (fence_command_msg, fence_from_joint_state, part_from_msg, part_to_msg,
                                           plan_from_msg, plan_to_msg, pose_from_msg, pose_to_msg, time_to_seconds)
 from onejoc_ros.nodes.parameters import declare, run_node
-from onejoc_ros.nodes.qos import ARRIVAL_QOS
+from onejoc_ros.nodes.qos import ARRIVAL_QOS, STATUS_QOS
 from onejoc_ros.stack.description import resolve_config_path
 
 R = math.radians
@@ -84,8 +86,12 @@ PARAMETERS = (   # name, default, description, range (the CoreConfig fields take
      "rolling onto an edge (vision), at most this long beyond the plan's own settle hold, s (a roll of 25-50 deg "
      "takes 1-1.5 s in the plant)", (0.0, 60.0)),
     ("clear_time", 0.5, "sensor-based: no pose for this long means the previous part is gone, s", (0.0, 60.0)),
+    ("command_stall_timeout", 0.2, "no command sampled for this long while the fence should move (the process "
+     "stalled): the fence driver's watchdog has held the fence, the goal ends command_stalled, s (the driver's "
+     "watchdog_timeout)", (0.01, 60.0)),
 )
 ACTIONS = {"feed": "plan_feed", "sensorless": "plan_sensorless"}
+PLANNER_SILENCE = 10.0    # s (wall) default of planner_silence_timeout
 CATCH_UP = 5              # command periods a late timer callback sends at most
 
 
@@ -97,6 +103,9 @@ class _PendingPlan:
     sent: Any = None                 # send_goal future
     handle: Any = None               # ClientGoalHandle
     result: Any = None               # get_result future
+    first: float = math.nan          # wall time it was first sent (the resends are bounded by plan_timeout from it)
+    heard: float = math.nan          # wall time of the planner's last sign of life for it (accept, feedback)
+    sends: int = 0
 
 
 class ExecutorNode(Node):
@@ -118,6 +127,11 @@ class ExecutorNode(Node):
             values[name] = declare(self, name, default, description, **{key: bounds})
         self.command_rate = values["command_rate"]
         self.plan_timeout = values["plan_timeout"]
+        self.planner_silence = declare(self, "planner_silence_timeout", PLANNER_SILENCE, "wall s without an answer "
+                                       "to a plan goal being sent, or without feedback from the planner working on "
+                                       "it (it sends some every feedback_period, 0.2 s): the planner is presumed "
+                                       "gone (killed, restarted) and the request is sent again, within plan_timeout "
+                                       "of its first sending; each resend waits twice as long as the one before", float_range=(0.5, 600.0))
         try:
             cell = load_cell(resolve_config_path(cell_file))
         except (CellError, FileNotFoundError) as exc:
@@ -144,6 +158,7 @@ class ExecutorNode(Node):
         self.create_subscription(PartPose, "part/pose", self._on_pose, qos_profile_sensor_data)
         self.create_subscription(Header, "part/arrival", self._on_arrival, ARRIVAL_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, qos_profile_sensor_data)
+        self.create_subscription(DiagnosticStatus, "fence/status", self._on_driver_status, STATUS_QOS)
         self.command_pub = self.create_publisher(
             FenceCommand, "fence/command", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
         # every plan the executor runs (first plan and replans), latched for late joiners (viz_node, bags)
@@ -192,6 +207,14 @@ class ExecutorNode(Node):
         if state is not None:
             self.core.on_joint_state(state[0], state[1], self.now())
 
+    def _on_driver_status(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        try:
+            self.core.on_driver_state(values.get("state", ""), values.get("reason", ""),
+                                      float(values.get("stamp", "nan")))
+        except ValueError as exc:
+            self.get_logger().warning(f"fence/status ignored: {exc}")
+
     def _on_timer(self) -> None:
         """Step the core, then publish the commands of the command grid (multiples of the period) up to now, each
         stamped with its grid time, so the stream is regular in (simulated) time whatever the callback's latency:
@@ -238,21 +261,60 @@ class ExecutorNode(Node):
         if self._pending:
             self._service_plans()
 
+    def _send_plan(self, p: _PendingPlan, client: ActionClient) -> None:
+        now = time.monotonic()
+
+        def heard(_msg: Any) -> None:
+            if p.sent is sent:
+                p.heard = time.monotonic()
+        sent = client.send_goal_async(self._plan_goal(p.request), feedback_callback=heard)
+        p.sent, p.since, p.heard, p.handle, p.result = sent, now, now, None, None
+        p.sends += 1
+        if not math.isfinite(p.first):
+            p.first = now
+
+    def _presumed_gone(self, p: _PendingPlan, what: str) -> bool:
+        """Whether the planner has been silent on ``p`` for planner_silence_timeout (then the request is dropped on
+        the old planner, to be sent again; False when plan_timeout since its first sending is up: that is a
+        timeout)."""
+        now = time.monotonic()
+        # each resend waits twice as long: a planner that is only slow (a loaded machine) is not flooded
+        if now - p.heard <= self.planner_silence * 2 ** (p.sends - 1) or now - p.first > self.plan_timeout:
+            return False
+        stage = "accept" if p.handle is None else "answer or send feedback on"
+        self.get_logger().warning(f"the planner did not {stage} the {what} goal for {now - p.heard:.1f} s "
+                                  f"(killed or restarted?): sending it again (attempt {p.sends + 1})")
+        if p.handle is not None:
+            p.handle.cancel_goal_async()          # a planner that was only slow stops working on the old one
+        else:
+            stale = p.sent                        # accepted after all: not wanted any more
+            stale.add_done_callback(lambda f: f.result().cancel_goal_async()
+                                    if f.result() is not None and f.result().accepted else None)
+        p.sent = p.handle = p.result = None
+        return True
+
     def _service_plans(self) -> None:
-        """Move each pending plan request on (send when the server is there, then accept, then result)."""
+        """Move each pending plan request on (send when the server is there, then accept, then result). A planner
+        that falls silent on a request (no acceptance, no feedback for planner_silence_timeout) is presumed gone and
+        the request is sent again, to whichever planner serves the action then."""
         for pid, p in list(self._pending.items()):
             what, client = ACTIONS[p.request.kind], self._planners[p.request.kind]
-            late = time.monotonic() - p.since > self.plan_timeout
             fail = lambda reason, code: PlanResult(pid, None, reason=reason, code=code)  # noqa: E731
             answer: PlanResult | None = None
+            waiting = p.sent is not None and ((p.handle is None and not p.sent.done())
+                                              or (p.result is not None and not p.result.done()))
+            if waiting and self._presumed_gone(p, what):
+                p.since = time.monotonic()
+            late = time.monotonic() - p.since > self.plan_timeout
             if p.sent is None:
                 if client.server_is_ready():
-                    p.sent, p.since = client.send_goal_async(self._plan_goal(p.request)), time.monotonic()
+                    self._send_plan(p, client)
                 elif late:
                     answer = fail(f"no planner: action {what} is not served", Reason.PLANNER_UNAVAILABLE)
             elif p.handle is None:
                 if p.sent.done():
                     p.handle, p.since = p.sent.result(), time.monotonic()
+                    p.heard = p.since
                     if p.handle.accepted:
                         p.result = p.handle.get_result_async()
                     else:
@@ -312,18 +374,21 @@ class ExecutorNode(Node):
             except RecipeError as exc:
                 self._goal_handle, self._done, self._busy = None, None, False
                 goal_handle.abort()
-                return ExecuteFeed.Result(success=False, outcome="aborted", reason=f"recipe: {exc}")
+                return ExecuteFeed.Result(success=False, outcome="aborted", reason=f"recipe: {exc}",
+                                          code=Reason.BAD_GOAL.value)
         try:
             feed_goal = FeedGoal(goal.mode, goal.part_count, goal.timeout, recipe)
         except ValueError as exc:
             self._goal_handle, self._done, self._busy = None, None, False
             goal_handle.abort()
-            return ExecuteFeed.Result(success=False, outcome="aborted", reason=str(exc))
+            return ExecuteFeed.Result(success=False, outcome="aborted", reason=str(exc),
+                                      code=Reason.BAD_GOAL.value)
         try:
             self.core.start(feed_goal, self.now(), time.monotonic())
             self._tick()
             result = await self._done
             msg = ExecuteFeed.Result(success=result.success, outcome=result.outcome, reason=result.reason,
+                                     code=result.code.value,
                                      parts_fed=result.parts_fed, duration=float(result.duration),
                                      parts_passed=result.parts_passed, part_types=list(result.part_types))
             if result.last_plan is not None:

@@ -14,7 +14,10 @@ backend chosen by the ``backend`` parameter alone:
 
 Topics: subscribes ``fence/command`` (onejoc_interfaces/FenceCommand); publishes ``joint_states``
 (sensor_msgs/JointState, joint ``joint_name``, the measured position and velocity) every cycle and
-``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics_period`` s and on every state change.
+``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics_period`` s and on every state change,
+and ``fence/status`` (diagnostic_msgs/DiagnosticStatus, reliable, transient local, depth 10): the supervisor's
+state on connecting and on every transition, values ``state``, ``reason`` and ``stamp`` (s, the node clock's time
+of the transition); the executor ends a feed on an e-stop, a fault or a watchdog hold mid-motion from it.
 Services (std_srvs/Trigger): ``fence/estop`` (stop at the acceleration limit and hold; latched) and
 ``fence/reset`` (leave the e-stop, or clear a fault: the servo is rebooted and configured again), ``fence/home``
 (dynamixel, fence not commanded: home on the hard stop at ``homing.stop_angle``, keep the joint zero in
@@ -53,6 +56,7 @@ from onejoc_ros.fence.supervisor import SupervisorState
 from onejoc_ros.nodes.conversions import (FENCE_JOINT, fence_command_msg, fence_from_joint_state, seconds_to_time,
                                           time_to_seconds)
 from onejoc_ros.nodes.parameters import declare, run_node
+from onejoc_ros.nodes.qos import STATUS_QOS
 from onejoc_ros.stack.description import resolve_config_path
 
 BACKENDS = ("sim", "dynamixel")
@@ -118,6 +122,9 @@ class FenceDriverNode(Node):
         reliable = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
         self.joint_pub = self.create_publisher(JointState, "joint_states", reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        # every transition, kept for late joiners (an executor started after an e-stop still sees it latched)
+        self.status_pub = self.create_publisher(DiagnosticStatus, "fence/status", STATUS_QOS)
+        self._published_transitions = 0
         self.create_subscription(FenceCommand, "fence/command", self._on_command, reliable, callback_group=group)
         self.create_service(Trigger, "fence/estop", self._on_estop, callback_group=group)
         self.create_service(Trigger, "fence/reset", self._on_reset, callback_group=group)
@@ -236,6 +243,9 @@ class FenceDriverNode(Node):
             return
         self.controller = controller
         self._connect_error = ""
+        self._published_transitions = controller.supervisor.transition_count
+        sup = controller.supervisor
+        self._publish_status(sup.state, f"connected: {sup.reason}", t)
         self.get_logger().info(f"fence backend {self.backend_name} connected at {measured.position:.4f} rad "
                                f"({', '.join(f'{k}={v}' for k, v in backend.describe().items())})")
 
@@ -252,6 +262,7 @@ class FenceDriverNode(Node):
         self._sample_command(t)
         status = self.controller.update(t)
         self._last_status = status
+        self._publish_transitions()
         if status.comm_error is not None and status.state is not SupervisorState.FAULT:
             self.get_logger().warning(f"fence driver: communication failure ({status.comm_failures} in a row, "
                                       f"{self.comm_failures_to_fault} fault the driver): {status.comm_error}")
@@ -305,6 +316,7 @@ class FenceDriverNode(Node):
             return response
         self._commands.clear()
         tr = self.controller.estop(t, "e-stop service")
+        self._publish_transitions()
         response.success = True
         response.message = str(tr) if tr is not None else f"already {self.controller.state.value}"
         self.get_logger().error(f"fence driver: e-stop ({response.message})")
@@ -315,6 +327,7 @@ class FenceDriverNode(Node):
             response.success, response.message = False, f"fence backend not connected: {self._connect_error}"
             return response
         ok, message = self.controller.reset(self._now(), "reset service")
+        self._publish_transitions()
         response.success, response.message = ok, message
         if ok:
             self.get_logger().info(f"fence driver reset: {message}")
@@ -397,6 +410,23 @@ class FenceDriverNode(Node):
         return response
 
     # -- diagnostics --------------------------------------------------------------------------------------------
+    def _publish_transitions(self) -> None:
+        """Every supervisor transition not yet on ``fence/status``, in order."""
+        sup = self.controller.supervisor if self.controller is not None else None
+        if sup is None or sup.transition_count == self._published_transitions:
+            return
+        new = min(sup.transition_count - self._published_transitions, len(sup.history))
+        self._published_transitions = sup.transition_count
+        for tr in list(sup.history)[len(sup.history) - new:]:
+            self._publish_status(tr.after, tr.reason, tr.t)
+
+    def _publish_status(self, state: SupervisorState, reason: str, t: float) -> None:
+        st = DiagnosticStatus(level=_LEVELS[state], name=f"{self.get_name()}: fence ({self.backend_name})",
+                              message=f"{state.value}: {reason}", hardware_id=self.backend_name,
+                              values=[KeyValue(key="state", value=state.value), KeyValue(key="reason", value=reason),
+                                      KeyValue(key="stamp", value=f"{t:.6f}")])
+        self._publish(self.status_pub, st)
+
     def _publish_diagnostics(self, t: float, status: DriverStatus | None, force: bool) -> None:
         if not force and t - self._last_diag < self.diagnostics_period:
             return

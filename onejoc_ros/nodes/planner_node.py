@@ -119,6 +119,10 @@ class PlannerNode(Node):
         self._cache_lock = threading.Lock()
         self.cache_hits = 0
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=2, thread_name_prefix="planner")
+        # the planners' modules now, not in the first request: their import (2.5 s idle, several times that under
+        # load) holds the interpreter, so a first request got no feedback for that long and looked like a planner
+        # that had died (executor_node's planner_silence_timeout)
+        sensor_based_planner(), sensorless_planner()
         group = ReentrantCallbackGroup()
         self._feed_server = ActionServer(
             self, PlanFeed, "plan_feed", execute_callback=self._execute_feed, goal_callback=self._accept,
