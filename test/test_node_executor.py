@@ -84,6 +84,10 @@ class Harness:
         self.plan_requests.append(pose_from_msg(goal_handle.request.start))
         self.plan_goals.append((goal_handle.request.goal_edge, goal_handle.request.goal_radius))
         answer = self.plans.pop(0)
+        if isinstance(answer, threading.Event):      # a planner that hangs on the request: no feedback, no result
+            answer.wait(WALL_TIMEOUT)
+            goal_handle.abort()
+            return PlanFeed.Result(success=False, reason="released")
         if isinstance(answer, str):
             goal_handle.abort()
             return PlanFeed.Result(success=False, reason=answer)
@@ -331,7 +335,22 @@ def test_planner_abort_reason_is_passed_on(rig):
     harness.pose_fn = lambda t: resting_pose(1, 0.1)
     result, _, status = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=60.0))
     assert not result.success and result.outcome == "aborted" and status == 6
-    assert "belt too narrow" in result.reason
+    assert "belt too narrow" in result.reason and result.code == "plan_failed"
+
+
+def test_a_plan_request_the_planner_falls_silent_on_is_sent_again(rig):
+    """A planner that accepted the request and then says nothing (killed, hung) for planner_silence_timeout: the
+    request is sent again, and the answer to the second one is the feed's."""
+    _proc, harness, client = rig(planner_silence_timeout=1.0)
+    hung = threading.Event()
+    harness.plans += [hung, "infeasible: the second answer"]
+    harness.pose_fn = lambda t: resting_pose(1, 0.1)
+    try:
+        result, _, _ = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=60.0))
+    finally:
+        hung.set()
+    assert len(harness.plan_requests) == 2
+    assert result.code == "plan_failed" and "the second answer" in result.reason, (result.code, result.reason)
 
 
 def test_a_goal_naming_a_bad_recipe_is_aborted_with_the_reason(rig):

@@ -58,7 +58,7 @@ ACC_TOL = 1.05                 # the driver's setpoints may exceed the accelerat
 class Rig:
     """The test's ROS node: action client, plant and driver services, the topics the checks read."""
 
-    def __init__(self) -> None:
+    def __init__(self, fence_topic: str = "sim/fence/state") -> None:
         import rclpy
         from rclpy.action import ActionClient
         from rclpy.executors import SingleThreadedExecutor
@@ -82,14 +82,14 @@ class Rig:
         n = self.node
         reliable = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
         self.lock = threading.Lock()
-        self.fence: list[tuple[float, float, float]] = []        # plant: (stamp, q, w) from sim/fence/state
+        self.fence: list[tuple[float, float, float]] = []        # (stamp, q, w) from fence_topic
         self.setpoints: list[tuple[float, float, float]] = []    # driver: (stamp, q, w) from sim/fence/goal
         self.status: list[tuple[str, str, float]] = []           # driver: (state, reason, stamp) from fence/status
         self.truth: tuple[float, float, float] | None = None
         self.sim_time = 0.0                                      # the latest ground truth's stamp
         self.plan_feedback = 0                                   # plan_feed feedback messages seen
         self.feedback: list = []
-        n.create_subscription(JointState, "sim/fence/state", self._on_fence, reliable)
+        n.create_subscription(JointState, fence_topic, self._on_fence, reliable)
         n.create_subscription(FenceCommand, "sim/fence/goal", self._on_setpoint, reliable)
         n.create_subscription(DiagnosticStatus, "fence/status", self._on_status, STATUS_QOS)
         n.create_subscription(PartPose, "sim/ground_truth", self._on_truth, reliable)
@@ -181,6 +181,8 @@ class Rig:
         for name, value in values.items():
             if isinstance(value, bool):
                 v = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+            elif isinstance(value, int):
+                v = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
             else:
                 v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
             params.append(Parameter(name=f"faults.{name}", value=v))
@@ -227,13 +229,12 @@ class Rig:
 class Stack:
     """The stack's processes (the runner) and the planners started again by a scenario."""
 
-    def __init__(self, tmp: Path) -> None:
+    def __init__(self, tmp: Path, description: str = "stack_sim.yaml", goal: tuple[int, float] = GOAL,
+                 overrides: tuple[str, ...] = ("sim_bridge.real_time_factor=4.0",
+                                               "executor_node.planner_silence_timeout=3.0")) -> None:
         self.log_dir = tmp / "logs"
-        stack = build_stack(resolve_config_path("stack_sim.yaml"), [
-            "sim_bridge.real_time_factor=4.0",
-            "executor_node.planner_silence_timeout=3.0",
-            f"executor_node.goal_edge={GOAL[0]}", f"executor_node.goal_radius={GOAL[1]}",
-        ])
+        stack = build_stack(resolve_config_path(description), [
+            *overrides, f"executor_node.goal_edge={goal[0]}", f"executor_node.goal_radius={goal[1]}"])
         self.lines: list[tuple[str, str]] = []
         self.runner = StackRunner(stack, log_dir=self.log_dir, echo=False,
                                   on_line=lambda name, line: self.lines.append((name, line)))
@@ -256,11 +257,11 @@ class Stack:
         return out
 
 
-@pytest.fixture(scope="module")
-def stack(tmp_path_factory):
-    s = Stack(tmp_path_factory.mktemp("stack_faults"))
+def launch(tmp: Path, fence_topic: str = "sim/fence/state", **stack_args):
+    """Start a stack and the test's node; yields the Stack (``.rig``: the node), stops both after."""
+    s = Stack(tmp, **stack_args)
     s.runner.start()
-    rig = Rig()
+    rig = Rig(fence_topic)
     try:
         assert rig.action.wait_for_server(timeout_sec=WALL), "execute_feed did not come up"
         wait_for(lambda: rig.driver_state() != "" and rig.now() > 0.0, WALL, "the driver's status and the plant")
@@ -270,6 +271,11 @@ def stack(tmp_path_factory):
         rig.close()
         s.extra.stop_all()
         s.runner.stop()
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    yield from launch(tmp_path_factory.mktemp("stack_faults"))
 
 
 @pytest.fixture
@@ -422,9 +428,12 @@ def test_servo_link_lost_for_1_s_faults_the_driver_until_reset(rig):
     result = rig.result(handle)
     assert result.outcome == "aborted" and result.code == "fence_fault", (result.code, result.reason)
     assert rig.driver_state() == "fault"
+    # the reset reconnects: it is refused, naming the link, until the driver has a fresh plant state again
     n_status = len(rig.status)
-    reply = rig.trigger(rig.reset_fence)
-    assert reply.success, reply.message
+    replies = []
+    wait_for(lambda: replies.append(rig.trigger(rig.reset_fence)) or replies[-1].success, WALL,
+             "fence/reset to clear the fault", period=0.2)
+    assert all("link lost" in r.message for r in replies[:-1]), [r.message for r in replies]
     rig.wait_status("waiting", n_status)
 
 

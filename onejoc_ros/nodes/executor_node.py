@@ -92,6 +92,7 @@ PARAMETERS = (   # name, default, description, range (the CoreConfig fields take
 )
 ACTIONS = {"feed": "plan_feed", "sensorless": "plan_sensorless"}
 PLANNER_SILENCE = 10.0    # s (wall) default of planner_silence_timeout
+NEW_SERVER_GRACE = 1.0    # s (wall) of silence on a request after which a new planner's arrival makes it be sent again
 CATCH_UP = 5              # command periods a late timer callback sends at most
 
 
@@ -106,6 +107,7 @@ class _PendingPlan:
     first: float = math.nan          # wall time it was first sent (the resends are bounded by plan_timeout from it)
     heard: float = math.nan          # wall time of the planner's last sign of life for it (accept, feedback)
     sends: int = 0
+    servers: int = 0                 # the fewest servers of its action seen since it was sent
 
 
 class ExecutorNode(Node):
@@ -269,21 +271,33 @@ class ExecutorNode(Node):
                 p.heard = time.monotonic()
         sent = client.send_goal_async(self._plan_goal(p.request), feedback_callback=heard)
         p.sent, p.since, p.heard, p.handle, p.result = sent, now, now, None, None
+        p.servers = self._servers(p.request.kind)
         p.sends += 1
         if not math.isfinite(p.first):
             p.first = now
 
+    def _servers(self, kind: str) -> int:
+        """How many servers of the planner's action the graph shows (a killed one stays in it for a while)."""
+        return self.count_publishers(f"{ACTIONS[kind]}/_action/status")
+
     def _presumed_gone(self, p: _PendingPlan, what: str) -> bool:
-        """Whether the planner has been silent on ``p`` for planner_silence_timeout (then the request is dropped on
-        the old planner, to be sent again; False when plan_timeout since its first sending is up: that is a
-        timeout)."""
+        """Whether the planner has been silent on ``p`` for planner_silence_timeout, or for a second while a new
+        server of its action has come up since it was sent (a planner started again): then the request is
+        dropped on the old planner, to be sent again. False when plan_timeout since its first sending is up:
+        that is a timeout."""
         now = time.monotonic()
+        if now - p.first > self.plan_timeout:
+            return False
+        servers = self._servers(p.request.kind)
+        p.servers = min(p.servers, servers)
+        appeared = servers > p.servers and now - p.heard > NEW_SERVER_GRACE
         # each resend waits twice as long: a planner that is only slow (a loaded machine) is not flooded
-        if now - p.heard <= self.planner_silence * 2 ** (p.sends - 1) or now - p.first > self.plan_timeout:
+        if not appeared and now - p.heard <= self.planner_silence * 2 ** (p.sends - 1):
             return False
         stage = "accept" if p.handle is None else "answer or send feedback on"
         self.get_logger().warning(f"the planner did not {stage} the {what} goal for {now - p.heard:.1f} s "
-                                  f"(killed or restarted?): sending it again (attempt {p.sends + 1})")
+                                  + ("and a new planner has come up" if appeared else "(killed or restarted?)")
+                                  + f": sending it again (attempt {p.sends + 1})")
         if p.handle is not None:
             p.handle.cancel_goal_async()          # a planner that was only slow stops working on the old one
         else:
