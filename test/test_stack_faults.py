@@ -41,7 +41,7 @@ import pytest
 from onejoc_ros.cell import load_cell
 from onejoc_ros.mechanics import load_part
 from onejoc_ros.stack.description import resolve_config_path
-from onejoc_ros.stack.feed import FeedRecord, judge, take_plan
+from onejoc_ros.stack.feed import FeedRecord, judge, spin_locked, take_plan
 from onejoc_ros.stack.runner import StackRunner, build_stack, node_command
 from ros_helpers import ProcessGroup, wait_for
 
@@ -104,14 +104,10 @@ class Rig:
         self.command_pub = n.create_publisher(FenceCommand, "fence/command", reliable)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.spin_lock = threading.Lock()       # action calls from the test's thread (spin_locked says why)
+        self.thread = threading.Thread(target=spin_locked, args=(self.executor, self.context, self.spin_lock),
+                                       daemon=True)
         self.thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: BLE001 - the context is shut down at the end
-            pass
 
     @staticmethod
     def _stamp(header) -> float:
@@ -194,16 +190,18 @@ class Rig:
         assert self.trigger(self.reset_plant).success
         self.feedback = []
         assert self.action.wait_for_server(timeout_sec=WALL)
-        future = self.action.send_goal_async(
-            self.ExecuteFeed.Goal(part_count=1, timeout=PART_TIMEOUT),
-            feedback_callback=lambda f: self.feedback.append(f.feedback))
+        with self.spin_lock:
+            future = self.action.send_goal_async(
+                self.ExecuteFeed.Goal(part_count=1, timeout=PART_TIMEOUT),
+                feedback_callback=lambda f: self.feedback.append(f.feedback))
         wait_for(future.done, WALL, "the executor to accept the goal")
         handle = future.result()
         assert handle.accepted
         x, y, theta = SPAWN
         reply = self.call(self.spawn, self.SpawnPart.Request(part_name="", x=x, y=y, theta=theta))
         assert reply.success, reply.message
-        handle.result_future = handle.get_result_async()
+        with self.spin_lock:
+            handle.result_future = handle.get_result_async()
         return handle
 
     def result(self, handle):
@@ -211,9 +209,10 @@ class Rig:
         return handle.result_future.result().result
 
     def wait_moving(self, speed: float = 0.3) -> None:
-        """Until a plan runs and the fence moves at ``speed`` rad/s or more."""
-        wait_for(lambda: any(f.primitive_count for f in self.feedback) and abs(self.velocity()) >= speed, WALL,
-                 f"the fence moving at {speed} rad/s in a plan")
+        """Until a plan runs and the fence turns up at ``speed`` rad/s or more: the jog's stable push (its drop
+        back turns down)."""
+        wait_for(lambda: any(f.primitive_count for f in self.feedback) and self.velocity() >= speed, WALL,
+                 f"the fence pushing at {speed} rad/s in a plan")
 
     def close(self) -> None:
         try:

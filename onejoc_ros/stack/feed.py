@@ -203,6 +203,22 @@ def judge(record: FeedRecord, part: Part, cell: Cell, mode: str, stop_side: floa
 
 
 # -- the ROS side ---------------------------------------------------------------------------------------------
+def spin_locked(executor: Any, context: Any, lock: threading.Lock, period: float = 0.01) -> None:
+    """Spin ``executor`` (in a thread of its own) one wait at a time, each under ``lock``, until ``context`` shuts
+    down. rclpy's ActionClient registers a goal (``send_goal_async``), result or cancel request only after it has
+    sent it, without a lock: when the spinning thread takes the answer in between, the answer is dropped ("Ignoring
+    unexpected goal response") and the future never completes. Make those calls from other threads under
+    ``lock`` (seen under a load of 19 on 2 cores: a goal accepted by the executor whose acceptance never came)."""
+    while context.ok():
+        try:
+            with lock:
+                executor.spin_once(timeout_sec=period)
+        except Exception:  # noqa: BLE001 - shut down under it (the context), or a callback that raised: go on
+            if not context.ok():
+                return
+            time.sleep(period)
+
+
 class FeedClient:
     """An rclpy node of the job: action client, plant services, ground truth and fence recorders."""
 
@@ -238,12 +254,12 @@ class FeedClient:
         self.reset = self.node.create_client(Trigger, "sim/reset")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.spin_lock = threading.Lock()       # action calls from this thread: see spin_locked
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
-        with contextlib.suppress(Exception):
-            self.executor.spin()
+        spin_locked(self.executor, self.context, self.spin_lock)
 
     def _on_truth(self, msg: Any) -> None:
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
@@ -304,21 +320,25 @@ class FeedClient:
         self.feedback = []
         goal = self.ExecuteFeed.Goal(mode=mode, part_count=1, timeout=float(timeout))
         t0, w0 = self.now(), time.monotonic()
-        future = self.action.send_goal_async(goal, feedback_callback=lambda f: self.feedback.append(f.feedback))
+        with self.spin_lock:
+            future = self.action.send_goal_async(goal, feedback_callback=lambda f: self.feedback.append(f.feedback))
         self._wait(future.done, 30.0, "the executor to accept the goal")
         handle = future.result()
         if not handle.accepted:
             raise FeedJobError("the executor rejected the goal")
         reply = self.call(self.spawn)
         if not reply.success:
-            handle.cancel_goal_async()
+            with self.spin_lock:
+                handle.cancel_goal_async()
             raise FeedJobError(f"sim/spawn_next failed: {reply.message}")
         spawn = json.loads(reply.message)
-        result_future = handle.get_result_async()
+        with self.spin_lock:
+            result_future = handle.get_result_async()
         try:
             self._wait(result_future.done, wall_timeout, "the feed result", period=0.05)
         except TimeoutError:
-            handle.cancel_goal_async()
+            with self.spin_lock:
+                handle.cancel_goal_async()
             self._wait(result_future.done, 30.0, "the canceled feed")
         response = result_future.result()
         self.sleep_sim(0.3)
