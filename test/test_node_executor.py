@@ -35,6 +35,7 @@ from onejoc_ros.nodes.executor_node import fence_contact
 from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, plan_trajectory, timed
 from onejoc_ros.stack.description import resolve_config_path
+from onejoc_ros.stack.feed import spin_locked
 from ros_helpers import REPO_ROOT, make_executor, wait_for
 
 WALL_TIMEOUT = 120.0   # s, a bound on each wait (a feed here takes 10-15 s; a loaded machine slows it several times)
@@ -144,16 +145,26 @@ def rig(make_node, ros_context, processes):
         proc = processes.start(args, name="executor_node")
         harness = Harness(make_node("executor_harness"))
         client = make_node("executor_client")
-        executor = make_executor(ros_context, [harness.node, client], threads=4)
+        executor = make_executor(ros_context, [harness.node], threads=4)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
+        # the client alone, single-threaded, one wait at a time under client.spin_lock: the tests' action calls
+        # take it (rclpy's ActionClient drops an answer that comes before it has registered the request)
+        client_executor = make_executor(ros_context, [client])
+        client.spin_lock, stop = threading.Lock(), threading.Event()
+        client_spinner = threading.Thread(target=spin_locked, args=(client_executor, ros_context, client.spin_lock),
+                                          kwargs={"stop": stop}, daemon=True)
+        client_spinner.start()
         harness.start()
-        made.append((harness, executor, spinner))
+        made.append((harness, executor, spinner, client_executor, client_spinner, stop))
         return proc, harness, client
 
     yield build
-    for harness, executor, spinner in made:
+    for harness, executor, spinner, client_executor, client_spinner, stop in made:
         harness.stop()
+        stop.set()
+        client_spinner.join(timeout=5)
+        client_executor.shutdown()
         executor.shutdown()
         spinner.join(timeout=5)
 
@@ -163,14 +174,17 @@ def run_goal(client_node, goal, cancel_after=None, harness=None):
     assert client.wait_for_server(timeout_sec=WALL_TIMEOUT)
     feedback = []
     done = threading.Event()
-    fut = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
+    with client_node.spin_lock:
+        fut = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
     wait_for(fut.done, WALL_TIMEOUT, "goal response")
     handle = fut.result()
     assert handle.accepted
-    res = handle.get_result_async()
+    with client_node.spin_lock:
+        res = handle.get_result_async()
     if cancel_after is not None:
         wait_for(cancel_after, WALL_TIMEOUT, "the moment to cancel")
-        handle.cancel_goal_async()
+        with client_node.spin_lock:
+            handle.cancel_goal_async()
     wait_for(res.done, WALL_TIMEOUT, "feed result")
     return res.result().result, feedback, res.result().status
 
@@ -436,9 +450,13 @@ def test_second_goal_while_busy_is_rejected(rig):
     _proc, harness, client = rig()
     c = ActionClient(client, ExecuteFeed, "execute_feed")
     assert c.wait_for_server(timeout_sec=WALL_TIMEOUT)
-    first = c.send_goal_async(ExecuteFeed.Goal(part_count=1, timeout=5.0))
+    with client.spin_lock:
+        first = c.send_goal_async(ExecuteFeed.Goal(part_count=1, timeout=5.0))
     wait_for(first.done, WALL_TIMEOUT, "first goal")
-    second = c.send_goal_async(ExecuteFeed.Goal(part_count=1, timeout=5.0))
+    with client.spin_lock:
+        second = c.send_goal_async(ExecuteFeed.Goal(part_count=1, timeout=5.0))
     wait_for(second.done, WALL_TIMEOUT, "second goal")
     assert first.result().accepted and not second.result().accepted
-    wait_for(first.result().get_result_async().done, WALL_TIMEOUT, "first result")
+    with client.spin_lock:
+        result = first.result().get_result_async()
+    wait_for(result.done, WALL_TIMEOUT, "first result")

@@ -113,7 +113,8 @@ def test_executor_aborts_bad_goals_with_a_reason_and_keeps_serving(rig):
         assert words in result.reason, (words, result.reason)
     # an unknown mode is rejected at once (the goal is not accepted)
     action = ActionClient(client, ExecuteFeed, "execute_feed")
-    future = action.send_goal_async(ExecuteFeed.Goal(mode="bogus"))
+    with client.spin_lock:          # (test_node_executor's rig: see spin_locked)
+        future = action.send_goal_async(ExecuteFeed.Goal(mode="bogus"))
     wait_for(future.done, WALL_TIMEOUT, "goal response")
     assert not future.result().accepted
     action.destroy()

@@ -203,13 +203,16 @@ def judge(record: FeedRecord, part: Part, cell: Cell, mode: str, stop_side: floa
 
 
 # -- the ROS side ---------------------------------------------------------------------------------------------
-def spin_locked(executor: Any, context: Any, lock: threading.Lock, period: float = 0.01) -> None:
+def spin_locked(executor: Any, context: Any, lock: threading.Lock, period: float = 0.01,
+                stop: threading.Event | None = None) -> None:
     """Spin ``executor`` (in a thread of its own) one wait at a time, each under ``lock``, until ``context`` shuts
     down. rclpy's ActionClient registers a goal (``send_goal_async``), result or cancel request only after it has
     sent it, without a lock: when the spinning thread takes the answer in between, the answer is dropped ("Ignoring
     unexpected goal response") and the future never completes. Make those calls from other threads under
-    ``lock`` (seen under a load of 19 on 2 cores: a goal accepted by the executor whose acceptance never came)."""
-    while context.ok():
+    ``lock`` (seen under a load of 19 on 2 cores: a goal accepted by the executor whose acceptance never came).
+    A single-threaded executor only: a multi-threaded one runs the callbacks outside the lock. ``stop``: also
+    return when it is set."""
+    while context.ok() and not (stop is not None and stop.is_set()):
         try:
             with lock:
                 executor.spin_once(timeout_sec=period)
