@@ -12,13 +12,14 @@ import time
 import pytest
 from rclpy.parameter import Parameter
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from onejoc_interfaces.msg import FenceCommand
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from onejoc_ros.fence.backend import FenceCommError
 from onejoc_ros.nodes.fence_driver_node import FenceDriverNode
+from onejoc_ros.nodes.qos import STATUS_QOS
 from ros_helpers import REPO_ROOT, make_executor, wait_for
 from sim_bridge.dynamixel_emulator import HW_OVERLOAD, DynamixelEmulator
 
@@ -40,6 +41,8 @@ class Harness:
         self.diag: list[dict[str, str]] = []
         self.client.create_subscription(JointState, "joint_states", self._on_joint, 10)
         self.client.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
+        self.status: list[tuple[str, str, float]] = []               # fence/status: (state, reason, stamp)
+        self.client.create_subscription(DiagnosticStatus, "fence/status", self._on_status, STATUS_QOS)
         self.estop_cli = self.client.create_client(Trigger, "fence/estop")
         self.reset_cli = self.client.create_client(Trigger, "fence/reset")
         self.executor = make_executor(ros_context, [self.driver, self.client], threads=4)
@@ -48,6 +51,10 @@ class Harness:
 
     def _on_joint(self, msg):
         self.joints.append((time.monotonic(), msg.position[0], msg.velocity[0]))
+
+    def _on_status(self, msg):
+        values = {kv.key: kv.value for kv in msg.values}
+        self.status.append((values["state"], values["reason"], float(values["stamp"])))
 
     def _on_diag(self, msg):
         for st in msg.status:
@@ -204,6 +211,15 @@ def test_dynamixel_backend_end_to_end(servo, harness):          # the driver sto
     assert reply.success and "estopped -> waiting" in reply.message
     h.stream(0.0, 0.2)
     h.wait(lambda: (h.command(0.0), abs(h.position()) < 2 * TICK)[1], "fence back at 0")
+    # fence/status had every transition, those of the e-stop and reset services too, in order
+    states = [st for st, _, _ in h.status]
+    expected = ["waiting", "active", "timed_out", "active", "estopped", "waiting", "active", "fault", "estopped",
+                "waiting", "active"]
+    it = iter(states)
+    assert all(any(st == e for st in it) for e in expected), states
+    assert "connected" in h.status[0][1] and any("overload" in r for st, r, _ in h.status if st == "fault")
+    stamps = [t for _, _, t in h.status]
+    assert stamps == sorted(stamps)
 
 
 def test_sim_backend_forwards_limited_setpoints(harness, make_node):
