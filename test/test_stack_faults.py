@@ -45,6 +45,9 @@ from onejoc_ros.stack.feed import FeedRecord, judge, spin_locked, take_plan
 from onejoc_ros.stack.runner import StackRunner, build_stack, node_command
 from ros_helpers import ProcessGroup, wait_for
 
+# whole stacks (CPU-bound at x3): one at a time, on one pytest-xdist worker (./run test)
+pytestmark = pytest.mark.xdist_group("stack")
+
 WALL = 120.0                   # s: bound of any one wait (a feed here takes 10-20 s of wall time when idle)
 PART_TIMEOUT = 60.0            # s of simulated time per part
 SPAWN = (0.17, 0.075, 0.3)     # x, y, theta: just upstream of the fence, in the camera's view

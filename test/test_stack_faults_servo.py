@@ -16,6 +16,9 @@ import pytest
 
 from test_stack_faults import GOAL, assert_fed, check_healthy, launch
 
+# whole stacks (CPU-bound at x3): one at a time, on one pytest-xdist worker (./run test)
+pytestmark = pytest.mark.xdist_group("stack")
+
 HW_OVERLOAD = 0x20             # the XM430's Hardware Error Status bit (sim_bridge.dynamixel_emulator.HW_OVERLOAD)
 
 
