@@ -258,7 +258,8 @@ def test_impossible_cell_is_refused_with_a_reason(change, words):
 
 
 def test_sensorless_cell_is_refused():
-    with pytest.raises(S.PlanningError, match="pivot"):
+    """The sensorless cell's fence is frictionless: no push is stable at any radius, and the refusal says so."""
+    with pytest.raises(S.PlanningError, match="no stable push is possible in this cell: the fence is frictionless"):
         S.plan_feed(load_part("config/parts/rectangle.yaml"), default_cell(sensorless=True), (0.1, 0.015, 0))
 
 

@@ -257,26 +257,36 @@ class PlannerNode(Node):
             return self._finish(goal_handle, result, None, None, str(exc))
         cell = self.cell if goal.check_cell else None
         key = (_part_key(part), self.cell if goal.check_cell else None, bool(goal.check_cell))
-        with self._cache_lock:
-            plan = self._cache.get(key)
-            if plan is not None:
-                self._cache.move_to_end(key)
-                self.cache_hits += 1
+        plan = self._cached(key)
         if plan is not None:
             goal_handle.publish_feedback(PlanSensorless.Feedback(stage="cached", progress=1.0))
             self.get_logger().info(f"plan_sensorless: {part.name}: cached plan ({len(plan.primitives)} primitives)")
             return self._finish(goal_handle, result, plan, part, "")
         plan, reason = self._run(goal_handle, PlanSensorless.Feedback, sensorless_planner(), part, cell)
         if plan is not None:
-            if self.cache_size > 0:
-                with self._cache_lock:
-                    self._cache[key] = plan
-                    while len(self._cache) > self.cache_size:
-                        self._cache.popitem(last=False)
+            self._cache_put(key, plan)
             goal_handle.publish_feedback(PlanSensorless.Feedback(stage="done", progress=1.0))
             self.get_logger().info(f"plan_sensorless: {part.name}: {len(plan.primitives)} primitives, "
                                    f"{plan.duration:.2f} s")
         return self._finish(goal_handle, result, plan, part, reason)
+
+    def _cached(self, key: tuple) -> Plan | None:
+        """The plan cached under ``key`` (counted as a hit, made the most recent), or None."""
+        with self._cache_lock:
+            plan = self._cache.get(key)
+            if plan is not None:
+                self._cache.move_to_end(key)
+                self.cache_hits += 1
+        return plan
+
+    def _cache_put(self, key: tuple, plan: Plan) -> None:
+        """Keep ``plan`` under ``key``; the least recently used beyond ``cache_size`` are dropped."""
+        if self.cache_size <= 0:
+            return
+        with self._cache_lock:
+            self._cache[key] = plan
+            while len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
 
     def _execute_combined(self, goal_handle: Any, goal: Any, part: Part, result: Any) -> Any:
         """plan_sensorless with combined = true: the combined plan to the goal (planning.combined), cached."""
@@ -294,18 +304,13 @@ class PlannerNode(Node):
             return self._finish(goal_handle, result, None, None, f"infeasible: {exc}" if isinstance(
                 exc, CombinedError) else str(exc))
         key = (_part_key(part), self.cell, "combined", goal_edge, goal_radius)
-        with self._cache_lock:
-            plan = self._cache.get(key)
+        plan = self._cached(key)
         if plan is None:
             plan, reason = self._run(goal_handle, PlanSensorless.Feedback, combined_planner(), part, self.cell,
                                      goal_edge, goal_radius)
             if plan is None:
                 return self._finish(goal_handle, result, None, None, reason)
-            if self.cache_size > 0:
-                with self._cache_lock:
-                    self._cache[key] = plan
-                    while len(self._cache) > self.cache_size:
-                        self._cache.popitem(last=False)
+            self._cache_put(key, plan)
         goal_handle.publish_feedback(PlanSensorless.Feedback(stage="done", progress=1.0))
         self.get_logger().info(f"plan_sensorless (combined): {part.name}: {len(plan.primitives)} primitives, "
                                f"{plan.duration:.2f} s, goal radius {plan.goal_radius:.4f} m")

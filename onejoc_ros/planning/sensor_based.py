@@ -1234,6 +1234,13 @@ def _check_cell(ctx: FeedContext) -> None:
         any_ok = True
     if not any_ok:
         width = b.x_max - max(b.x_min, 0.0)
+        if ctx.cell.friction.fence <= 0.0:
+            # every r_min is infinite: say the cause, not four infinite radii
+            raise PlanningError(f"no stable push is possible in this cell: the fence is frictionless (friction.fence "
+                                f"= {ctx.cell.friction.fence}), and a push is stable only with fence friction at a "
+                                f"large enough contact radius (docs/sensor_based.md); fence length {ctx.L} m",
+                                Refusal("cell_too_small", {"fence_friction": ctx.cell.friction.fence,
+                                                           "fence_length": ctx.L, "belt_width": width}))
         raise PlanningError("no stable push is possible in this cell: " + "; ".join(reasons)
                             + f" (fence length {ctx.L} m, belt width {width:.3f} m on the fence side)",
                             Refusal("cell_too_small", {"min_stable_push_radius_plus_edge": best_need,
