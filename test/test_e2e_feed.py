@@ -21,19 +21,20 @@ pytestmark = pytest.mark.xdist_group("stack")
 
 
 CASES = [
-    # the ROS wiring is the same for every part: these cases are the default part (two parts: the second gets the
-    # first's goal), the rectangle's seed 3 (a long turn with a steep catch that the stack's once jerky fence
+    # the ROS wiring is the same for every part: these cases are the default part (one part; that later parts
+    # get the first part's goal is test_node_executor's), the rectangle's seed 3 (a long turn with a steep catch that the stack's once jerky fence
     # made slide 30 mm too far, docs/stack.md; the rectangle is symmetric, so its goal edge is judged up to that
     # symmetry, feed.edge_period) and a sensorless part other than the default (the default part's sensorless
     # main job runs end to end through the emulated servo in test_e2e_servo.py). Every config part in both modes
     # is fed by the same core, planners and plant in one process in test_campaign_parts.py (seconds a part, not
     # a minute).
-    ("sensor_based", "parts/right_triangle.yaml", 2, 1),
+    ("sensor_based", "parts/right_triangle.yaml", 1, 1),
     ("sensor_based", "parts/rectangle.yaml", 1, 3),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
-    # the combined cell (docs/combined.md): the sensorless stages, the hand-over at the +u stop, a jog to the
-    # goal radius, no camera; judged like sensor-based (goal edge at the goal radius)
-    ("combined", "parts/rectangle.yaml", 1, 1),
+    # the combined cell (docs/combined.md: the sensorless stages, the hand-over at the +u stop, a jog to the goal
+    # radius, no camera) runs end to end in test_a_sensor_based_feed_falls_back_when_vision_is_lost below: the
+    # same combined plan through the planner and executor nodes, reached by the fallback (a goal of mode
+    # combined differs only in the core's mode, tested in test_combined.py)
 ]
 
 
