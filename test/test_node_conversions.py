@@ -42,7 +42,8 @@ def primitives(draw):
     motions = []
     for _ in range(draw(st.integers(0, 5))):
         if draw(st.booleans()):
-            motions.append(FenceMotion.move(draw(finite), draw(maybe_nan), draw(st.booleans()), draw(st.text(max_size=8))))
+            motions.append(FenceMotion.move(draw(finite), draw(maybe_nan), draw(st.booleans()), draw(st.text(max_size=8)),
+                                            draw(st.one_of(st.just(math.nan), st.floats(0.01, 100.0)))))
         else:
             motions.append(FenceMotion.hold(draw(st.floats(0, 100)), draw(st.text(max_size=8))))
     names = draw(st.lists(st.sampled_from(["theta_plus", "theta_minus", "jog_angle", "tilt"]), unique=True))
@@ -75,7 +76,7 @@ def test_plan_round_trip_is_exact(prims, goal_edge, goal_radius, mode):
         assert len(a.motions) == len(b.motions)
         for m, n in zip(a.motions, b.motions):
             assert (m.kind, m.carrying, m.label, m.duration) == (n.kind, n.carrying, n.label, n.duration)
-            assert same(m.angle, n.angle) and same(m.speed, n.speed)
+            assert same(m.angle, n.angle) and same(m.speed, n.speed) and same(m.acceleration, n.acceleration)
     # the message's visited angles are the moves' targets
     for p, pm in zip(plan.primitives, msg.primitives):
         assert list(pm.fence_angles) == list(p.fence_angles)

@@ -76,6 +76,26 @@ def test_timed_plan_agrees_with_its_trajectory_and_round_trips():
     assert again == plan
 
 
+def test_a_move_ramps_at_its_own_acceleration_capped_by_the_cell():
+    """A move's ``acceleration`` (a sensorless tilt's gentle ramp) is used when below the cell's, never above it;
+    nan means the cell's. The times are the hand formula's; the plan dict round trip keeps it."""
+    motions = [FenceMotion.move(0.5, 0.2, acceleration=0.3), FenceMotion.move(0.0, 0.2, acceleration=50.0),
+               FenceMotion.move(0.5, 0.2)]
+    traj = trajectory_from_motions(motions, 0.0, 1.0, 10.0)
+    assert [seg.acceleration for seg in traj.segments] == [0.3, 10.0, 10.0]
+    # 0.5 rad at 0.2 rad/s: 0.5 / 0.2 + 0.2 / a
+    assert traj.segments[0].duration == pytest.approx(2.5 + 0.2 / 0.3)
+    assert traj.segments[1].duration == pytest.approx(2.5 + 0.2 / 10.0)
+    t = np.linspace(0, traj.segments[0].duration, 2001)
+    _, w = traj.sample(t)
+    assert np.max(np.abs(np.diff(w) / (t[1] - t[0]))) <= 0.3 * (1 + 1e-6)
+    prim = Primitive("tilt", {}, tuple(motions))
+    back = Primitive.from_dict(prim.to_dict())
+    assert [m.acceleration for m in back.motions][:2] == [0.3, 50.0] and math.isnan(back.motions[2].acceleration)
+    with pytest.raises(ValueError, match="acceleration"):
+        FenceMotion.move(0.1, 0.2, acceleration=-1.0)
+
+
 def test_bad_motions_are_refused():
     with pytest.raises(ValueError, match="kind"):
         FenceMotion("jump")

@@ -8,3 +8,4 @@ float64 speed                           # rad/s, speed limit of a move; NaN: the
 float64 duration                        # s, holds only
 bool carrying                           # the part is stuck to the fence during this move (a stable push)
 string label                            # e.g. "push to theta_plus", "drift", "catch", "settle"
+float64 acceleration                    # rad/s^2, ramp limit of a move (at most the cell's); NaN: the cell's max

@@ -59,12 +59,14 @@ def part_from_msg(msg: PartDescription) -> Part:
 # -- plans ---------------------------------------------------------------------------------------------
 def motion_to_msg(motion: FenceMotion) -> FenceMotionMsg:
     return FenceMotionMsg(kind=motion.kind, angle=float(motion.angle), speed=float(motion.speed),
-                          duration=float(motion.duration), carrying=bool(motion.carrying), label=motion.label)
+                          duration=float(motion.duration), carrying=bool(motion.carrying), label=motion.label,
+                          acceleration=float(motion.acceleration))
 
 
 def motion_from_msg(msg: FenceMotionMsg) -> FenceMotion:
     return FenceMotion(kind=msg.kind, angle=float(msg.angle), speed=float(msg.speed),
-                       duration=float(msg.duration), carrying=bool(msg.carrying), label=msg.label)
+                       duration=float(msg.duration), carrying=bool(msg.carrying), label=msg.label,
+                       acceleration=float(msg.acceleration))
 
 
 def primitive_to_msg(primitive: Primitive) -> PrimitiveMsg:

@@ -31,14 +31,19 @@ class FenceMotion:
     duration: float = 0.0     # s, holds only
     carrying: bool = False    # the part is stuck to the fence during this move (a stable push)
     label: str = ""
+    acceleration: float = NAN  # rad/s^2 limit of a move's ramps (at most the cell's); nan: the cell's max
 
     def __post_init__(self) -> None:
         if self.kind not in ("move", "hold"):
             raise ValueError(f"fence motion kind must be 'move' or 'hold', got {self.kind!r}")
+        if not (math.isnan(self.acceleration) or self.acceleration > 0):
+            raise ValueError(f"fence motion acceleration must be > 0 or nan (the cell's), got {self.acceleration!r}")
 
     @staticmethod
-    def move(angle: float, speed: float = NAN, carrying: bool = False, label: str = "") -> "FenceMotion":
-        return FenceMotion("move", angle=float(angle), speed=float(speed), carrying=carrying, label=label)
+    def move(angle: float, speed: float = NAN, carrying: bool = False, label: str = "",
+             acceleration: float = NAN) -> "FenceMotion":
+        return FenceMotion("move", angle=float(angle), speed=float(speed), carrying=carrying, label=label,
+                           acceleration=float(acceleration))
 
     @staticmethod
     def hold(duration: float, label: str = "") -> "FenceMotion":
@@ -95,7 +100,7 @@ class Primitive:
             "duration": self.duration,
             "motions": [
                 {"kind": m.kind, "angle": m.angle, "speed": m.speed, "duration": m.duration,
-                 "carrying": m.carrying, "label": m.label}
+                 "carrying": m.carrying, "label": m.label, "acceleration": m.acceleration}
                 for m in self.motions
             ],
         }

@@ -156,10 +156,13 @@ def trajectory_from_motions(
         if not math.isfinite(motion.angle):
             raise TrajectoryError(f"move '{motion.label}' needs a finite target angle")
         speed = min(motion.speed, max_speed) if math.isfinite(motion.speed) else max_speed
+        # a move may ramp more gently than the cell allows (a sensorless tilt: the part's inertia), never harder
+        acc = getattr(motion, "acceleration", math.nan)
+        acc = min(acc, max_acceleration) if math.isfinite(acc) and acc > 0 else max_acceleration
         distance = motion.angle - q
-        duration = move_time(distance, speed, max_acceleration) if distance != 0 else 0.0
-        peak = min(speed, math.sqrt(abs(distance) * max_acceleration))
-        segments.append(Segment(t, t + duration, q, float(motion.angle), peak, max_acceleration, motion.label, index))
+        duration = move_time(distance, speed, acc) if distance != 0 else 0.0
+        peak = min(speed, math.sqrt(abs(distance) * acc))
+        segments.append(Segment(t, t + duration, q, float(motion.angle), peak, acc, motion.label, index))
         t += duration
         q = float(motion.angle)
     return FenceTrajectory(tuple(segments), float(start_angle))
