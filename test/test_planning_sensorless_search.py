@@ -123,3 +123,58 @@ def test_reason_categories_cover_the_stage_reasons():
                               "returning fence hits the released part at q = 35.0 deg") == \
         "the returning fence hits the released part"
     assert SL.reason_category("something new") == "something new"
+
+
+def test_the_gentle_tilt_ramp_is_what_keeps_a_barely_stable_edge_flat():
+    """A many-sided part's edge 1 (centre of mass 0.9 mm from the edge's end toward the +u stop): the same tilt
+    (10 deg toward the +u stop, 0.2 of the pressing bound) turns it on the fence at the very first sample when the
+    fence ramps at the cell's 10 rad/s^2 (the inertial wrench of a 1.2 m/s^2 start), and keeps it flat when the
+    ramp is the planner's tilt acceleration (docs/sensorless.md §3a)."""
+    part = part_from_dict(list(random_parts(1, 9))[8])
+    P = SL._Planner(part, CELL, "uniform", SL.MIN_TILT)
+    b = math.radians(10.0)
+    speed = 0.2 * P.tilt_speed_bound(b)
+    hard = P._edge_tilt_ok(1, 1, -b, speed, CELL.fence.max_acceleration)
+    assert "turns on the fence" in hard and "q = 0.0 deg" in hard
+    assert P.tilt_acceleration() == min(SL.TILT_ACCELERATION, CELL.fence.max_acceleration) < CELL.fence.max_acceleration
+    assert P._edge_tilt_ok(1, 1, -b, speed, P.tilt_acceleration()) == ""
+
+
+def test_random_plans_ramp_their_tilts_gently_and_end_as_predicted_in_the_plant():
+    """Property over seeded random parts (all kinds, asymmetric push function, at most 3 stable edges to bound the
+    plant time): every returned plan's stages pass the cell checks again in a fresh planner, every tilt ramps at
+    the planner's tilt acceleration in the very trajectory the executor streams (every other move at most the
+    cell's), and the plan ends on its predicted orientation against its final stop in the plant (sim_bridge.World,
+    no ROS) from every initial stable edge."""
+    from sim_bridge import part_from_dict as plant_part_from_dict
+    from onejoc_ros.planning.plan import plan_trajectory
+    from onejoc_ros.plant_runs import arrival_theta
+    from crosscheck_support import run_sensorless_plan
+    from test_crosscheck_sensorless import LANDING_X, check_run
+    descs = {}
+    for d in random_parts(23, 60):
+        descs[d["name"]] = d
+    parts = small_parts(23, 2, 3)
+    acc = min(SL.TILT_ACCELERATION, CELL.fence.max_acceleration)
+    failures, planned = [], 0
+    for j, part in enumerate(parts):
+        try:
+            sp = plan_sensorless(part, CELL)
+        except PlanningError:
+            continue
+        planned += 1
+        for st in sp.stages:
+            res = evaluate_stage(part, CELL, st.edge_indices_before, st.push_angle, st.regime, interval=st.interval)
+            assert isinstance(res, StageMotion), f"{part.name}: {res}"
+            assert st.tilt_acceleration == acc
+        assert sp.final_tilt_acceleration == acc
+        traj = plan_trajectory(sp.plan, CELL)
+        for seg in traj.segments:
+            if seg.q1 != seg.q0:
+                assert seg.acceleration == (acc if "tilt" in seg.label else CELL.fence.max_acceleration), seg.label
+        shape = plant_part_from_dict(descs[part.name])
+        for i in range(len(push_function(part).steps)):
+            run = run_sensorless_plan(part.name, sp, CELL, arrival_theta(part, i, 1 if (i + j) % 2 else -1),
+                                      LANDING_X[(i + j) % len(LANDING_X)], part=part, shape=shape)
+            failures += [f"{part.name} from edge {i}: {p}" for p in check_run(sp, part, run, i)]
+    assert planned >= 1 and not failures, "; ".join(failures) or "no random part planned"

@@ -49,8 +49,17 @@ TILT_MARGIN = math.radians(5.0)  # rad: the tilt stays at least this far inside 
 IMPACT_SAFETY = 2.0              # the barrier against tipping must hold this many times the arrival's spin energy
 PRESS_FRACTION = 0.5             # a tilting fence recedes at most this fraction of the belt's normal approach v cos q:
 #                                 the part stays pressed flat (a part let go near the stop rolls over it)
-TILT_FRACTIONS = (1.0, 0.6, 0.35, 0.2)   # fractions of the pressing bound tried for each tilt angle
-MAX_TILT_CANDIDATES = 12         # (tilt, speed) pairs checked, quickest first, before a tilt is refused
+TILT_FRACTIONS = (1.0, 0.6, 0.35, 0.2)   # fractions of the pressing bound tried for each tilt angle (and the
+#                                          slowest tilt speed, MIN_TILT_SPEED, itself)
+TILT_ACCELERATION = 0.3          # rad/s^2: a tilt ramps at most this hard (capped by the cell's max_acceleration): the
+#                                 cell's full 10 rad/s^2 accelerates a part at the stop (0.12-0.15 m from the pivot)
+#                                 by 1.2-1.5 m/s^2 at the first instant of the tilt, and that inertial wrench turns
+#                                 edges whose centre of mass is within a millimetre of an end (docs/sensorless.md
+#                                 §3a); 0.3 rad/s^2 gives <= 0.05 m/s^2 (1 % of mu_s g), and a ramp to a tilt speed
+#                                 of <= 0.17 rad/s takes <= 0.55 s
+MAX_TILT_CANDIDATES = 48         # (tilt, speed) pairs checked, quickest first, before a tilt is refused (12 left the
+#                                 slower fractions of the pressing bound unchecked: an edge that only a slow tilt
+#                                 keeps flat refused the set; a failing pair costs about one carry, §2a)
 SPEED_FACTOR = 0.8               # push speeds tried: push_speed * SPEED_FACTOR^k down to MIN_PUSH_SPEED
 SPEED_MARGIN = 1.25              # the push speed keeps this factor from both ends of its stable window
 ACCEL_FRACTION = 0.5             # a carried part's acceleration |a_c| stays below this fraction of mu_support g
@@ -130,8 +139,8 @@ class Samples:
     push_end: float = math.inf   # time the push move ends (the fence at rest at the push angle), s
 
 
-def _segment(q0: float, q1: float, speed: float, cell: Cell):
-    traj = trajectory_from_motions([FenceMotion.move(q1, speed)], q0, cell.fence.max_speed,
+def _segment(q0: float, q1: float, speed: float, cell: Cell, acceleration: float = math.nan):
+    traj = trajectory_from_motions([FenceMotion.move(q1, speed, acceleration=acceleration)], q0, cell.fence.max_speed,
                                    cell.fence.max_acceleration)
     return traj.segments[0]
 
@@ -156,9 +165,11 @@ def _times(seg, count: int, dense_ends: int = 12) -> np.ndarray:
     return np.unique(np.clip(np.concatenate([base, ramp_in, ramp_out]), 0.0, T))
 
 
-def motion_samples(q0: float, q_push: float, speed: float, cell: Cell, with_return: bool = True) -> Samples:
-    """The push q0 -> q_push at ``speed`` then (optionally) the return q_push -> 0 at full speed."""
-    seg = _segment(q0, q_push, speed, cell)
+def motion_samples(q0: float, q_push: float, speed: float, cell: Cell, with_return: bool = True,
+                   acceleration: float = math.nan) -> Samples:
+    """The push q0 -> q_push at ``speed`` (ramps at ``acceleration``, nan: the cell's max) then (optionally) the
+    return q_push -> 0 at full speed and the cell's max acceleration."""
+    seg = _segment(q0, q_push, speed, cell, acceleration)
     count = max(30, int(abs(q_push - q0) / math.radians(2.0)))
     tp = _times(seg, count)
     qp, wp = seg.sample(tp)
@@ -337,6 +348,7 @@ class SensorlessStage:
     regime: str = "outboard"
     speed_window: tuple[float, float] = (math.nan, math.nan)
     tilt_speed: float = math.nan
+    tilt_acceleration: float = math.nan                     # rad/s^2 of the tilt's ramps
     rotation: tuple[float, float] = (math.nan, math.nan)    # the part's actual rotation range (rad)
     interval: tuple[float, float] = (math.nan, math.nan)    # push angles with the same image (rad)
     roll_time: float = 0.0                                  # s, the catch's quasi-static roll to flat (worst)
@@ -356,6 +368,7 @@ class SensorlessPlan:
     plan: Plan
     backchain: BackchainPlan = field(repr=False)
     final_tilt_speed: float = math.nan
+    final_tilt_acceleration: float = math.nan
     unrestricted_length: int = -1     # Goldberg's optimum without the cell's limits (<= len(stages))
 
     @property
@@ -373,10 +386,12 @@ class SensorlessPlan:
                         "push_speed": s.push_speed, "edges_before": list(s.edges_before),
                         "edges_after": list(s.edges_after), "margin": s.margin, "regime": s.regime,
                         "speed_window": list(s.speed_window), "tilt_speed": s.tilt_speed,
+                        "tilt_acceleration": s.tilt_acceleration,
                         "rotation": list(s.rotation), "interval": list(s.interval), "roll_time": s.roll_time}
                        for s in self.stages],
             "final_tilt": self.final_tilt,
             "final_stop_side": self.final_stop_side,
+            "final_tilt_acceleration": self.final_tilt_acceleration,
             "final_orientation": (self.final_orientations[0] if self.unique else list(self.final_orientations)),
             "final_edges": list(self.final_edges),
             "period": self.period,
@@ -395,6 +410,7 @@ class _Tilt:
     beta: float          # signed fence angle
     speed: float
     slide_time: float
+    acceleration: float = math.nan   # rad/s^2 of the tilt's ramps (nan: the cell's max)
 
 
 @dataclass(frozen=True)
@@ -429,6 +445,7 @@ class _Planner:
         self._samples: dict = {}        # (beta, alpha, speed) -> Samples of the push and return
         self._tilt_cache: dict = {}     # (edge, side, beta, speed) -> '' or the reason the tilt drops it
         self._last_fail: dict = {}      # edge -> when its push check last failed (the order of the checks)
+        self._tilt_last_fail: dict = {}  # edge -> when its tilt check last failed
         self._fail_count = 0
 
     # -- geometry ------------------------------------------------------------------------------------------
@@ -496,8 +513,13 @@ class _Planner:
         reach = self.fe.length / 2 + self.R * abs(beta)
         return min(self.fe.tilt_speed, PRESS_FRACTION * self.v * math.cos(abs(beta)) / reach)
 
+    def tilt_acceleration(self) -> float:
+        """The ramp acceleration of every tilt (rad/s^2): TILT_ACCELERATION, at most the cell's."""
+        return min(TILT_ACCELERATION, self.fe.max_acceleration)
+
     def _tilt(self, indices, side: int) -> _Tilt:
         fe = self.fe
+        acc = self.tilt_acceleration()
         margins = {i: max(TILT_MARGIN, self.impact_margin(i, side)) for i in indices}
         lim = min(self.limit(i, side) - margins[i] for i in indices)
         need = max(self.min_tilt, math.atan(self.cell.friction.fence) + math.radians(1.0))
@@ -513,13 +535,13 @@ class _Planner:
         grid = np.unique(np.append(np.arange(need, top, math.radians(1.0)), top))
         options = []
         for b in grid:
-            for frac in TILT_FRACTIONS:
+            bound = self.tilt_speed_bound(b)
+            speeds = [frac * bound for frac in TILT_FRACTIONS] + ([MIN_TILT_SPEED] if bound >= MIN_TILT_SPEED else [])
+            for speed in speeds:
                 # slower than the bound too: a receding fence turns the belt's drag at the stop like a larger tilt
-                speed = frac * self.tilt_speed_bound(b)
                 if speed < MIN_TILT_SPEED:
                     continue
-                options.append((move_time(b, speed, fe.max_acceleration) + self._slide_time(indices, side, b),
-                                b, speed))
+                options.append((move_time(b, speed, acc) + self._slide_time(indices, side, b), b, speed))
         if not options:
             raise PlanningError(f"no tilt between {math.degrees(need):.1f} and {math.degrees(top):.1f} deg can keep "
                                 f"the part pressed at {MIN_TILT_SPEED} rad/s or more")
@@ -530,9 +552,9 @@ class _Planner:
                 why = (f"fence angle range [{fe.angle_min:.3f}, {fe.angle_max:.3f}] rad excludes the tilt of "
                        f"{beta:.3f} rad")
                 continue
-            why = self._tilt_ok(indices, side, beta, speed)
+            why = self._tilt_ok(indices, side, beta, speed, acc)
             if not why:
-                return _Tilt(beta, speed, self._slide_time(indices, side, b))
+                return _Tilt(beta, speed, self._slide_time(indices, side, b), acc)
         raise PlanningError(f"no tilt keeps the part flat on its edge: {why}")
 
     def _slide_time(self, indices, side: int, beta: float) -> float:
@@ -543,24 +565,30 @@ class _Planner:
             slide = max(slide, distance / sp if distance > 0 else 0.0)
         return slide
 
-    def _tilt_ok(self, indices, side: int, beta: float, speed: float) -> str:
-        """'' when a tilt 0 -> beta at ``speed`` keeps every possible edge flat on the fence, wherever the part
-        is along it (held at its stop or sliding flat, inertia included; never let go), else the reason."""
-        for i in indices:
-            why = self._edge_tilt_ok(i, side, beta, speed)
+    def _tilt_ok(self, indices, side: int, beta: float, speed: float, acceleration: float) -> str:
+        """'' when a tilt 0 -> beta at ``speed`` (ramps at ``acceleration``) keeps every possible edge flat on the
+        fence, wherever the part is along it (held at its stop or sliding flat, inertia included; never let go),
+        else the reason."""
+        # the edge that failed a tilt last is checked first (a failing pair then usually costs one carry, not |X|)
+        for i in sorted(indices, key=lambda i: self._tilt_last_fail.get(i, 0), reverse=True):
+            why = self._edge_tilt_ok(i, side, beta, speed, acceleration)
             if why:
+                self._fail_count += 1
+                self._tilt_last_fail[i] = self._fail_count
                 return why
         return ""
 
-    def _edge_tilt_ok(self, i: int, side: int, beta: float, speed: float) -> str:
-        """``_tilt_ok`` for one edge (cached per edge, side, beta, speed: the search reuses it across sets)."""
-        key = (i, side, beta, speed)
+    def _edge_tilt_ok(self, i: int, side: int, beta: float, speed: float, acceleration: float) -> str:
+        """``_tilt_ok`` for one edge (cached per edge, side, beta, speed, acceleration: the search reuses it across
+        sets)."""
+        key = (i, side, beta, speed, acceleration)
         if key in self._tilt_cache:
             return self._tilt_cache[key]
-        skey = (0.0, beta, speed, "tilt")
+        skey = (0.0, beta, speed, "tilt", acceleration)
         s = self._samples.get(skey)
         if s is None:
-            s = self._samples[skey] = motion_samples(0.0, beta, speed, self.cell, with_return=False)
+            s = self._samples[skey] = motion_samples(0.0, beta, speed, self.cell, with_return=False,
+                                                     acceleration=acceleration)
         pof, kin = self.pof(i, side), self.kin(i, side)
         why = ""
         for du in np.linspace(0.0, -side * pof.travel, TILT_POSITIONS):
@@ -968,8 +996,10 @@ def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | Non
         before = tuple(float(normals[i]) for i in st.edges_before)
         after = tuple(float(normals[i]) for i in st.edges_after)
         prims.append(Primitive(type="tilt", parameters={"tilt": m.tilt.beta, "stop_side": float(m.side),
-                                                         "tilt_speed": m.tilt.speed},
-                               motions=(FenceMotion.move(m.tilt.beta, m.tilt.speed, label="tilt"),
+                                                         "tilt_speed": m.tilt.speed,
+                                                         "tilt_acceleration": m.tilt.acceleration},
+                               motions=(FenceMotion.move(m.tilt.beta, m.tilt.speed, label="tilt",
+                                                         acceleration=m.tilt.acceleration),
                                         FenceMotion.hold(m.tilt.slide_time, "slide to stop")),
                                edges_before=before, edges_after=before))
         prims.append(Primitive(type="push", parameters={"push_angle": m.alpha, "push_speed": m.push_speed,
@@ -986,13 +1016,16 @@ def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | Non
             tilt=m.tilt.beta, push_angle=m.alpha, stop_side=m.side, push_speed=m.push_speed, edges_before=before,
             edges_after=after, edge_indices_before=st.edges_before, edge_indices_after=st.edges_after,
             margin=st.margin, slide_time=m.tilt.slide_time, drift_time=m.drift_time, regime=m.regime,
-            speed_window=m.window, tilt_speed=m.tilt.speed, rotation=m.rotation, interval=st.interval,
+            speed_window=m.window, tilt_speed=m.tilt.speed, tilt_acceleration=m.tilt.acceleration,
+            rotation=m.rotation, interval=st.interval,
             roll_time=m.roll_time))
     final = _final_tilt(P, bc.final_edges, stages[-1].stop_side if stages else -1)
     final_normals = tuple(float(normals[i]) for i in bc.final_edges)
     prims.append(Primitive(type="tilt", parameters={"tilt": final.beta, "stop_side": float(-np.sign(final.beta)),
-                                                     "tilt_speed": final.speed},
-                           motions=(FenceMotion.move(final.beta, final.speed, label="final tilt"),
+                                                     "tilt_speed": final.speed,
+                                                     "tilt_acceleration": final.acceleration},
+                           motions=(FenceMotion.move(final.beta, final.speed, label="final tilt",
+                                                     acceleration=final.acceleration),
                                     FenceMotion.hold(final.slide_time, "slide to stop")),
                            edges_before=final_normals, edges_after=final_normals,
                            edge_before=final_normals[0] if bc.unique else math.nan,
@@ -1013,6 +1046,7 @@ def _assemble(P: _Planner, bc: BackchainPlan, log: dict, unrestricted: int | Non
                           final_stop_side=int(-np.sign(final.beta)), final_edges=final_normals,
                           final_edge_indices=bc.final_edges, final_orientations=bc.final_orientations,
                           period=bc.period, unique=bc.unique, plan=plan, backchain=bc, final_tilt_speed=final.speed,
+                          final_tilt_acceleration=final.acceleration,
                           unrestricted_length=len(stages) if unrestricted is None else unrestricted)
 
 
