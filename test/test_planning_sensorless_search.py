@@ -178,3 +178,15 @@ def test_random_plans_ramp_their_tilts_gently_and_end_as_predicted_in_the_plant(
                                       LANDING_X[(i + j) % len(LANDING_X)], part=part, shape=shape)
             failures += [f"{part.name} from edge {i}: {p}" for p in check_run(sp, part, run, i)]
     assert planned >= 1 and not failures, "; ".join(failures) or "no random part planned"
+
+
+def test_refusal_names_the_first_tilt_when_no_stop_keeps_every_edge():
+    """A many-sided part with an edge that tips over the -u stop (tilt limit 0.9 deg) and another that tips over the
+    +u stop (6.6 deg, less the 5 deg margin, below the 5 deg needed to slide): no stage can start, whatever the
+    push angles; the refusal says so with both stops' reasons (and still counts the checks by reason)."""
+    part = part_from_dict(list(random_parts(1, 9))[8])
+    with pytest.raises(PlanningError, match="no first tilt keeps every stable edge") as info:
+        plan_sensorless(part, CELL)
+    msg = str(info.value)
+    assert "toward stop -1: stop too low" in msg and "toward stop +1: stop too low" in msg
+    assert info.value.reasons and info.value.bound == 2 * len(push_function(part).steps) - 1

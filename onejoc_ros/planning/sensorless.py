@@ -913,6 +913,20 @@ class _Search:
         self._failed[X] = max(self._failed.get(X, -1), r)
         return None
 
+    def first_tilts(self) -> str:
+        """When no tilt to either stop keeps every stable edge (the part may be on any after the arrival, and every
+        stage starts with a tilt), the two reasons; else ''."""
+        why = []
+        for side in (-1, 1):
+            try:
+                self.P.tilt(self.start, side, f"toward stop {side:+d}")
+            except PlanningError as exc:
+                why.append(str(exc))
+            else:
+                return ""
+        return ("no first tilt keeps every stable edge (the part may be on any of them after the arrival, and every "
+                "stage starts with a tilt): " + "; ".join(why) + "; ")
+
     def refusal(self, cell_name: str) -> PlanningError:
         ranked = sorted(self.reasons.items(), key=lambda kv: -kv[1])
         total = sum(self.reasons.values())
@@ -925,7 +939,7 @@ class _Search:
         return PlanningError(
             f"push angles too limited: no plan of at most {self.bound} stages (2n - 1, n = {len(self.o)} stable "
             f"edges) can be executed in cell {cell_name!r}; the unrestricted optimum is {self.unrestricted} "
-            f"stage(s); {detail}",
+            f"stage(s); {self.first_tilts()}{detail}",
             reasons=dict(ranked), examples=self.examples, bound=self.bound,
             unrestricted_length=self.unrestricted)
 
