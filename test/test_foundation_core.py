@@ -12,7 +12,8 @@ from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CORE = ["onejoc_ros/mechanics", "onejoc_ros/planning", "onejoc_ros/vision", "onejoc_ros/fence",
-        "onejoc_ros/cell.py"]
+        "onejoc_ros/cell.py", "onejoc_ros/execution/core.py", "onejoc_ros/execution/geometry.py",
+        "onejoc_ros/execution/plan_requests.py", "onejoc_ros/execution/parameters.py"]
 # top-level modules that belong to ROS: rclpy, the rosidl/ament/rmw machinery, any message package
 ROS_PREFIXES = ("rclpy", "rcl_", "rosidl", "ament_", "rmw", "rpyutils", "launch", "onejoc_interfaces",
                 "builtin_interfaces", "unique_identifier_msgs", "type_description_interfaces")

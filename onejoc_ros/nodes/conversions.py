@@ -12,12 +12,14 @@ from typing import Any, Iterable
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
+from onejoc_interfaces.action import PlanFeed, PlanSensorless
 from onejoc_interfaces.msg import FenceCommand
 from onejoc_interfaces.msg import FenceMotion as FenceMotionMsg
 from onejoc_interfaces.msg import PartDescription, PartPose
 from onejoc_interfaces.msg import Plan as PlanMsg
 from onejoc_interfaces.msg import Primitive as PrimitiveMsg
 
+from onejoc_ros.execution.core import PlanRequest
 from onejoc_ros.execution.geometry import Pose2D
 from onejoc_ros.mechanics import Part, part_from_msg as _part_from_msg
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive
@@ -178,3 +180,17 @@ __all__ = [
     "part_from_msg", "part_to_msg", "plan_from_msg", "plan_to_msg", "pose_from_msg", "pose_to_msg",
     "primitive_from_msg", "primitive_to_msg", "seconds_to_time", "time_to_seconds",
 ]
+
+
+def plan_goal_msg(request: PlanRequest) -> Any:
+    """The planner's action goal (PlanFeed or PlanSensorless) of a feed core's plan request."""
+    if request.kind in ("sensorless", "combined"):
+        goal = PlanSensorless.Goal(check_cell=True, combined=request.kind == "combined")
+    else:
+        goal = PlanFeed.Goal()
+        goal.start = pose_to_msg(request.start)
+    if request.part is not None:           # a recipe's type other than the planner's configured part
+        goal.part = part_to_msg(request.part)
+    goal.goal_edge = -1 if request.goal_edge is None else int(request.goal_edge)
+    goal.goal_radius = 0.0 if request.goal_radius is None else float(request.goal_radius)
+    return goal
