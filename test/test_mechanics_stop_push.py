@@ -208,3 +208,40 @@ def test_inertia_can_break_a_quasi_static_hold():
     base = SP.slide(pof, q, 1.0, V)
     pulled = SP.slide(pof, q, 1.0, V, inertia=np.array([0.3, 0.0, 0.0]))
     assert pulled.speed < base.speed
+
+
+def test_sliding_moment_is_the_pressure_moment_across_the_fence():
+    """docs/sensorless.md §6c (A): sliding flat, the fence's normal resultant sits at u_N - u_c = omega E_p[dh^2] / N
+    to first order in omega size / |w_c| (N = omega u_c + v cos q): the second moment of the pressure *across* the
+    fence, not an isotropic c_bar^2 (the plant's ellipsoid). Seeded random parts, every stable edge at both stops."""
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    v, q, omega = 0.05, math.radians(35.0), 0.02
+    checked = isotropic = 0
+    for desc in random_parts(11, 9):
+        try:
+            part = part_from_dict(desc)
+        except ValueError:
+            continue
+        for edge in stable_edges(part):
+            for side in (-1, 1):
+                pof = SP.part_on_fence(part, edge, side, 0.015, 0.3, "uniform")
+                cu, hc = pof.center
+                N = omega * cu + v * math.cos(q)
+                if N <= 0.02:
+                    continue
+                predicted = omega * float(pof.weights @ (pof.points[:, 1] - hc) ** 2) / N
+                a, b = pof.span
+                sl = SP.slide(pof, q, omega, v)
+                # the slide's margin is min(u_N - a, b - u_N) / size; with u_N - u_c = predicted (> 0, toward b)
+                expected = min(cu + predicted - a, b - cu - predicted) / pof.size
+                eps = omega * pof.size / N
+                assert sl.pressing
+                # the neglected terms are O(eps) relative to the offset (measured <= 0.08 eps on this set)
+                tol = 0.25 * eps * predicted / pof.size
+                assert sl.margin == pytest.approx(expected, abs=tol)
+                iso = omega * pof.mean_distance ** 2 / N
+                isotropic += abs(min(cu + iso - a, b - cu - iso) / pof.size - sl.margin) > tol
+                checked += 1
+    assert checked >= 20
+    assert isotropic >= checked // 2       # c_bar^2 in place of E_p[dh^2] misses most of them
