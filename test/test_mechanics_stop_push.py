@@ -245,3 +245,20 @@ def test_sliding_moment_is_the_pressure_moment_across_the_fence():
                 checked += 1
     assert checked >= 20
     assert isotropic >= checked // 2       # c_bar^2 in place of E_p[dh^2] misses most of them
+
+
+def test_any_pressure_at_a_pure_translation_is_the_uniform_one():
+    """With the fence at rest every support point moves the same way relative to the belt, so every pressure with
+    centre c needs the same wrench: the any-pressure tests equal the uniform one (they used to crash in Qhull: the
+    lifted data are coplanar). Seeded random parts, every stable edge at the +u stop."""
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    checked = 0
+    for desc in random_parts(13, 4):
+        part = part_from_dict(desc)
+        for edge in stable_edges(part):
+            ms = [float(SP.held_margin(SP.part_on_fence(part, edge, 1, 0.015, 0.3, pr), -0.3, 0.0, 0.05)[0])
+                  for pr in SP.PRESSURES]
+            assert ms[1] == pytest.approx(ms[0], abs=1e-6) and ms[2] == pytest.approx(ms[0], abs=1e-6)
+            checked += 1
+    assert checked >= 8

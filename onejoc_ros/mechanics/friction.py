@@ -206,6 +206,14 @@ def _phi(x: np.ndarray, c: np.ndarray, kappa: float, q: float) -> np.ndarray:
 def _lower_envelope_at(points2: np.ndarray, values: np.ndarray, at: np.ndarray) -> float:
     """Lower convex envelope of the data (points2, values) evaluated at ``at`` (inside their hull)."""
     from scipy.spatial import ConvexHull
+    # data that are an affine function of the points (a constant, or e.g. a pure translation, where every support
+    # point needs the same force and the moment is linear in its lever) lift to coplanar points: Qhull cannot build
+    # a hull, and the envelope is that affine function itself
+    A = np.column_stack([points2, np.ones(len(points2))])
+    coef, *_ = np.linalg.lstsq(A, values, rcond=None)
+    scale = max(1.0, float(np.max(np.abs(values))))
+    if float(np.max(np.abs(A @ coef - values))) <= 1e-10 * scale:
+        return float(coef[0] * at[0] + coef[1] * at[1] + coef[2])
     lifted = np.column_stack([points2, values])
     hull = ConvexHull(lifted, qhull_options="Qt Q12")
     eq = hull.equations  # a x + b y + c z + d <= 0 inside; lower facets have c < 0
