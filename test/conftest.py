@@ -41,10 +41,11 @@ def _pick_domain_id() -> None:
     if "DISABLE_ROS_ISOLATION" in os.environ:
         return
     inherited = os.environ.get("ROS_DOMAIN_ID")
-    if inherited is not None and os.environ.get(_PICKED) != inherited:
-        return                           # set by whoever runs the tests: respected
-    # unset, or picked by the pytest-xdist controller this worker inherited its environment from: every worker
-    # takes a domain of its own, so the nodes of two tests running at once never meet
+    if inherited is not None and os.environ.get(_PICKED) != inherited and "PYTEST_XDIST_WORKER" not in os.environ:
+        return                           # set by whoever runs the tests in one process: respected
+    # unset, picked by the pytest-xdist controller this worker inherited its environment from, or set by the user
+    # for a run on several workers: every worker takes a domain of its own (domain_coordinator keeps them apart
+    # machine-wide), so the nodes of two tests running at once never meet
     try:
         import domain_coordinator
     except ImportError:  # no ROS in this environment: nothing will use a domain

@@ -281,6 +281,23 @@ def test_cancel_and_clear_forget_requests():
     assert not plans and plans.step(100.0) == [] and len(client.sent) == 1
 
 
+def test_a_request_canceled_before_its_acceptance_has_its_goal_canceled_when_it_comes():
+    """The core's CancelPlan (or a new feed goal's clear) while the goal is on its way: the planner must not go on
+    working on a plan nobody wants, so the goal is canceled as soon as its acceptance is seen."""
+    plans, client = rig()
+    plans.step(0.0)
+    plans.cancel(7)                               # sent, not yet accepted
+    assert not plans and client.canceled == []
+    handle = client.sent[0].accept()
+    assert plans.step(0.1) == [] and client.canceled == [handle]
+    plans.add(PlanRequest(8, "feed", start=Pose2D(0.0, 0.0, 0.0)), 0.2)
+    plans.step(0.2)
+    accepted = client.sent[1].accept()
+    plans.step(0.3)                               # accepted: waiting for the result
+    plans.clear()
+    assert client.canceled == [handle, accepted] and not plans
+
+
 def test_bad_arguments_are_named():
     client = FakeClient()
     with pytest.raises(ValueError, match="no planner for requests of kind 'sensorless'"):

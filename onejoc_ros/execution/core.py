@@ -220,7 +220,8 @@ class Attempt:
     ``kind``: ``plan`` (the part's first plan), ``replan`` (a primitive in the middle of the previous plan ended off
     it), ``recovery`` (the previous plan ended off the feed's goal: the part was re-caught and fed again), ``step``
     (the previous plan reached its own end, a step toward a goal radius it could not reach directly), ``fallback``
-    (sensor-based: no pose came for the arrived part, the combined plan ran instead). ``code``: how
+    (sensor-based: no pose came for the arrived part, or, with ``plan_fallback``, the sensor-based
+    planner refused its settled pose: the combined plan ran instead). ``code``: how
     it ended: ``fed``, ``off_plan``, ``off_goal``, ``step``, ``ran`` (sensorless: nothing senses the end), or the
     failure's :class:`Reason` value."""
 
@@ -245,7 +246,8 @@ class FeedResult:
     last_plan: Plan | None = None
     attempts: list[Attempt] = field(default_factory=list)    # every plan run, part by part, and how it ended
     parts_passed: int = 0                    # parts let pass (not in the recipe, or not fed in this mode)
-    fallbacks: int = 0                       # parts fed by the combined plan because vision was lost
+    fallbacks: int = 0                       # parts fed by the combined plan: vision lost, or (plan_fallback) no
+                                             # sensor-based plan from the settled pose
     part_types: list[str] = field(default_factory=list)   # the type of each part in turn (UNKNOWN_PART: let pass)
 
 

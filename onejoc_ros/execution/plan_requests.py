@@ -120,14 +120,20 @@ class PlanRequests:
         self._pending[request.id] = _Pending(request, wall)
 
     def cancel(self, request_id: int) -> None:
-        """The core does not want the request any more: forget it, and cancel its goal if it was accepted."""
+        """The core does not want the request any more: forget it and cancel its goal, now if it was accepted,
+        when its acceptance comes if it was sent and not yet answered (the planner stops working on it)."""
         p = self._pending.pop(request_id, None)
-        if p is not None and p.handle is not None:
+        if p is None:
+            return
+        if p.handle is not None:
             self.clients[p.request.kind].cancel(p.handle)
+        elif p.sent is not None:
+            self._stale.append((self.clients[p.request.kind], p.sent))
 
     def clear(self) -> None:
-        """Forget every request (a new feed goal starts)."""
-        self._pending.clear()
+        """Forget every request, canceling their goals as :meth:`cancel` does (a new feed goal starts)."""
+        for request_id in list(self._pending):
+            self.cancel(request_id)
 
     def step(self, wall: float) -> list[PlanResult | Log]:
         """Move each request on at wall time ``wall``: the answers for the core and the warnings to log."""

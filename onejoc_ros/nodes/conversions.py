@@ -175,11 +175,6 @@ def fence_from_joint_state(msg: Any, joint: str = FENCE_JOINT) -> tuple[float, f
     return position, velocity
 
 
-__all__ = [
-    "FENCE_JOINT", "Pose2D", "fence_command_msg", "fence_from_joint_state", "motion_from_msg", "motion_to_msg",
-    "part_from_msg", "part_to_msg", "plan_from_msg", "plan_to_msg", "pose_from_msg", "pose_to_msg",
-    "primitive_from_msg", "primitive_to_msg", "seconds_to_time", "time_to_seconds",
-]
 
 
 def plan_goal_msg(request: PlanRequest) -> Any:
@@ -194,3 +189,10 @@ def plan_goal_msg(request: PlanRequest) -> Any:
     goal.goal_edge = -1 if request.goal_edge is None else int(request.goal_edge)
     goal.goal_radius = 0.0 if request.goal_radius is None else float(request.goal_radius)
     return goal
+
+
+__all__ = [
+    "FENCE_JOINT", "Pose2D", "fence_command_msg", "fence_from_joint_state", "motion_from_msg", "motion_to_msg",
+    "part_from_msg", "part_to_msg", "plan_from_msg", "plan_goal_msg", "plan_to_msg", "pose_from_msg", "pose_to_msg",
+    "primitive_from_msg", "primitive_to_msg", "seconds_to_time", "time_to_seconds",
+]

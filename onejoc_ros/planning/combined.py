@@ -104,7 +104,7 @@ class CombinedPlan:
 
 def handover_plan(sp: SensorlessPlan, part: Part, cell: Cell) -> Plan:
     """The sensorless plan's primitives and the hand-over: a ``tilt`` primitive back to 0 at the final tilt's
-    speed (the part stays against the stop) and a settle hold. It ends with the part at :func:`stop_start_pose`."""
+    speed and ramp (the part stays against the stop) and a settle hold. It ends with the part at :func:`stop_start_pose`."""
     if sp.final_stop_side != HANDOVER_STOP:
         raise CombinedError(f"the sensorless plan ends at stop {sp.final_stop_side:+d}; combined mode hands the "
                             f"part over at stop {HANDOVER_STOP:+d}")
@@ -114,8 +114,12 @@ def handover_plan(sp: SensorlessPlan, part: Part, cell: Cell) -> Plan:
     pose = stop_start_pose(part, cell, e)
     normal = float(edge.normal)
     handover = Primitive(
-        type="tilt", parameters={"tilt": 0.0, "stop_side": float(HANDOVER_STOP), "tilt_speed": sp.final_tilt_speed},
-        motions=(FenceMotion.move(0.0, sp.final_tilt_speed, label="hand-over: back to 0 against the stop"),
+        type="tilt", parameters={"tilt": 0.0, "stop_side": float(HANDOVER_STOP), "tilt_speed": sp.final_tilt_speed,
+                                 "tilt_acceleration": sp.final_tilt_acceleration},
+        # the same gentle ramp as the final tilt (docs/sensorless.md §3a: the cell's full acceleration can spin a
+        # barely stable edge off its foot)
+        motions=(FenceMotion.move(0.0, sp.final_tilt_speed, label="hand-over: back to 0 against the stop",
+                                  acceleration=sp.final_tilt_acceleration),
                  FenceMotion.hold(cell.timing.settle_time, "settle")),
         edges_before=sp.final_edges, edges_after=sp.final_edges, edge_before=normal, edge_after=normal,
         radius_after=radius)

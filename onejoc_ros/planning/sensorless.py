@@ -56,7 +56,7 @@ TILT_ACCELERATION = 0.3          # rad/s^2: a tilt ramps at most this hard (capp
 #                                 by 1.2-1.5 m/s^2 at the first instant of the tilt, and that inertial wrench turns
 #                                 edges whose centre of mass is within a millimetre of an end (docs/sensorless.md
 #                                 §3a); 0.3 rad/s^2 gives <= 0.05 m/s^2 (1 % of mu_s g), and a ramp to a tilt speed
-#                                 of <= 0.17 rad/s takes <= 0.55 s
+#                                 of <= 0.17 rad/s takes <= 0.57 s
 MAX_TILT_CANDIDATES = 48         # (tilt, speed) pairs checked, quickest first, before a tilt is refused (12 left the
 #                                 slower fractions of the pressing bound unchecked: an edge that only a slow tilt
 #                                 keeps flat refused the set; a failing pair costs about one carry, §2a)
@@ -443,7 +443,7 @@ class _Planner:
         self._steps = {st.edge_index: st for st in self.pf.steps}
         self._edge_cache: dict = {}     # (edge, side, beta, alpha, speed) -> reason or (lo, hi, drift, roll)
         self._samples: dict = {}        # (beta, alpha, speed) -> Samples of the push and return
-        self._tilt_cache: dict = {}     # (edge, side, beta, speed) -> '' or the reason the tilt drops it
+        self._tilt_cache: dict = {}     # (edge, side, beta, speed, acceleration) -> '' or why the tilt drops it
         self._last_fail: dict = {}      # edge -> when its push check last failed (the order of the checks)
         self._tilt_last_fail: dict = {}  # edge -> when its tilt check last failed
         self._fail_count = 0

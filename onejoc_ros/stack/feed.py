@@ -35,6 +35,7 @@ import os
 import sys
 import threading
 import time
+import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -213,6 +214,7 @@ def spin_locked(executor: Any, context: Any, lock: threading.Lock, period: float
     ``lock`` (seen under a load of 19 on 2 cores: a goal accepted by the executor whose acceptance never came).
     A single-threaded executor only: a multi-threaded one runs the callbacks outside the lock. ``stop``: also
     return when it is set."""
+    reported = False
     while context.ok() and not (stop is not None and stop.is_set()):
         try:
             with lock:
@@ -220,6 +222,10 @@ def spin_locked(executor: Any, context: Any, lock: threading.Lock, period: float
         except Exception:  # noqa: BLE001 - shut down under it (the context), or a callback that raised: go on
             if not context.ok():
                 return
+            if not reported:   # a callback that raised: said once (else it shows only as a later timeout)
+                reported = True
+                print("spin_locked: a callback raised (later ones not shown):\n" + traceback.format_exc(),
+                      file=sys.stderr)
             time.sleep(period)
 
 
@@ -402,7 +408,7 @@ class FeedJob:
         if self.mode not in STACKS:
             raise FeedJobError(f"--mode must be one of {', '.join(STACKS)}, got {self.mode!r}")
         if self.servo == "dynamixel" and self.mode not in DYNAMIXEL_STACKS:
-            raise FeedJobError(f"--servo dynamixel has no {self.mode} stack (give --stack)")
+            raise FeedJobError(f"--servo dynamixel has no {self.mode} stack (give --stack FILE without --servo)")
         if self.servo not in SERVOS:
             raise FeedJobError(f"--servo must be one of {', '.join(SERVOS)}, got {self.servo!r}")
         if self.stack_file and self.servo != "sim":
