@@ -214,6 +214,16 @@ def test_a_sensor_based_feed_falls_back_to_the_combined_plan_when_no_pose_comes(
     assert due - 0.003 <= asked[0] <= due + 0.05
 
 
+@pytest.mark.parametrize("cell_file", ["cell_sensor_based.yaml", "cell_sensorless.yaml"])
+@pytest.mark.parametrize("flag", ["vision_fallback", "plan_fallback"])
+def test_a_fallback_in_a_cell_that_cannot_run_the_combined_plan_is_refused_at_start(cell_file, flag):
+    """Bad configuration is named when the core is made, not at the first part that falls back."""
+    cell = load_cell(resolve_config_path(cell_file))
+    with pytest.raises(ValueError, match=f"{flag} run the combined plan, which needs a combined cell"):
+        FeedCore(cell, PART, CoreConfig(mode="sensor_based", **{flag: True}))
+    FeedCore(cell, PART, CoreConfig(mode="sensor_based"))      # without the fallback the cell is fine
+
+
 def test_no_fallback_when_vision_sees_the_part_or_when_it_is_off():
     start = resting_pose(0, 0.1)
     r = _rig("sensor_based", vision_fallback=True, vision_timeout=0.5)

@@ -265,6 +265,15 @@ class FeedCore:
     """The executor's sequencing for one part and cell (see the module docstring)."""
 
     def __init__(self, cell: Cell, part: Part, config: CoreConfig = CoreConfig(), recipe: Recipe | None = None) -> None:
+        fallbacks = [name for name in ("vision_fallback", "plan_fallback") if getattr(config, name)]
+        if fallbacks:
+            # refused now, not at the first part that falls back (imported here only: the planners' modules)
+            from onejoc_ros.planning.combined import CombinedError, check_combined_cell
+            try:
+                check_combined_cell(cell)
+            except CombinedError as exc:
+                raise ValueError(f"{' and '.join(fallbacks)} run the combined plan, which needs a combined cell "
+                                 f"(docs/combined.md): {exc}") from exc
         self.cell = cell
         self.config = config
         self._configured = part
