@@ -309,11 +309,7 @@ def test_a_part_that_never_settles_after_a_primitive_times_out():
 
 
 def test_the_per_part_time_can_run_out_while_a_plan_runs():
-    r = rig()
-    slow = Primitive("stable_push", {"angle": 1.4}, (FenceMotion.move(1.4, 0.1, carrying=True),),
-                     edge_before=EDGES[0].normal, edge_after=EDGES[0].normal, radius_before=0.1, radius_after=0.1)
-    r.plans.append(make_plan([slow]))
-    r.pose_fn = lambda t: resting_pose(0, 0.1)
+    r = _slow_push_rig(speed=0.1)
     result = r.run(FeedGoal(part_count=1, timeout=3.0))
     assert result.outcome == TIMED_OUT and result.code is Reason.TIMEOUT_RUNNING
     assert r.commands[-1][2] > 0.05                     # it was moving: braked at the acceleration limit to rest
@@ -362,9 +358,10 @@ def test_a_fence_that_does_not_follow_aborts_the_feed():
     assert result.outcome == "aborted" and result.code is Reason.FENCE_NOT_FOLLOWING
 
 
-def _slow_push_rig():
+def _slow_push_rig(speed: float = 0.8):
+    """A core whose plan is one stable push to 1.4 rad at ``speed``, the part resting on edge 0 at 0.1 m."""
     r = rig()
-    slow = Primitive("stable_push", {"angle": 1.4}, (FenceMotion.move(1.4, 0.8, carrying=True),),
+    slow = Primitive("stable_push", {"angle": 1.4}, (FenceMotion.move(1.4, speed, carrying=True),),
                      edge_before=EDGES[0].normal, edge_after=EDGES[0].normal, radius_before=0.1, radius_after=0.1)
     r.plans.append(make_plan([slow]))
     r.pose_fn = lambda t: resting_pose(0, 0.1)

@@ -141,8 +141,7 @@ def plan_combined(part: Part, cell: Cell, goal_edge: int | None = None, goal_rad
     stages = handover_plan(sp, part, cell)
     e = int(sp.final_edge_indices[0])
     pose = stop_start_pose(part, cell, e)
-    radius = stop_contact_radius(part, stable_edges(part)[e], HANDOVER_STOP, cell.fence.stop_height,
-                                 cell.fence.length)
+    radius = stages.primitives[-1].radius_after        # the hand-over's: the contact radius at the stop
     ctx = feed_context if feed_context is not None else make_context(part, sensor_based_cell(cell))
     feed = plan_with_context(ctx, pose, goal_edge, goal_radius)
     prims: Sequence[Primitive] = tuple(stages.primitives) + tuple(feed.primitives)
