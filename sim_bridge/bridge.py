@@ -518,7 +518,7 @@ class SimBridge(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(SimBridge, args=args, spin=lambda node, executor: node.run(executor))
+    return run_node(SimBridge, args=args, spin=lambda node, executor: node.run(executor), events=True)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ so the test can tell a real round trip through this process from an echo of its 
 from __future__ import annotations
 
 import math
+import os
 
 
 def main() -> int:
@@ -29,4 +30,5 @@ def main() -> int:
 
     # the nodes' own main() idiom, also for its shutdown race: SIGINT's handler can invalidate the context
     # between the executor's check and its next wait set (a normal exit, not an error)
-    return run_node(Talker)
+    # ONEJOC_TALKER_EVENTS=1: on rclpy's EventsExecutor, as the plant, driver and vision nodes spin
+    return run_node(Talker, events=os.environ.get("ONEJOC_TALKER_EVENTS") == "1")

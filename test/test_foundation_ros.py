@@ -166,15 +166,17 @@ def _load_entry_point_writer():
     return module
 
 
-def test_publish_subscribe_with_a_node_process(make_node, processes, tmp_path):
+@pytest.mark.parametrize("events", [False, True], ids=["single_threaded", "events_executor"])
+def test_publish_subscribe_with_a_node_process(make_node, processes, tmp_path, events):
     """Topics across processes: a node started through the same kind of wrapper the set-up writes for
-    `ros2 run onejoc_ros <executable>` answers requests; its replies carry its own computation."""
+    `ros2 run onejoc_ros <executable>` answers requests; its replies carry its own computation. On either
+    executor run_node gives (the EventsExecutor's own ``spin()`` does not return after SIGINT's shutdown)."""
     writer = _load_entry_point_writer()
     wrapper = tmp_path / "foundation_talker"
     writer.write_if_changed(wrapper, writer.wrapper_text(sys.executable, "foundation_talker", "ros_talker:main"),
                             0o755)
     env = ros_env(PYTHONPATH=os.pathsep.join([str(TEST_DIR), os.environ.get("PYTHONPATH", "")]),
-                  PYTHONUNBUFFERED="1")
+                  PYTHONUNBUFFERED="1", ONEJOC_TALKER_EVENTS="1" if events else "0")
     talker = processes.start([wrapper], name="talker", env=env)
 
     node = make_node("foundation_listener")

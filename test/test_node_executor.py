@@ -31,7 +31,7 @@ from onejoc_ros.cell import default_cell
 from onejoc_ros.mechanics import load_part, stable_edges
 from onejoc_ros.nodes.conversions import (Pose2D, plan_from_msg, plan_to_msg, pose_from_msg, pose_to_msg, seconds_to_time,
                                           time_to_seconds)
-from onejoc_ros.nodes.executor_node import fence_contact
+from onejoc_ros.execution.geometry import fence_contact
 from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, plan_trajectory, timed
 from onejoc_ros.stack.description import resolve_config_path
@@ -298,7 +298,7 @@ def test_later_parts_get_the_first_parts_goal(rig):
 
 
 def test_sections_stop_after_every_catch():
-    from onejoc_ros.nodes.executor_node import plan_sections
+    from onejoc_ros.execution.geometry import plan_sections
 
     r = 0.1
     jog = Primitive("jog_out", {"t": 0.2}, (FenceMotion.move(-0.2, label="drop"), FenceMotion.hold(0.5, "settle"),
@@ -315,7 +315,7 @@ def test_sections_stop_after_every_catch():
 
 
 def test_a_symmetric_part_is_planned_from_the_reading_nearest_the_goal_edge():
-    from onejoc_ros.nodes.executor_node import equivalent_start
+    from onejoc_ros.execution.geometry import equivalent_start
 
     rect = load_part(resolve_config_path("parts/rectangle.yaml"))       # edges at 0, 90, 180, 270 deg; order 2
     normals = [e.normal for e in stable_edges(rect)]

@@ -4,8 +4,8 @@ A thin adapter of the feed sequencer :class:`onejoc_ros.execution.FeedCore` (wai
 sections, hold after catches, check, replan, the sensorless arrival timing, brake, timeouts) to topics/actions:
 ``part/pose`` (PartPose), ``part/arrival`` (std_msgs/Header), ``joint_states`` and the fence driver's
 ``fence/status`` (diagnostic_msgs/DiagnosticStatus: e-stop, fault, watchdog hold) are the core's events; a timer
-at ``command_rate`` on the node's clock (sim time with ``use_sim_time``) steps the core and publishes its setpoints
-on ``fence/command`` (FenceCommand) stamped on the command grid, and a wall-clock timer steps it too (the waits
+at ``command_rate`` (with ``use_sim_time``: every ``/clock`` message instead) steps the core and publishes its
+setpoints on ``fence/command`` (FenceCommand) stamped on the command grid, and a wall-clock timer steps it too (the waits
 for a clock, the planner, cancels); the core's plan requests go to ``plan_feed`` / ``plan_sensorless`` through
 :class:`onejoc_ros.execution.plan_requests.PlanRequests` (each stage bounded by ``plan_timeout`` of wall time, the
 resends to a planner presumed gone) over the rclpy action clients, and their results come back as events; its
@@ -24,7 +24,8 @@ from typing import Any, Callable
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
@@ -41,7 +42,6 @@ from onejoc_ros.execution.core import (MODES, CancelPlan, CoreConfig, Done, Feed
                                        PlanRequest, PlanResult, Reason)
 from onejoc_ros.execution.parameters import PARAMETERS
 from onejoc_ros.execution.plan_requests import Answer, PlanRequests
-from onejoc_ros.execution.geometry import equivalent_start, fence_contact, plan_sections  # noqa: F401 (tests)
 from onejoc_ros.mechanics import PartError, load_part
 from onejoc_ros.recipe import RecipeError, load_recipe_or_part
 from onejoc_ros.nodes.conversions import (fence_command_msg, fence_from_joint_state, part_from_msg, plan_from_msg,
@@ -140,7 +140,14 @@ class ExecutorNode(Node):
         # every plan the executor runs (first plan and replans), latched for late joiners (viz_node, bags)
         self.plan_pub = self.create_publisher(PlanMsg, "executor/plan", QoSProfile(
             depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
-        self._timer = self.create_timer(1.0 / self.command_rate, self._on_timer)
+        if self.get_parameter("use_sim_time").value:
+            # a sim-time timer costs a second executor wake-up after each /clock message; a jump callback runs
+            # inside the message's handling, the clock set (_on_timer sends what the command grid has due)
+            self._clock_jump = self.get_clock().create_jump_callback(
+                JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None, on_clock_change=False),
+                post_callback=lambda _jump: self._on_timer())
+        else:
+            self._timer = self.create_timer(1.0 / self.command_rate, self._on_timer)
         self._wall_timer = self.create_timer(0.05, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._wake = self.create_guard_condition(lambda: None)
         planners = {"feed": _Planner(self, PlanFeed, "plan_feed"),

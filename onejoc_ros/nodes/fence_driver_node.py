@@ -495,7 +495,7 @@ _shut_down_under_us = False        # the context was shut down (a signal) before
 
 def main(args: list[str] | None = None) -> int:
     try:
-        return run_node(FenceDriverNode, args=args)
+        return run_node(FenceDriverNode, args=args, events=True)
     except _rclpy.RCLError:
         # rclpy's executor races a signal: the handler shuts the context down between the executor's check
         # and its new wait set ("the given context is not valid"); the node has been destroyed cleanly by

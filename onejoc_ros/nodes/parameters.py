@@ -73,14 +73,26 @@ def quiet_sigint() -> None:
         signal.signal(signal.SIGINT, lambda _signum, _frame: None)
 
 
+def _spin_events(node: Any, executor: Any) -> None:
+    """Spin an EventsExecutor until the context shuts down: its ``spin()`` keeps running after
+    ``rclpy.shutdown()`` (measured, rclpy 7.1.6), its ``spin_once`` returns on the shutdown's wake-up."""
+    while node.context.ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
 def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | None = None,
-             spin: Callable[[Any, Any], None] | None = None) -> int:
+             spin: Callable[[Any, Any], None] | None = None, events: bool = False) -> int:
     """The Jazzy main() idiom; a node that cannot configure itself exits 2 with one line naming the problem.
 
     ``threads``: 0 spins a SingleThreadedExecutor, n > 0 a MultiThreadedExecutor of n threads. Measured here
     (2 cores): rclpy's MultiThreadedExecutor handles only a fraction of a 500 Hz /clock stream and fires a
     100 Hz sim-time timer irregularly, the SingleThreadedExecutor keeps up with both; nodes with a fast
-    timer spin single-threaded and do their long work in plain threads. ``spin(node, executor)``: the loop
+    timer spin single-threaded and do their long work in plain threads. ``events``: rclpy's EventsExecutor
+    (``rclpy.experimental``: a C++ event queue, no wait set built anew at every wake-up) instead of the
+    SingleThreadedExecutor, for nodes with topics, timers and services only: it runs a coroutine that waits
+    (an action server's goal, a client's ``await``) again and again in a busy loop (measured: about 48 000
+    resumes a second) and refuses guard conditions, so nodes with actions keep the SingleThreadedExecutor.
+    ``spin(node, executor)``: the loop
     (default ``executor.spin()``), e.g. the plant's own stepping loop. SIGINT and SIGTERM both end the spin
     through the context (:func:`quiet_sigint`) and exit 0."""
     import rclpy
@@ -99,9 +111,20 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
         except (ValueError, FileNotFoundError, ParameterException) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 0 else SingleThreadedExecutor()
+        if threads > 0:
+            executor = MultiThreadedExecutor(num_threads=threads)
+        elif events:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
         executor.add_node(node)
-        loop = (lambda: spin(node, executor)) if spin is not None else executor.spin
+        if spin is not None:
+            loop = lambda: spin(node, executor)    # noqa: E731
+        elif events:
+            loop = lambda: _spin_events(node, executor)    # noqa: E731
+        else:
+            loop = executor.spin
         try:
             profiled(node.get_name(), loop)
         except RCLError:

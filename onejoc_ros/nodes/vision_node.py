@@ -378,7 +378,7 @@ class VisionNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(lambda: VisionNode(), args=args)
+    return run_node(lambda: VisionNode(), args=args, events=True)
 
 
 if __name__ == "__main__":
