@@ -256,7 +256,6 @@ def plan_in_process(setup: Setup, request: PlanRequest) -> PlanResult:
 def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     """Feed part ``index`` of the campaign; returns its record (FeedRecord fields) and the run's counters."""
     from sim_bridge.camera import CameraModel as PlantCamera
-    from sim_bridge.fence import SetpointTimeline
     from sim_bridge.world import World
 
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -294,17 +293,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
         config = replace(config, goal_edge=setup.goal[0], goal_radius=setup.goal[1])
     core = FeedCore(cell, setup.part, config, recipe=setup.recipe)
 
-    # the fence driver's control path and the plant's setpoint timeline
-    timeline = SetpointTimeline(hold_after=DIRECT_STALE)
-    state = {"stamp": 0.0, "last_goal": -math.inf, "stale": False}
-    backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - direct_delay),
-                                       state.__setitem__("last_goal", world.time)),
-                         lambda: FenceState(world.fence_angle, world.fence_velocity, abs(world.fence_velocity) > 1e-6,
-                                            stamp=world.time))
-    controller = FenceController(backend, MotionLimits.from_cell(cell), WATCHDOG,
-                                 following_error_limit=FOLLOWING_ERROR)
-    controller.start(0.0)
-    commands: list[tuple[float, float, float]] = []
+    chain = FenceChain(world, cell, direct_delay)
 
     # like onejoc-feed: 0.2 s of an empty belt, the goal, then the part
     world.advance(0.2)
@@ -326,32 +315,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     end = math.inf               # like onejoc-feed: 0.3 s after the result (the chain still holds the fence)
     tick = 0
     while world.time < end - 1e-9:
-        t = world.time
-        if tick % 2 == 0:            # 100 Hz: the executor's command, then the driver's control cycle
-            t = round(t / COMMAND_PERIOD) * COMMAND_PERIOD
-            command = core.setpoint(t)
-            if command is not None:
-                commands.append((t, command[0], command[1]))
-                del commands[:-8]
-                controller.command(t, *command)
-            sampled = command_at(commands, t - COMMAND_DELAY) if commands else None
-            if sampled is not None and t - commands[-1][0] <= COMMAND_DELAY + 0.05:
-                controller.command(t, *sampled)
-            state["stamp"] = t
-            status = controller.update(t)
-            if status.measured is not None:
-                core.on_joint_state(status.measured.position, status.measured.velocity, t)
-        # the bridge: follow the setpoints direct_delay behind, stop when they stopped coming
-        if t - state["last_goal"] > DIRECT_STALE:
-            if not state["stale"]:
-                world.set_fence_state(world.fence_angle, 0.0)
-                state["stale"] = True
-                timeline.clear()
-        else:
-            state["stale"] = False
-            target = timeline.at(t + CLOCK_PERIOD - direct_delay)
-            if target is not None:
-                world.set_fence_state(world.fence_angle, (target - world.fence_angle) / CLOCK_PERIOD)
+        chain.before_step(core, tick)
         world.step(CLOCK_PERIOD)
         tick += 1
         t = world.time
@@ -438,6 +402,60 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             "vision_wall": vision_wall, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid(),
             "type": type_name, "identified": result.part_types, "camera_lost": camera_lost,
             "fallbacks": result.fallbacks}
+
+
+class FenceChain:
+    """What sits between a core and the World for the fence: the core's 100 Hz setpoints, the fence driver's
+    control path (the command stream sampled ``COMMAND_DELAY`` behind, ``FenceController`` over a ``SimBackend``) and
+    the plant following the driver's setpoints ``direct_delay`` behind their stamps, stopping when they stop."""
+
+    def __init__(self, world: Any, cell: Cell, direct_delay: float = DIRECT_DELAY) -> None:
+        from sim_bridge.fence import SetpointTimeline
+
+        self.world = world
+        self.direct_delay = direct_delay
+        self.timeline = SetpointTimeline(hold_after=DIRECT_STALE)
+        self.state = state = {"stamp": 0.0, "last_goal": -math.inf, "stale": False}
+        timeline = self.timeline
+        backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - direct_delay),
+                                           state.__setitem__("last_goal", world.time)),
+                             lambda: FenceState(world.fence_angle, world.fence_velocity,
+                                                abs(world.fence_velocity) > 1e-6, stamp=world.time))
+        self.controller = FenceController(backend, MotionLimits.from_cell(cell), WATCHDOG,
+                                          following_error_limit=FOLLOWING_ERROR)
+        self.controller.start(0.0)
+        self.commands: list[tuple[float, float, float]] = []
+
+    def before_step(self, core: FeedCore, tick: int) -> None:
+        """Before the plant's ``tick``-th 5 ms step: every other tick (100 Hz) the core's command and the driver's
+        control cycle (the measured fence back to the core); then the bridge sets the plant's fence."""
+        world, state, commands, controller = self.world, self.state, self.commands, self.controller
+        t = world.time
+        if tick % 2 == 0:            # 100 Hz: the executor's command, then the driver's control cycle
+            t = round(t / COMMAND_PERIOD) * COMMAND_PERIOD
+            command = core.setpoint(t)
+            if command is not None:
+                commands.append((t, command[0], command[1]))
+                del commands[:-8]
+                controller.command(t, *command)
+            sampled = command_at(commands, t - COMMAND_DELAY) if commands else None
+            if sampled is not None and t - commands[-1][0] <= COMMAND_DELAY + 0.05:
+                controller.command(t, *sampled)
+            state["stamp"] = t
+            status = controller.update(t)
+            if status.measured is not None:
+                core.on_joint_state(status.measured.position, status.measured.velocity, t)
+        # the bridge: follow the setpoints direct_delay behind, stop when they stopped coming
+        if t - state["last_goal"] > DIRECT_STALE:
+            if not state["stale"]:
+                world.set_fence_state(world.fence_angle, 0.0)
+                state["stale"] = True
+                self.timeline.clear()
+        else:
+            state["stale"] = False
+            target = self.timeline.at(t + CLOCK_PERIOD - self.direct_delay)
+            if target is not None:
+                world.set_fence_state(world.fence_angle, (target - world.fence_angle) / CLOCK_PERIOD)
 
 
 def _in_view(world: Any) -> bool:

@@ -48,6 +48,8 @@ from typing import Callable, Iterator
 from onejoc_ros.cell import Cell
 from onejoc_ros.execution.geometry import (Brake, Pose2D, Section, angle_distance, equivalent_start,
                                            fence_contact, plan_sections, resting_edge, settled_pose)
+from onejoc_ros.execution.pipeline import (FenceBox, Incoming, first_conflict, next_arrival, part_extent,
+                                           pass_clear_time)
 from onejoc_ros.mechanics import Part, stable_edges
 from onejoc_ros.planning.plan import FenceMotion, Plan
 from onejoc_ros.planning.trajectory import trajectory_from_motions
@@ -142,12 +144,27 @@ class CoreConfig:
     plan_fallback: bool = False              # sensor-based: no plan from the part's settled pose -> the combined plan
     command_stall_timeout: float = 0.2       # s: no command sampled for this long mid-motion (the driver's
                                              # watchdog_timeout): the stream stalled, the driver held the fence
+    arrival_interval: float = 0.0            # s, the feeder's period; > 0: pipelined feeding (docs/pipeline.md):
+                                             # a part is taken only if its feed leaves the fence clear of the next
+    view_top: float = math.inf               # m, belt y of the camera view's upstream edge (pipelined,
+                                             # sensor-based: the next part must stay upstream of it)
+    check_slack: float = 1.5                 # s per checked section of a sensor-based plan (its pose waits)
+    fence_thickness: float = 0.004           # m, the fence bar behind the working face (pipelined clearance)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if not (math.isfinite(self.vision_timeout) and self.vision_timeout >= 0):
             raise ValueError(f"vision_timeout must be a finite number of seconds >= 0, got {self.vision_timeout}")
+        if not (math.isfinite(self.arrival_interval) and self.arrival_interval >= 0):
+            raise ValueError(f"arrival_interval must be a finite number of seconds >= 0 (0: not pipelined), got "
+                             f"{self.arrival_interval}")
+        if not (math.isfinite(self.check_slack) and self.check_slack >= 0):
+            raise ValueError(f"check_slack must be a finite number of seconds >= 0, got {self.check_slack}")
+
+    @property
+    def pipelined(self) -> bool:
+        return self.arrival_interval > 0
 
 
 @dataclass(frozen=True)
@@ -249,6 +266,22 @@ class FeedResult:
     fallbacks: int = 0                       # parts fed by the combined plan: vision lost, or (plan_fallback) no
                                              # sensor-based plan from the settled pose
     part_types: list[str] = field(default_factory=list)   # the type of each part in turn (UNKNOWN_PART: let pass)
+    pass_codes: list[str] = field(default_factory=list)   # why each part let pass was (PASS_CODES)
+
+
+PASS_UNKNOWN, PASS_MODE, PASS_NEXT_PART = "unknown", "mode", "next_part"   # why a part was let pass
+PASS_CODES = (PASS_UNKNOWN, PASS_MODE, PASS_NEXT_PART)
+
+
+@dataclass(frozen=True)
+class PartEnd:
+    """A part of the goal is done (before the next one starts): ``fed`` (the plan ran; a take-away may pick it
+    now) or let pass (``pass_code``, one of PASS_CODES)."""
+
+    index: int
+    fed: bool
+    plan: Plan | None = None
+    pass_code: str = ""
 
 
 @dataclass(frozen=True)
@@ -256,7 +289,7 @@ class Done:
     result: FeedResult
 
 
-Output = PlanRequest | CancelPlan | Feedback | Log | Done
+Output = PlanRequest | CancelPlan | Feedback | Log | Done | PartEnd
 DRIVER_CODES = (Reason.ESTOP, Reason.FENCE_FAULT, Reason.COMMAND_STALLED)
 
 
@@ -300,6 +333,8 @@ class FeedCore:
         self.commands_sent = 0
         self._sensorless_plans: dict[tuple, Plan] = {}       # sensorless and combined plans, per type (and goal)
         self._lost_arrival = math.nan       # the arrival of the part vision did not see (fallback)
+        self._taken_arrival = -math.inf     # pipelined: the arrival stamp of the last part taken or let pass
+        self._pass_code = ""
         self._current_plan: Plan | None = None
         self._tracking_misses = 0
         self._accepted_at = 0.0
@@ -890,7 +925,15 @@ class FeedCore:
     def _feed_sensor_based(self, index: int, deadline: float):
         cfg = self.config
         feedback = self.feedback
-        if index > 0:
+        arrival = math.nan
+        if cfg.pipelined:         # the previous part was taken away: the next one is the next barrier stamp
+            self.phase = "waiting for a part to arrive"
+            arrival = yield from self._wait_arrival(deadline)
+            clash = self._move_clear(cfg.home_angle, arrival)
+            if clash:
+                yield from self._pass_parked(index, arrival, deadline, clash)
+                return None
+        elif index > 0:
             self.phase = "waiting for the previous part to leave"
             yield from self._wait_clear(deadline)
         self.phase = "homing"
@@ -910,7 +953,7 @@ class FeedCore:
         mode = self.recipe.get(name).mode
         if mode and mode != self.running_mode:
             yield from self._let_pass(index, deadline, f"a {name} is fed in {mode} mode, this feed is "
-                                      f"{self.running_mode}")
+                                      f"{self.running_mode}", PASS_MODE)
             return None
         self.phase = "waiting for a settled part pose"
         pose = yield from self._wait_settled_pose(since, deadline, "waiting for a settled part pose",
@@ -941,6 +984,11 @@ class FeedCore:
             raise
         replans = mid_replans = recoveries = 0
         while True:
+            why = self._fits_before_next(plan, arrival, self.now, len(plan_sections(plan)))
+            if why:            # pipelined: the fence would sweep into the next part; this one is let pass
+                self._end_attempt(attempt, "passed", why)
+                yield from self._let_pass(index, deadline, why, PASS_NEXT_PART)
+                return None
             self._current_plan = self._with_feed_goal(plan)
             attempt.primitives = tuple(p.type for p in plan.primitives)
             attempt.t_start = self.now
@@ -1132,13 +1180,19 @@ class FeedCore:
         self._arrivals = deque((t for t in self._arrivals if t > arrivals[0]), maxlen=100)
         return True
 
-    def _let_pass(self, index: int, deadline: float, why: str):
+    def pass_angle(self) -> float:
+        """Where the fence parks to let a part pass: its lower limit, at most a quarter turn (along the belt,
+        downstream of the pivot; beyond it a centre-pivot fence would lie across the belt again)."""
+        return max(self.cell.fence.angle_min, -math.pi / 2)
+
+    def _let_pass(self, index: int, deadline: float, why: str, code: str = PASS_UNKNOWN):
         """Park the fence out of the part's way (the fence's lower limit: along the belt, downstream of the pivot)
         and wait until the part has drifted beyond the fence's sweep back home."""
+        self._pass_code = code
         last = self._unknown[-1] if self._unknown else (self._poses[-1] if self._poses else None)
         self._log(f"part {index}: let pass ({why})" + (f", seen at ({last.x:.4f}, {last.y:.4f}) at {last.stamp:.2f} s"
                                                        if last else ""), "warning")
-        park = self.cell.fence.angle_min
+        park = self.pass_angle()
         self.phase = "letting a part pass"
         yield from self._move_to(park, deadline)
         if last is not None:
@@ -1148,6 +1202,85 @@ class FeedCore:
             yield from self._sleep_until(t_clear, deadline, "letting a part pass", Reason.TIMEOUT_CLEAR)
             self.passed.append(last)
         self._unknown.clear()
+
+    # -- pipelined feeding (docs/pipeline.md) ---------------------------------------------------------------------
+    def _box(self, loaded: bool) -> FenceBox:
+        """The fence, carrying the current part type (its largest extent above the face) or nothing."""
+        return FenceBox.of(self.cell, part_extent(self.part) if loaded else 0.0, self.config.fence_thickness)
+
+    def _incoming(self, arrival: float) -> Incoming | None:
+        if not math.isfinite(arrival):
+            return None
+        return Incoming(arrival, self.config.barrier_distance, self.cell.belt.speed)
+
+    def _wait_arrival(self, deadline: float):
+        """Pipelined: the arrival stamp of the next part in order (parts are taken or let pass in the order they
+        cross the barrier; the first goal's count from its acceptance)."""
+        while True:
+            arrivals = [t for t in self._arrivals if t > self._taken_arrival + 1e-3
+                        and (math.isfinite(self._taken_arrival) or t >= self._accepted_at - 1e-3)]
+            if arrivals:
+                self._taken_arrival = arrivals[0]
+                return arrivals[0]
+            self._check(deadline, "waiting for a part to arrive (part/arrival)", Reason.TIMEOUT_PART)
+            yield
+
+    def _move_clear(self, target: float, arrival: float) -> str:
+        """'' when the move from the commanded angle to ``target`` (the fence carrying nothing) stays clear of the
+        part that arrived at ``arrival``; else why not."""
+        q, w = self.commanded()
+        if abs(q - target) < 1e-6 and abs(w) < 1e-6:
+            return ""
+        fence = self.cell.fence
+        traj = trajectory_from_motions([FenceMotion.move(target, label="move")], q, fence.max_speed,
+                                       fence.max_acceleration)
+        hit = first_conflict(lambda t: traj.at(t)[0], self.now, traj.duration + abs(w) / fence.max_acceleration,
+                             self._incoming(arrival), self._box(False), self.cell.timing.clearance)
+        return "" if hit is None else (f"the fence's move from {q:.2f} to {target:.2f} rad would reach the part "
+                                       f"(arrival {arrival:.2f} s) at {hit:.2f} s")
+
+    def _fits_before_next(self, plan: Plan, arrival: float, start: float, checks: int) -> str:
+        """Pipelined: '' when ``plan``, started at ``start`` from home, keeps the fence and the part it carries
+        clear of the next part (its barrier stamp, else predicted from ``arrival_interval``); else why not."""
+        cfg = self.config
+        if not cfg.pipelined:
+            return ""
+        incoming = self._incoming(next_arrival(self._arrivals, arrival, cfg.arrival_interval))
+        fence = self.cell.fence
+        traj = trajectory_from_motions(plan.motions, cfg.home_angle, fence.max_speed, fence.max_acceleration)
+        sensor = self.running_mode == "sensor_based"
+        slack = cfg.check_slack * checks if sensor else 0.0
+        hit = first_conflict(lambda t: traj.at(t)[0], start, traj.duration, incoming, self._box(True),
+                             self.cell.timing.clearance, cfg.view_top if sensor else -math.inf, slack)
+        if hit is None:
+            return ""
+        return (f"no time before the next part: the plan ({traj.duration:.1f} s" + (f" + {slack:.1f} s of checks"
+                if slack else "") + f") from {start:.2f} s would reach it (arrival {incoming.arrival:.2f} s) at "
+                f"{hit:.2f} s")
+
+    def _pass_parked(self, index: int, arrival: float, deadline: float, why: str):
+        """Pipelined: hold the fence where it is (parked, or going there) while the part that arrived at
+        ``arrival`` drifts past, until it is beyond the fence's sweep."""
+        cfg = self.config
+        self._pass_code = PASS_NEXT_PART
+        self._log(f"part {index}: let pass ({why})", "warning")
+        self.phase = "letting a part pass"
+        t_clear = pass_clear_time(arrival, cfg.barrier_distance, self.cell.belt.speed, part_extent(self.part),
+                                  self._box(False), self.cell.timing.clearance)
+        yield from self._sleep_until(t_clear, deadline, "letting a part pass", Reason.TIMEOUT_CLEAR)
+
+    def _park_and_pass(self, index: int, arrival: float, deadline: float, why: str):
+        """Pipelined, a part not yet on the fence: park out of its way (unless the fence is parked already), then
+        let it pass."""
+        park = self.pass_angle()
+        q, _ = self.commanded()
+        if abs(q - park) > 1e-6:
+            clash = self._move_clear(park, arrival)
+            if clash:
+                self._log(f"part {index}: parking for it: {clash}", "warning")
+            self.phase = "letting a part pass"
+            yield from self._move_to(park, deadline)
+        yield from self._pass_parked(index, arrival, deadline, why)
 
     def _feed_sensorless(self, index: int, deadline: float):
         return (yield from self._feed_open_loop(index, deadline, "sensorless"))
@@ -1173,6 +1306,15 @@ class FeedCore:
                            else self._request_combined_plan())
         self._current_plan = plan
         self.feedback.primitive_count = len(plan.primitives)
+        pipelined = cfg.pipelined and not start_now and arrival is None
+        if pipelined:            # the next part in order: can it be fed before the one after it comes?
+            self.phase = "waiting for a part to arrive"
+            arrival = yield from self._wait_arrival(deadline)
+            why = (self._fits_before_next(plan, arrival, max(self._open_loop_start(arrival), self.now), 1)
+                   or self._move_clear(cfg.home_angle, arrival))
+            if why:              # decided before the part lands: out of its way (or stay there)
+                yield from self._park_and_pass(index, arrival, deadline, why)
+                return None
         self.phase = "homing"
         yield from self._move_to(cfg.home_angle, deadline)
         if start_now:
@@ -1242,11 +1384,15 @@ class FeedCore:
                 self._part_done_at = self.now
                 if plan is None:          # let pass
                     result.parts_passed += 1
-                    result.part_types.append(UNKNOWN_PART)
+                    result.part_types.append(self.part_type if self._pass_code == PASS_NEXT_PART else UNKNOWN_PART)
+                    result.pass_codes.append(self._pass_code)
+                    self._out.append(PartEnd(index, False, None, self._pass_code))
                 else:
                     result.parts_fed += 1
                     result.part_types.append(self.part_type)
                     result.last_plan = plan
+                    self._out.append(PartEnd(index, True, plan))
+                self._pass_code = ""
             result.success, result.outcome, result.code = True, SUCCEEDED, Reason.FED
             result.duration = self.now - t_start
             if result.parts_passed:
@@ -1278,6 +1424,6 @@ class FeedCore:
         self._out.append(Done(result))
 
 
-__all__ = ["ABORTED", "Attempt", "CANCELED", "CancelPlan", "CoreConfig", "DRIVER_STATES", "Done", "FeedCore", "FeedFailure", "FeedGoal",
+__all__ = ["ABORTED", "Attempt", "PASS_CODES", "PASS_MODE", "PASS_NEXT_PART", "PASS_UNKNOWN", "PartEnd", "CANCELED", "CancelPlan", "CoreConfig", "DRIVER_STATES", "Done", "FeedCore", "FeedFailure", "FeedGoal",
            "FeedResult", "Feedback", "Log", "MODES", "Output", "PlanRequest", "PlanResult", "Reason", "SUCCEEDED",
            "TIMED_OUT", "UNKNOWN_PART", "VISION_LOST"]

@@ -1,0 +1,219 @@
+"""Pipelined feeding (docs/pipeline.md): the clearance check against the plant's own geometry, and a short
+pipelined campaign in process.
+
+The property: whenever ``first_conflict`` says a fence motion stays clear of the incoming part, the plant's fence
+polygons (bar and stops, ``sim_bridge.World.fence_polygons``) and a part carried on the fence never intersect that
+part's drifted outline, sampled ten times finer than the check; seeded random parts, poses, trajectories and
+arrival times in both cells. The check must also not be vacuous: it says clear in a good share of the cases.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from onejoc_ros.cell import load_cell
+from onejoc_ros.execution.pipeline import (FenceBox, Incoming, PipelineError, first_conflict, next_arrival,
+                                           part_extent, pass_clear_time)
+from onejoc_ros.mechanics import part_from_dict, stable_edges
+from onejoc_ros.mechanics.random_parts import random_part
+from onejoc_ros.planning.plan import FenceMotion
+from onejoc_ros.planning.trajectory import trajectory_from_motions
+from onejoc_ros.stack.description import CONFIG_DIR
+
+CELLS = ("cell_sensor_based.yaml", "cell_sensorless.yaml")
+
+
+def _world(cell):
+    from sim_bridge.config import SimConfig
+    from sim_bridge.world import World
+
+    return World(cell, None, SimConfig())
+
+
+def _fence_polys(world, q):
+    world.reset_fence(q)
+    return [Polygon(p) for p in world.fence_polygons()]
+
+
+def _carried(part, edge, r, q):
+    """The part resting on the fence at angle q on ``edge`` with its centre of mass at ``r`` along the fence."""
+    hull = np.asarray(part.hull) - part.center_of_mass
+    a = -math.pi / 2 - edge.normal            # the edge's outward normal points into the face
+    c, s = math.cos(a), math.sin(a)
+    local = hull @ np.array([[c, s], [-s, c]])
+    local[:, 1] -= local[:, 1].min()
+    local[:, 0] += r
+    cq, sq = math.cos(q), math.sin(q)
+    return Polygon(np.stack([local[:, 0] * cq - local[:, 1] * sq, local[:, 0] * sq + local[:, 1] * cq], axis=1))
+
+
+def _incoming_outline(part, x, theta, barrier_y):
+    """The part at angle theta, its lowest point on the barrier line, its centre of mass at x."""
+    hull = np.asarray(part.hull) - part.center_of_mass
+    c, s = math.cos(theta), math.sin(theta)
+    pts = hull @ np.array([[c, s], [-s, c]])
+    pts[:, 0] += x
+    pts[:, 1] += barrier_y - pts[:, 1].min()
+    return pts
+
+
+def _occupied(world, carried, edge, r, q, loaded):
+    return _fence_polys(world, q) + ([_carried(carried, edge, r, q)] if loaded else [])
+
+
+@pytest.mark.parametrize("cell_file", CELLS)
+def test_clear_means_the_plants_fence_and_the_carried_part_never_touch_the_incoming_part(cell_file):
+    """Each case is put near the boundary: the incoming part's lowest vertex right above the highest point of the
+    plant's fence (and carried part) at the motion's closest approach, its front a few mm above or below the
+    check's own line, so a check that left out the stops, a carried part's overhang or the padding between its
+    samples would say clear where the plant's outlines intersect."""
+    cell = load_cell(CONFIG_DIR / cell_file)
+    fence = cell.fence
+    world = _world(cell)
+    rng = np.random.default_rng(12)
+    v, barrier, margin, dt = cell.belt.speed, 0.26, 0.002, 0.02
+    clear = checked = 0
+    for case in range(50):
+        carried = part_from_dict(random_part(rng))
+        incoming_part = part_from_dict(random_part(rng))
+        edges = stable_edges(carried)
+        edge = edges[int(rng.integers(len(edges)))]
+        loaded = bool(rng.random() < 0.5)
+        lo, hi = (-fence.length / 2, fence.length / 2) if fence.pivot == "center" else (0.0, fence.length)
+        r = float(rng.uniform(lo + 0.01, hi - 0.01))
+        q0 = float(rng.uniform(-0.3, 0.3))
+        lim = min(fence.angle_max, 2.0)
+        motions = [FenceMotion.move(float(rng.uniform(max(fence.angle_min, -lim), lim)))
+                   if rng.random() < 0.8 else FenceMotion.hold(float(rng.uniform(0.1, 1.0)))
+                   for _ in range(int(rng.integers(1, 4)))]
+        traj = trajectory_from_motions(motions, q0, fence.max_speed, fence.max_acceleration)
+        box = FenceBox.of(cell, part_extent(carried) if loaded else 0.0, world.config.fence_thickness,
+                          world.config.stop_thickness)
+        t0 = 1.0
+        n = max(2, int(math.ceil(traj.duration / 0.004)))
+        times = [traj.duration * k / n for k in range(n + 1)]
+        # the closest approach to a part drifting down: the smallest top(q(t)) + v t is where it comes nearest
+        k_star = max(range(n + 1), key=lambda k: box.top(traj.at(times[k])[0]) + v * times[k])
+        t_star = times[k_star]
+        pad = box.reach * fence.max_speed * dt         # the check's own allowance between its samples
+        line = box.top(traj.at(t_star)[0]) + margin + pad + float(rng.uniform(-0.004, 0.008))
+        incoming = Incoming(t0 + t_star - (barrier - line) / v, barrier, v)       # front(t0 + t*) = line
+        hit = first_conflict(lambda t: traj.at(t)[0], t0, traj.duration, incoming, box, margin, dt=dt)
+        if hit is not None:
+            assert t0 <= hit <= t0 + traj.duration + 1e-9
+            continue
+        clear += 1
+        q_star = traj.at(t_star)[0]
+        top = max(_occupied(world, carried, edge, r, q_star, loaded),
+                  key=lambda p: p.bounds[3])
+        xs, ys = top.exterior.xy
+        x_hi = xs[int(np.argmax(ys))]
+        outline = _incoming_outline(incoming_part, 0.0, float(rng.uniform(-math.pi, math.pi)), barrier)
+        low = outline[int(np.argmin(outline[:, 1]))]
+        outline = outline + np.array([x_hi - low[0] + float(rng.uniform(-0.003, 0.003)), 0.0])
+        for t in times:
+            q = traj.at(t)[0]
+            other = Polygon(outline + np.array([0.0, -v * (t0 + t - incoming.arrival)]))
+            for poly in _occupied(world, carried, edge, r, q, loaded):
+                assert not poly.intersects(other), (case, t, q, poly.bounds, other.bounds)
+            checked += 1
+    assert clear >= 10, f"the check said clear in only {clear} of 50 cases"
+    assert checked > 1000
+
+
+@pytest.mark.parametrize("cell_file", CELLS)
+def test_a_clear_envelope_check_holds_wherever_the_waits_come(cell_file):
+    """With slack the check is the envelope: clear means clear however the waits are spread over the motion."""
+    cell = load_cell(CONFIG_DIR / cell_file)
+    fence = cell.fence
+    world = _world(cell)
+    rng = np.random.default_rng(5)
+    v, barrier = cell.belt.speed, 0.26
+    clear = 0
+    for case in range(30):
+        carried = part_from_dict(random_part(rng))
+        edge = stable_edges(carried)[0]
+        lo, hi = (-fence.length / 2, fence.length / 2) if fence.pivot == "center" else (0.0, fence.length)
+        r = float(rng.uniform(lo + 0.01, hi - 0.01))
+        motions = [FenceMotion.move(float(rng.uniform(-1.0, 1.0))) for _ in range(2)]
+        traj = trajectory_from_motions(motions, 0.0, fence.max_speed, fence.max_acceleration)
+        box = FenceBox.of(cell, part_extent(carried), world.config.fence_thickness, world.config.stop_thickness)
+        slack = float(rng.uniform(0.5, 3.0))
+        highest = max(box.top(traj.at(traj.duration * k / 200)[0]) for k in range(201))
+        end = traj.duration + slack
+        line = highest + 0.002 + box.reach * fence.max_speed * 0.02 + float(rng.uniform(-0.004, 0.012))
+        incoming = Incoming(end - (barrier - line) / v, barrier, v)
+        if first_conflict(lambda t: traj.at(t)[0], 0.0, traj.duration, incoming, box, 0.002, slack=slack):
+            continue
+        clear += 1
+        pause = float(rng.uniform(0.0, traj.duration))
+        outline = _incoming_outline(part_from_dict(random_part(rng)), float(rng.uniform(lo, hi)), 0.0, barrier)
+        for k in range(301):
+            t = end * k / 300
+            tau = t if t < pause else (pause if t < pause + slack else t - slack)
+            other = Polygon(outline + np.array([0.0, -v * (t - incoming.arrival)]))
+            for poly in _occupied(world, carried, edge, r, traj.at(tau)[0], True):
+                assert not poly.intersects(other), (case, t)
+    assert clear >= 5
+
+
+def test_a_motion_that_sweeps_up_into_a_near_part_is_a_conflict_and_the_keep_out_line_counts():
+    cell = load_cell(CONFIG_DIR / "cell_sensor_based.yaml")
+    box = FenceBox.of(cell, 0.04)
+    traj = trajectory_from_motions([FenceMotion.move(1.2), FenceMotion.move(0.0)], 0.0, 1.0, 10.0)
+    near = Incoming(0.0, 0.26, 0.05)             # its front at the barrier now: 0.26 m upstream
+    hit = first_conflict(lambda t: traj.at(t)[0], 0.0, traj.duration, near, box)
+    assert hit is not None and 0.0 < hit < traj.duration
+    assert box.top(traj.at(hit - 0.0)[0]) + 0.02 > near.front(hit)      # the conflict is where the box is high
+    flat = trajectory_from_motions([FenceMotion.move(-0.5), FenceMotion.move(0.0)], 0.0, 1.0, 10.0)
+    assert first_conflict(lambda t: flat.at(t)[0], 0.0, flat.duration, near, box) is None
+    # a keep-out line above the part's front is a conflict whatever the fence does
+    assert first_conflict(lambda t: flat.at(t)[0], 0.0, flat.duration, near, box, keep_out=0.27) == 0.0
+    assert first_conflict(lambda t: flat.at(t)[0], 0.0, flat.duration, None, box) is None
+
+
+def test_next_arrival_and_pass_clear_time():
+    assert next_arrival([1.0, 5.0, 9.0], 1.0, 20.0) == 5.0            # the stamp seen wins
+    assert next_arrival([1.0], 1.0, 20.0) == 21.0                       # else the feeder's period
+    assert next_arrival([1.0, 30.0], 1.0, 20.0) == 21.0                 # the period is the earliest it can come
+    assert next_arrival([], 1.0, 0.0) == math.inf
+    cell = load_cell(CONFIG_DIR / "cell_sensor_based.yaml")
+    box = FenceBox.of(cell, 0.0)
+    t = pass_clear_time(2.0, 0.26, 0.05, 0.06, box, 0.005)
+    # its back, 0.06 m above the front, is then beyond the fence's reach downstream
+    assert 0.26 + 0.06 - 0.05 * (t - 2.0) == pytest.approx(-(box.sweep_radius + 0.005))
+
+
+def test_bad_input_is_named():
+    cell = load_cell(CONFIG_DIR / "cell_sensor_based.yaml")
+    with pytest.raises(PipelineError, match="s0 < s1"):
+        FenceBox(0.3, 0.0, 0.004, 0.0, 1.0)
+    with pytest.raises(PipelineError, match="duration >= 0"):
+        first_conflict(lambda t: 0.0, 0.0, -1.0, Incoming(0.0, 0.26, 0.05), FenceBox.of(cell, 0.0))
+    from onejoc_ros.execution.core import CoreConfig
+
+    with pytest.raises(ValueError, match="arrival_interval"):
+        CoreConfig(arrival_interval=-1.0)
+
+
+@pytest.mark.parametrize("interval, taken", [(60.0, True), (40.0, False)])
+def test_a_short_pipelined_sensorless_campaign_never_touches_an_incoming_part(interval, taken):
+    """Periodic arrivals every `interval` s: at 60 s the sensorless plan (about 52 s) ends before the next part
+    comes, so every part is taken; at 40 s it cannot, so every part is let pass. Either way no part is touched
+    before its turn and the counts add up."""
+    from onejoc_ros.execution.campaign import Setup
+    from onejoc_ros.execution.pipeline_campaign import run_pipelined
+    from onejoc_ros.stack.description import resolve_config_path
+
+    setup = Setup("sensorless", resolve_config_path("parts/right_triangle.yaml"), 0, 120.0)
+    s = run_pipelined(setup, interval, 2)
+    assert s["taken"] + s["passed"] == s["parts"] == 2 and s["not_done"] == 0
+    assert s["touched_incoming"] == 0 and s["touched_passing"] == 0
+    if taken:
+        assert s["taken"] == 2 and s["fed"] == 2
+        assert s["parts_per_minute"] == pytest.approx(60.0 / interval)
+    else:
+        assert s["passed"] == 2 and all(r["code"] == "next_part" for r in s["records"])
