@@ -148,7 +148,8 @@ class CoreConfig:
                                              # a part is taken only if its feed leaves the fence clear of the next
     view_top: float = math.inf               # m, belt y of the camera view's upstream edge (pipelined,
                                              # sensor-based: the next part must stay upstream of it)
-    check_slack: float = 1.5                 # s per checked section of a sensor-based plan (its pose waits)
+    check_slack: float = 0.5                 # s per checked section of a sensor-based plan (its pose waits;
+                                             # measured 0.17 s per section: docs/pipeline.md)
     fence_thickness: float = 0.004           # m, the fence bar behind the working face (pipelined clearance)
 
     def __post_init__(self) -> None:

@@ -114,7 +114,12 @@ def run_pipelined(setup: Setup, interval: float, parts: int, log_lines: int = 60
             if kind != "fed":
                 rec.success = False
             entry.update(taken=True, fed=bool(rec.success), code="fed" if rec.success else (code or "judged_off_goal"),
-                         judgement=rec.judgement, radius_error=rec.radius_error, edge_error=rec.edge_error)
+                         judgement=rec.judgement, radius_error=rec.radius_error, edge_error=rec.edge_error,
+                         plan_duration=rec.plan_duration, attempts=len([a for a in core.attempts
+                                                                         if a.part_index == index]))
+            mine = [a for a in core.attempts if a.part_index == index and math.isfinite(a.t_start)]
+            if mine:             # from its first plan's start: what the clearance check had to bound
+                entry["run_time"] = world.time - mine[0].t_start
             if present:
                 world.remove_part(pid)          # the take-away picks it (a reject too)
                 status[pid] = "picked"
