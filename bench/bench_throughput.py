@@ -27,8 +27,8 @@ from onejoc_ros.execution.pipeline_campaign import format_summary, run_pipelined
 from onejoc_ros.stack.description import resolve_config_path  # noqa: E402
 from onejoc_ros.stack.records import jsonable  # noqa: E402
 
-INTERVALS = {"sensor_based": [10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0],
-             "sensorless": [30.0, 45.0, 55.0, 60.0, 70.0]}
+INTERVALS = {"sensor_based": [10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0],
+             "sensorless": [30.0, 45.0, 55.0, 57.0, 60.0, 70.0]}
 
 
 def plot(results: dict, out: Path) -> None:
@@ -47,16 +47,17 @@ def plot(results: dict, out: Path) -> None:
         axes[0].plot(T, [60.0 / t for t in T], ":", color=color, alpha=0.6, label=f"{mode}, arrivals")
         floor = runs[0]["belt_floor"]["parts_per_minute"]
         axes[0].axhline(floor, color=color, ls="--", alpha=0.6, label=f"{mode}, belt floor {floor:.1f}/min")
-        share = [100 * r["success_of_taken"] if r["taken"] else float("nan") for r in runs]
-        lo = [100 * r["success_of_taken_95"][0] for r in runs]
-        hi = [100 * r["success_of_taken_95"][1] for r in runs]
-        axes[1].plot(T, share, "o-", color=color, label=f"{mode}: fed of taken")
-        axes[1].fill_between(T, lo, hi, color=color, alpha=0.15)
+        took = [r for r in runs if r["taken"]]         # the share fed is only defined where parts were taken
+        Tt = [r["arrival_interval"] for r in took]
+        axes[1].plot(Tt, [100 * r["success_of_taken"] for r in took], "o-", color=color,
+                     label=f"{mode}: fed of taken (95 %)")
+        axes[1].fill_between(Tt, [100 * r["success_of_taken_95"][0] for r in took],
+                             [100 * r["success_of_taken_95"][1] for r in took], color=color, alpha=0.15)
         axes[1].plot(T, [100 * r["taken"] / r["parts"] for r in runs], "s--", color=color, alpha=0.7,
                      label=f"{mode}: taken of arrived")
     axes[0].set_xlabel("arrival interval, s")
     axes[0].set_ylabel("parts per minute")
-    axes[0].set_yscale("log")
+    axes[0].set_ylim(bottom=0)
     axes[0].legend(fontsize=7)
     axes[1].set_xlabel("arrival interval, s")
     axes[1].set_ylabel("%")
@@ -100,8 +101,21 @@ def main(argv=None) -> int:
             print(f"| {mode} | {s['arrival_interval']:g} | {s['arrival_rate_per_minute']:.2f} | {s['taken']} | "
                   f"{s['passed']} | {s['fed']} | {share} | {s['touched_incoming']} | {s['parts_per_minute']:.2f} | "
                   f"{s['belt_floor']['parts_per_minute']:.2f} | {s['ratio_to_floor']:.2f} |")
+    # the reference without pipelining: one part at a time, the next released as soon as the previous one is picked
+    # (arrivals after_removal with no gap): its cycle is a part's time from its release to its end, measured here
+    # at the longest interval (every part taken, nothing overlapping)
+    sequential = {}
+    for mode, runs in results.items():
+        last = max(runs, key=lambda r: r["arrival_interval"])
+        cycles = [r["end"] - r["arrival_spawn"] for r in last["records"] if r["fed"]]
+        if cycles:
+            mean = sum(cycles) / len(cycles)
+            sequential[mode] = {"cycle_mean": mean, "cycle_min": min(cycles), "cycle_max": max(cycles),
+                                "parts_per_minute": 60.0 / mean, "from_interval": last["arrival_interval"]}
+            print(f"{mode}: one part at a time (the next released at the pick): cycle {mean:.1f} s "
+                  f"({min(cycles):.1f}-{max(cycles):.1f}), {60.0 / mean:.2f} parts/min")
     meta = {"parts": args.parts, "seed": args.seed, "wall_time": time.perf_counter() - wall0,
-            "part": "right_triangle"}
+            "part": "right_triangle", "sequential": sequential}
     (out / "throughput.json").write_text(json.dumps(jsonable({"meta": meta, "results": results}), indent=2))
     plot(results, out / "throughput.png")
     print(f"\nwrote {out / 'throughput.json'} and {out / 'throughput.png'} ({meta['wall_time']:.0f} s wall)")

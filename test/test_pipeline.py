@@ -199,11 +199,11 @@ def test_bad_input_is_named():
         CoreConfig(arrival_interval=-1.0)
 
 
-@pytest.mark.parametrize("interval, taken", [(60.0, True), (40.0, False)])
+@pytest.mark.parametrize("interval, taken", [(60.0, True)])
 def test_a_short_pipelined_sensorless_campaign_never_touches_an_incoming_part(interval, taken):
     """Periodic arrivals every `interval` s: at 60 s the sensorless plan (about 52 s) ends before the next part
-    comes, so every part is taken; at 40 s it cannot, so every part is let pass. Either way no part is touched
-    before its turn and the counts add up."""
+    comes, so every part is taken (at 40 s it cannot, so every part is let pass: the option's test below). No part
+    is touched before its turn and the counts add up."""
     from onejoc_ros.execution.campaign import Setup
     from onejoc_ros.execution.pipeline_campaign import run_pipelined
     from onejoc_ros.stack.description import resolve_config_path
@@ -217,3 +217,41 @@ def test_a_short_pipelined_sensorless_campaign_never_touches_an_incoming_part(in
         assert s["parts_per_minute"] == pytest.approx(60.0 / interval)
     else:
         assert s["passed"] == 2 and all(r["code"] == "next_part" for r in s["records"])
+
+
+def test_the_campaigns_arrival_interval_option(tmp_path, capsys):
+    import json
+
+    from onejoc_ros.execution.campaign import main
+
+    assert main(["--arrival-interval", "40", "--mode", "combined"]) == 2
+    assert "--arrival-interval runs --mode sensor_based or sensorless" in capsys.readouterr().err
+    assert main(["--arrival-interval", "-3", "--recipe", "recipes/mixed_three.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "does not combine with --recipe" in err and "must be a finite number of seconds > 0" in err
+    # one part every 40 s, sensorless: the plan cannot end before the next part comes, so it is let pass
+    assert main(["--arrival-interval", "40", "--mode", "sensorless", "--parts", "1", "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["parts"] == 1 and s["passed"] == 1 and s["taken"] == 0 and s["records"][0]["code"] == "next_part"
+
+
+def test_a_short_pipelined_sensor_based_campaign_takes_only_what_ends_before_the_next_part():
+    """Three parts 12 s apart: a part is taken only if its feed ends before the next one enters the camera's view
+    (a taken part's run from its plan's start is shorter than the interval); the others are let pass for
+    next_part; nothing is touched before its turn; every part taken is fed."""
+    from onejoc_ros.execution.campaign import Setup
+    from onejoc_ros.execution.pipeline_campaign import run_pipelined
+    from onejoc_ros.stack.description import resolve_config_path
+
+    interval = 12.0
+    setup = Setup("sensor_based", resolve_config_path("parts/right_triangle.yaml"), 0, 120.0)
+    s = run_pipelined(setup, interval, 3)
+    assert s["taken"] + s["passed"] == 3 and s["not_done"] == 0
+    assert s["touched_incoming"] == 0 and s["touched_passing"] == 0
+    assert s["fed"] == s["taken"]
+    for r in s["records"]:
+        if r["taken"]:
+            assert r["run_time"] < interval
+        else:
+            assert r["code"] == "next_part"
+    assert s["passed"] >= 1           # the default part's plans from most poses take 18-20 s

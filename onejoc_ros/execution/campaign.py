@@ -3,6 +3,7 @@
     onejoc-campaign [--mode sensor_based|sensorless|combined] [--part config/parts/right_triangle.yaml]
                     [--parts 20] [--seed 0] [--out out/campaign] [--jobs 1] [--timeout 120]
                     [--recipe recipes/mixed_three.yaml [--unknown-every K]] [--cell combined [--vision-lost P]]
+                    [--arrival-interval T]   (pipelined: onejoc_ros.execution.pipeline_campaign, docs/pipeline.md)
 
 Each feed is one part: the same :class:`~onejoc_ros.execution.FeedCore` as ``executor_node`` (with the stack's
 executor parameters, ``config/executor.yaml``) runs against the plant's :class:`sim_bridge.World` (the stack's
@@ -781,7 +782,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "part types, feed i of type i mod n, identified by vision (sensor_based)")
     p.add_argument("--unknown-every", type=int, default=0, help="with --recipe: every k-th feed is a seeded random "
                    "part not in the recipe, to be let pass (default 0: none)")
+    p.add_argument("--arrival-interval", type=float, default=0.0, help="pipelined feeding (docs/pipeline.md): the "
+                   "--parts parts arrive every this many s on one belt, each taken or let pass (default 0: one feed "
+                   "per part, as before)")
     args = p.parse_args(argv)
+    if args.arrival_interval:
+        return _main_pipelined(args)
     campaign: Campaign | None = None
     try:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
@@ -807,6 +813,41 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{campaign.out / RECORDS}", file=sys.stderr)
         return 1
     return 0 if summary["succeeded"] == summary["parts"] else 1
+
+
+def _main_pipelined(args: argparse.Namespace) -> int:
+    """``--arrival-interval T``: one pipelined run (onejoc_ros.execution.pipeline_campaign); exit 0 when every part
+    taken was fed and none was touched before its turn, 1 otherwise, 2 for bad arguments."""
+    import json
+
+    from onejoc_ros.execution.pipeline_campaign import format_summary, run_pipelined
+
+    others = [name for name, on in (("--recipe", args.recipe), ("--cell", args.cell), ("--vision-lost", args.vision_lost),
+                                    ("--perturb", args.perturb != "none"), ("--jobs", args.jobs != 1)) if on]
+    problems = []
+    if args.mode not in ("sensor_based", "sensorless"):
+        problems.append(f"--arrival-interval runs --mode sensor_based or sensorless, got {args.mode!r}")
+    if others:
+        problems.append(f"--arrival-interval does not combine with {', '.join(others)}")
+    if not (args.arrival_interval > 0 and math.isfinite(args.arrival_interval)):
+        problems.append(f"--arrival-interval must be a finite number of seconds > 0, got {args.arrival_interval}")
+    if args.parts < 1:
+        problems.append(f"--parts must be >= 1, got {args.parts}")
+    try:
+        part_path = resolve_config_path(args.part)
+        load_part(part_path)
+    except (FileNotFoundError, PartError) as exc:
+        problems.append(f"--part {args.part}: {exc}")
+    if problems:
+        print(f"onejoc-campaign: {'; '.join(problems)}", file=sys.stderr)
+        return 2
+    setup = Setup(args.mode, part_path, args.seed, args.timeout)
+    summary = run_pipelined(setup, args.arrival_interval, args.parts)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
+    print(f"onejoc-campaign: {format_summary(summary)}; {out / 'summary.json'}")
+    return 0 if summary["fed"] == summary["taken"] and summary["touched_incoming"] == 0 else 1
 
 
 if __name__ == "__main__":
