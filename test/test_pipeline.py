@@ -15,6 +15,7 @@ import pytest
 from shapely.geometry import Polygon
 
 from onejoc_ros.cell import load_cell
+from onejoc_ros.execution.core import FeedGoal
 from onejoc_ros.execution.pipeline import (FenceBox, Incoming, PipelineError, first_conflict, next_arrival,
                                            part_extent, pass_clear_time)
 from onejoc_ros.mechanics import part_from_dict, stable_edges
@@ -255,3 +256,27 @@ def test_a_short_pipelined_sensor_based_campaign_takes_only_what_ends_before_the
         else:
             assert r["code"] == "next_part"
     assert s["passed"] >= 1           # the default part's plans from most poses take 18-20 s
+
+
+def test_the_pipelined_core_lets_a_part_pass_before_it_lands_when_the_next_one_is_too_close():
+    """The feed core against the fake plant of test_execution_core (sensorless, a 1.5 s plan): parts far apart are
+    both fed; a part followed closely is let pass (next_part), the fence commanded to its pass angle before the part
+    can have reached the fence, and the fence never comes up while a part is upstream of it."""
+    from test_execution_core import rig
+
+    from onejoc_ros.execution.core import PASS_NEXT_PART
+
+    far = rig(mode="sensorless", barrier_distance=0.1, catch_margin=0.2, arrival_interval=30.0)
+    far.arrivals += [0.7, 30.7]
+    result = far.run(FeedGoal(part_count=2, timeout=60.0))
+    assert result.success and result.parts_fed == 2 and result.parts_passed == 0, result.reason
+
+    near = rig(mode="sensorless", barrier_distance=0.1, catch_margin=0.2, arrival_interval=0.8)
+    near.arrivals += [0.7, 1.5]
+    result = near.run(FeedGoal(part_count=2, timeout=60.0))
+    assert result.success and result.parts_fed == 0 and result.pass_codes == [PASS_NEXT_PART] * 2, result.reason
+    park = near.core.pass_angle()
+    landing = 0.7 + 0.1 / near.core.cell.belt.speed            # part 0's front reaches the fence's line
+    parked = [t for t, q, _w in near.commands if abs(q - park) < 1e-9]
+    assert parked and parked[0] < landing
+    assert all(q <= 1e-9 for _t, q, _w in near.commands)       # it only ever went down, away from the parts

@@ -931,8 +931,8 @@ class FeedCore:
             self.phase = "waiting for a part to arrive"
             arrival = yield from self._wait_arrival(deadline)
             clash = self._move_clear(cfg.home_angle, arrival)
-            if clash:
-                yield from self._pass_parked(index, arrival, deadline, clash)
+            if clash:            # (parked already after a part let pass; else, after a failure, get out of its way)
+                yield from self._park_and_pass(index, arrival, deadline, clash)
                 return None
         elif index > 0:
             self.phase = "waiting for the previous part to leave"
