@@ -126,13 +126,15 @@ def test_clear_means_the_plants_fence_and_the_carried_part_never_touch_the_incom
 
 
 @pytest.mark.parametrize("cell_file", CELLS)
-def test_a_clear_envelope_check_holds_wherever_the_waits_come(cell_file):
-    """With slack the check is the envelope: clear means clear however the waits are spread over the motion."""
+def test_a_clear_check_with_slack_holds_wherever_the_waits_come(cell_file):
+    """With slack (waits of at most that much in all, anywhere in the motion), clear means clear however the waits
+    are spread: one to three holds at random times of random shares of the slack; each case at the boundary, the
+    incoming part right above the highest point at the critical sample."""
     cell = load_cell(CONFIG_DIR / cell_file)
     fence = cell.fence
     world = _world(cell)
     rng = np.random.default_rng(5)
-    v, barrier = cell.belt.speed, 0.26
+    v, barrier, margin, dt = cell.belt.speed, 0.26, 0.002, 0.02
     clear = 0
     for case in range(30):
         carried = part_from_dict(random_part(rng))
@@ -143,22 +145,41 @@ def test_a_clear_envelope_check_holds_wherever_the_waits_come(cell_file):
         traj = trajectory_from_motions(motions, 0.0, fence.max_speed, fence.max_acceleration)
         box = FenceBox.of(cell, part_extent(carried), world.config.fence_thickness, world.config.stop_thickness)
         slack = float(rng.uniform(0.5, 3.0))
-        highest = max(box.top(traj.at(traj.duration * k / 200)[0]) for k in range(201))
-        end = traj.duration + slack
-        line = highest + 0.002 + box.reach * fence.max_speed * 0.02 + float(rng.uniform(-0.004, 0.012))
-        incoming = Incoming(end - (barrier - line) / v, barrier, v)
-        if first_conflict(lambda t: traj.at(t)[0], 0.0, traj.duration, incoming, box, 0.002, slack=slack):
+        taus = [traj.duration * k / 300 for k in range(301)]
+        k_star = max(range(301), key=lambda k: box.top(traj.at(taus[k])[0]) + v * taus[k])
+        worst = box.top(traj.at(taus[k_star])[0]) + v * taus[k_star]
+        pad = box.reach * fence.max_speed * dt
+        # a few mm either side of the check's line, or up to all the slack's drift below it
+        arrival = (margin + pad + float(rng.uniform(-v * slack, 0.008)) - barrier + worst) / v + slack
+        incoming = Incoming(arrival, barrier, v)
+        if first_conflict(lambda t: traj.at(t)[0], 0.0, traj.duration, incoming, box, margin, slack=slack,
+                          dt=dt) is not None:
             continue
         clear += 1
-        pause = float(rng.uniform(0.0, traj.duration))
-        outline = _incoming_outline(part_from_dict(random_part(rng)), float(rng.uniform(lo, hi)), 0.0, barrier)
-        for k in range(301):
-            t = end * k / 300
-            tau = t if t < pause else (pause if t < pause + slack else t - slack)
+        n_holds = int(rng.integers(1, 4))      # (where, share of the slack), all of it; half the time before tau*
+        upto = taus[k_star] if rng.random() < 0.5 else traj.duration
+        holds = sorted(zip(rng.uniform(0.0, upto, n_holds).tolist(), rng.dirichlet(np.ones(n_holds)).tolist()))
+
+        def tau_of(t):             # the trajectory's own time at clock time t, the holds inserted
+            tau = t
+            for at, share in holds:
+                if tau > at:
+                    tau = max(at, tau - share * slack)
+            return min(tau, traj.duration)
+
+        top = max(_occupied(world, carried, edge, r, traj.at(taus[k_star])[0], True), key=lambda p: p.bounds[3])
+        xs, ys = top.exterior.xy
+        outline = _incoming_outline(part_from_dict(random_part(rng)), 0.0, float(rng.uniform(-math.pi, math.pi)),
+                                    barrier)
+        low = outline[int(np.argmin(outline[:, 1]))]
+        outline = outline + np.array([xs[int(np.argmax(ys))] - low[0], 0.0])
+        end = traj.duration + slack
+        for k in range(601):
+            t = end * k / 600
             other = Polygon(outline + np.array([0.0, -v * (t - incoming.arrival)]))
-            for poly in _occupied(world, carried, edge, r, traj.at(tau)[0], True):
+            for poly in _occupied(world, carried, edge, r, traj.at(tau_of(t))[0], True):
                 assert not poly.intersects(other), (case, t)
-    assert clear >= 5
+    assert clear >= 4
 
 
 def test_a_motion_that_sweeps_up_into_a_near_part_is_a_conflict_and_the_keep_out_line_counts():
@@ -172,7 +193,7 @@ def test_a_motion_that_sweeps_up_into_a_near_part_is_a_conflict_and_the_keep_out
     flat = trajectory_from_motions([FenceMotion.move(-0.5), FenceMotion.move(0.0)], 0.0, 1.0, 10.0)
     assert first_conflict(lambda t: flat.at(t)[0], 0.0, flat.duration, near, box) is None
     # a keep-out line above the part's front is a conflict whatever the fence does
-    assert first_conflict(lambda t: flat.at(t)[0], 0.0, flat.duration, near, box, keep_out=0.27) == 0.0
+    assert first_conflict(lambda t: flat.at(t)[0], 0.0, flat.duration, near, box, keep_out=0.27) is not None
     assert first_conflict(lambda t: flat.at(t)[0], 0.0, flat.duration, None, box) is None
 
 

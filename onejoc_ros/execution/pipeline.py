@@ -16,12 +16,12 @@ The fence never sweeps into the incoming part while ``top(q(t)) + margin < front
 motion. The check samples the trajectory every ``dt`` and pads each sample by how far the box can rise between
 two samples (its far corner's distance from the pivot times the fence's top speed times ``dt``), so it is
 conservative between the samples too. With ``slack`` (s of waits the trajectory does not contain: a sensor-based
-plan holds for settled poses after its primitives, for an unknown time each) it checks the envelope instead: the
-highest ``top`` over the whole motion against the front at the motion's latest possible end (the front only
-goes down, so that end is the worst time for every sample).
+plan holds for settled poses after its primitives, for an unknown time each, at most ``slack`` in all) the fence
+is at q(tau) no later than ``t0 + tau + slack``; the front only goes down, so each sample is checked against the
+front at that latest time: ``top(q(tau)) + pad + margin < front(t0 + tau + slack)``.
 
-``keep_out`` (a belt y) is a line the incoming part must not cross during the motion either, whatever the fence
-does: the sensor-based cell's camera sees one part at a time (a second blob in view is a rejection), so the next
+``keep_out`` (a belt y) is a line the incoming part must not cross before the motion's latest end either,
+whatever the fence does: the sensor-based cell's camera sees one part at a time (a second blob in view is a rejection), so the next
 part must stay upstream of the camera's view until the feed's last pose is read.
 """
 from __future__ import annotations
@@ -132,13 +132,12 @@ def first_conflict(q_at: Callable[[float], float], t0: float, duration: float, i
     pad = box.reach * box.max_speed * dt
     n = max(1, int(math.ceil(duration / dt)))
     times = [duration * k / n for k in range(n + 1)]
-    if slack > 0:       # waits at unknown places: the highest box against the front at the latest end
-        end = t0 + duration + slack
-        top = max(max(box.top(q_at(t)) for t in times) + pad, keep_out)
-        return None if top + margin < incoming.front(end) else t0 + next(
-            (t for t in times if max(box.top(q_at(t)) + pad, keep_out) + margin >= incoming.front(end)), duration)
+    # waits of at most ``slack`` in all, anywhere: the fence is at q(tau) no later than t0 + tau + slack, and the
+    # front only goes down, so that latest time is the worst; the keep-out line holds until the latest end
+    if keep_out + margin >= incoming.front(t0 + duration + slack):
+        return t0 + duration
     for t in times:
-        if max(box.top(q_at(t)) + pad, keep_out) + margin >= incoming.front(t0 + t):
+        if box.top(q_at(t)) + pad + margin >= incoming.front(t0 + t + slack):
             return t0 + t
     return None
 
