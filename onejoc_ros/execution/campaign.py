@@ -3,6 +3,7 @@
     onejoc-campaign [--mode sensor_based|sensorless|combined] [--part config/parts/right_triangle.yaml]
                     [--parts 20] [--seed 0] [--out out/campaign] [--jobs 1] [--timeout 120]
                     [--recipe recipes/mixed_three.yaml [--unknown-every K]] [--cell combined [--vision-lost P]]
+                    [--arrival-interval T]   (pipelined: onejoc_ros.execution.pipeline_campaign, docs/pipeline.md)
 
 Each feed is one part: the same :class:`~onejoc_ros.execution.FeedCore` as ``executor_node`` (with the stack's
 executor parameters, ``config/executor.yaml``) runs against the plant's :class:`sim_bridge.World` (the stack's
@@ -256,7 +257,6 @@ def plan_in_process(setup: Setup, request: PlanRequest) -> PlanResult:
 def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     """Feed part ``index`` of the campaign; returns its record (FeedRecord fields) and the run's counters."""
     from sim_bridge.camera import CameraModel as PlantCamera
-    from sim_bridge.fence import SetpointTimeline
     from sim_bridge.world import World
 
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -294,17 +294,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
         config = replace(config, goal_edge=setup.goal[0], goal_radius=setup.goal[1])
     core = FeedCore(cell, setup.part, config, recipe=setup.recipe)
 
-    # the fence driver's control path and the plant's setpoint timeline
-    timeline = SetpointTimeline(hold_after=DIRECT_STALE)
-    state = {"stamp": 0.0, "last_goal": -math.inf, "stale": False}
-    backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - direct_delay),
-                                       state.__setitem__("last_goal", world.time)),
-                         lambda: FenceState(world.fence_angle, world.fence_velocity, abs(world.fence_velocity) > 1e-6,
-                                            stamp=world.time))
-    controller = FenceController(backend, MotionLimits.from_cell(cell), WATCHDOG,
-                                 following_error_limit=FOLLOWING_ERROR)
-    controller.start(0.0)
-    commands: list[tuple[float, float, float]] = []
+    chain = FenceChain(world, cell, direct_delay)
 
     # like onejoc-feed: 0.2 s of an empty belt, the goal, then the part
     world.advance(0.2)
@@ -326,32 +316,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     end = math.inf               # like onejoc-feed: 0.3 s after the result (the chain still holds the fence)
     tick = 0
     while world.time < end - 1e-9:
-        t = world.time
-        if tick % 2 == 0:            # 100 Hz: the executor's command, then the driver's control cycle
-            t = round(t / COMMAND_PERIOD) * COMMAND_PERIOD
-            command = core.setpoint(t)
-            if command is not None:
-                commands.append((t, command[0], command[1]))
-                del commands[:-8]
-                controller.command(t, *command)
-            sampled = command_at(commands, t - COMMAND_DELAY) if commands else None
-            if sampled is not None and t - commands[-1][0] <= COMMAND_DELAY + 0.05:
-                controller.command(t, *sampled)
-            state["stamp"] = t
-            status = controller.update(t)
-            if status.measured is not None:
-                core.on_joint_state(status.measured.position, status.measured.velocity, t)
-        # the bridge: follow the setpoints direct_delay behind, stop when they stopped coming
-        if t - state["last_goal"] > DIRECT_STALE:
-            if not state["stale"]:
-                world.set_fence_state(world.fence_angle, 0.0)
-                state["stale"] = True
-                timeline.clear()
-        else:
-            state["stale"] = False
-            target = timeline.at(t + CLOCK_PERIOD - direct_delay)
-            if target is not None:
-                world.set_fence_state(world.fence_angle, (target - world.fence_angle) / CLOCK_PERIOD)
+        chain.before_step(core, tick)
         world.step(CLOCK_PERIOD)
         tick += 1
         t = world.time
@@ -438,6 +403,60 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             "vision_wall": vision_wall, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid(),
             "type": type_name, "identified": result.part_types, "camera_lost": camera_lost,
             "fallbacks": result.fallbacks}
+
+
+class FenceChain:
+    """What sits between a core and the World for the fence: the core's 100 Hz setpoints, the fence driver's
+    control path (the command stream sampled ``COMMAND_DELAY`` behind, ``FenceController`` over a ``SimBackend``) and
+    the plant following the driver's setpoints ``direct_delay`` behind their stamps, stopping when they stop."""
+
+    def __init__(self, world: Any, cell: Cell, direct_delay: float = DIRECT_DELAY) -> None:
+        from sim_bridge.fence import SetpointTimeline
+
+        self.world = world
+        self.direct_delay = direct_delay
+        self.timeline = SetpointTimeline(hold_after=DIRECT_STALE)
+        self.state = state = {"stamp": 0.0, "last_goal": -math.inf, "stale": False}
+        timeline = self.timeline
+        backend = SimBackend(lambda p, v: (timeline.add(state["stamp"], p, v, now=world.time - direct_delay),
+                                           state.__setitem__("last_goal", world.time)),
+                             lambda: FenceState(world.fence_angle, world.fence_velocity,
+                                                abs(world.fence_velocity) > 1e-6, stamp=world.time))
+        self.controller = FenceController(backend, MotionLimits.from_cell(cell), WATCHDOG,
+                                          following_error_limit=FOLLOWING_ERROR)
+        self.controller.start(0.0)
+        self.commands: list[tuple[float, float, float]] = []
+
+    def before_step(self, core: FeedCore, tick: int) -> None:
+        """Before the plant's ``tick``-th 5 ms step: every other tick (100 Hz) the core's command and the driver's
+        control cycle (the measured fence back to the core); then the bridge sets the plant's fence."""
+        world, state, commands, controller = self.world, self.state, self.commands, self.controller
+        t = world.time
+        if tick % 2 == 0:            # 100 Hz: the executor's command, then the driver's control cycle
+            t = round(t / COMMAND_PERIOD) * COMMAND_PERIOD
+            command = core.setpoint(t)
+            if command is not None:
+                commands.append((t, command[0], command[1]))
+                del commands[:-8]
+                controller.command(t, *command)
+            sampled = command_at(commands, t - COMMAND_DELAY) if commands else None
+            if sampled is not None and t - commands[-1][0] <= COMMAND_DELAY + 0.05:
+                controller.command(t, *sampled)
+            state["stamp"] = t
+            status = controller.update(t)
+            if status.measured is not None:
+                core.on_joint_state(status.measured.position, status.measured.velocity, t)
+        # the bridge: follow the setpoints direct_delay behind, stop when they stopped coming
+        if t - state["last_goal"] > DIRECT_STALE:
+            if not state["stale"]:
+                world.set_fence_state(world.fence_angle, 0.0)
+                state["stale"] = True
+                self.timeline.clear()
+        else:
+            state["stale"] = False
+            target = self.timeline.at(t + CLOCK_PERIOD - self.direct_delay)
+            if target is not None:
+                world.set_fence_state(world.fence_angle, (target - world.fence_angle) / CLOCK_PERIOD)
 
 
 def _in_view(world: Any) -> bool:
@@ -763,7 +782,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "part types, feed i of type i mod n, identified by vision (sensor_based)")
     p.add_argument("--unknown-every", type=int, default=0, help="with --recipe: every k-th feed is a seeded random "
                    "part not in the recipe, to be let pass (default 0: none)")
+    p.add_argument("--arrival-interval", type=float, default=0.0, help="pipelined feeding (docs/pipeline.md): the "
+                   "--parts parts arrive every this many s on one belt, each taken or let pass (default 0: one feed "
+                   "per part, as before)")
     args = p.parse_args(argv)
+    if args.arrival_interval:
+        return _main_pipelined(args)
     campaign: Campaign | None = None
     try:
         campaign = Campaign(mode=args.mode, part_file=args.part, parts=args.parts, seed=args.seed,
@@ -789,6 +813,41 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{campaign.out / RECORDS}", file=sys.stderr)
         return 1
     return 0 if summary["succeeded"] == summary["parts"] else 1
+
+
+def _main_pipelined(args: argparse.Namespace) -> int:
+    """``--arrival-interval T``: one pipelined run (onejoc_ros.execution.pipeline_campaign); exit 0 when every part
+    taken was fed and none was touched before its turn, 1 otherwise, 2 for bad arguments."""
+    import json
+
+    from onejoc_ros.execution.pipeline_campaign import format_summary, run_pipelined
+
+    others = [name for name, on in (("--recipe", args.recipe), ("--cell", args.cell), ("--vision-lost", args.vision_lost),
+                                    ("--perturb", args.perturb != "none"), ("--jobs", args.jobs != 1)) if on]
+    problems = []
+    if args.mode not in ("sensor_based", "sensorless"):
+        problems.append(f"--arrival-interval runs --mode sensor_based or sensorless, got {args.mode!r}")
+    if others:
+        problems.append(f"--arrival-interval does not combine with {', '.join(others)}")
+    if not (args.arrival_interval > 0 and math.isfinite(args.arrival_interval)):
+        problems.append(f"--arrival-interval must be a finite number of seconds > 0, got {args.arrival_interval}")
+    if args.parts < 1:
+        problems.append(f"--parts must be >= 1, got {args.parts}")
+    try:
+        part_path = resolve_config_path(args.part)
+        load_part(part_path)
+    except (FileNotFoundError, PartError) as exc:
+        problems.append(f"--part {args.part}: {exc}")
+    if problems:
+        print(f"onejoc-campaign: {'; '.join(problems)}", file=sys.stderr)
+        return 2
+    setup = Setup(args.mode, part_path, args.seed, args.timeout)
+    summary = run_pipelined(setup, args.arrival_interval, args.parts)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
+    print(f"onejoc-campaign: {format_summary(summary)}; {out / 'summary.json'}")
+    return 0 if summary["fed"] == summary["taken"] and summary["touched_incoming"] == 0 else 1
 
 
 if __name__ == "__main__":
