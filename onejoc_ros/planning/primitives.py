@@ -479,6 +479,53 @@ def fence_gap(ctx: FeedContext, hull: np.ndarray, q) -> tuple[np.ndarray, np.nda
     return best, jj, best_s
 
 
+def _drift_gap(ctx: FeedContext, hulls: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``fence_gap(ctx, hulls, broadcast q)[0]`` for ``hulls`` (k, n, m, 2) and angles ``q`` (n,): the gap alone
+    (no argmin vertex or abscissa), cos and sin taken once per angle. The same arithmetic element by element,
+    so the same numbers: the minimum over the vertices over the fence and the hull edges' crossings of the
+    pivot and tip lines (every release and catch evaluates it on its drift samples)."""
+    cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
+    x, y = hulls[..., 0], hulls[..., 1]
+    s = x * cq + y * sq
+    h = -x * sq + y * cq
+    best = np.where((s >= 0) & (s <= ctx.L), h, np.inf).min(axis=-1)
+    sn, hn = np.roll(s, -1, axis=-1), np.roll(h, -1, axis=-1)
+    ds, dh = sn - s, hn - h
+    with np.errstate(divide="ignore", invalid="ignore"):     # lam is inf/nan only where there is no crossing
+        for line in (0.0, ctx.L):
+            a = s - line
+            cross = a * (sn - line) < 0
+            hc = np.where(cross, h + (line - s) / ds * dh, np.inf).min(axis=-1)
+            best = np.where(hc < best, hc, best)
+    return best
+
+
+def _fence_gap_one(ctx: FeedContext, hull: list, q: float) -> tuple[float, int, float]:
+    """``fence_gap`` of one hull (a list of [x, y]) at one angle in plain floats: the same arithmetic (the
+    first lowest vertex on a tie, as argmin; a crossing replaces it only when strictly lower)."""
+    cq, sq = math.cos(q), math.sin(q)
+    L = ctx.L
+    ss = [x * cq + y * sq for x, y in hull]
+    hs = [-x * sq + y * cq for x, y in hull]
+    best, jj, best_s = math.inf, 0, ss[0]
+    for i, (si, hi) in enumerate(zip(ss, hs)):
+        if 0 <= si <= L and hi < best:
+            best, jj, best_s = hi, i, si
+    m = len(ss)
+    for line in (0.0, L):
+        hcm = math.inf
+        for i in range(m):
+            si, sn = ss[i], ss[(i + 1) % m]
+            if (si - line) * (sn - line) < 0:
+                hi = hs[i]
+                hc = hi + (line - si) / (sn - si) * (hs[(i + 1) % m] - hi)
+                if hc < hcm:
+                    hcm = hc
+        if hcm < best:
+            best, best_s, jj = hcm, line, -1
+    return best, jj, best_s
+
+
 def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_edge: int | None = None,
                       label: str = "catch", hold: float | str = 0.0, rests: bool = True
                       ) -> tuple[Prediction, CatchInfo]:
@@ -530,7 +577,7 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     shift = np.stack([np.zeros_like(ts), ctx.v * (ts - tau)], axis=1)[:, None, :]
     hull3 = np.stack([ctx.world_hull(e, r, qx) for qx in (q_lift, q1, q1 - delta)])
     hulls3 = hull3[:, None, :, :] - shift[None]
-    allg = fence_gap(ctx, hulls3, np.broadcast_to(qs, (3, len(qs))))[0]
+    allg = _drift_gap(ctx, hulls3, qs)
     hulls = hulls3[0]
     finite = np.isfinite(allg[:, 1:])
     min_gap = float(allg[:, 1:][finite].min()) if finite.any() else math.inf
@@ -538,8 +585,8 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     margins[f"{label}: fence clear of the drifting part"] = min_gap
     margins[f"{label}: clearance when the fence stops"] = final_gap - ctx.clearance
     hull_stop = hulls[-1]
-    gap_stop, jv, s_stop = fence_gap(ctx, hull_stop, q2)
-    if not math.isfinite(float(gap_stop)):
+    gap_stop, jv, s_stop = _fence_gap_one(ctx, hull_stop.tolist(), q2)
+    if not math.isfinite(gap_stop):
         raise PrimitiveInfeasible(f"{label}: the drifting part misses the fence at {math.degrees(q2):.1f} deg")
     jv = int(jv)
     if jv < 0:
