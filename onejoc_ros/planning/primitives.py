@@ -387,9 +387,20 @@ class FeedContext:
         return u if q < 0 else -u
 
 
+def _linspace(a: float, b: float, n: int) -> list[float]:
+    """``np.linspace(a, b, n).tolist()`` (n >= 2) in plain floats: numpy's arithmetic (i * step + a, the end
+    set to b), so the same numbers without its call overhead (the models sample many short sweeps)."""
+    div = n - 1
+    delta = b - a
+    step = delta / div
+    ys = [i / div * delta + a for i in range(n)] if step == 0 else [i * step + a for i in range(n)]
+    ys[-1] = b
+    return ys
+
+
 def _sweep(q_a: float, q_b: float, step: float = PUSH_SAMPLE_STEP) -> np.ndarray:
     n = max(2, int(math.ceil(abs(q_b - q_a) / step)) + 1)
-    return np.linspace(q_a, q_b, n)
+    return np.array(_linspace(float(q_a), float(q_b), n))
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -489,7 +500,10 @@ def _drift_gap(ctx: FeedContext, hulls: np.ndarray, q: np.ndarray) -> np.ndarray
     s = x * cq + y * sq
     h = -x * sq + y * cq
     best = np.where((s >= 0) & (s <= ctx.L), h, np.inf).min(axis=-1)
-    sn, hn = np.roll(s, -1, axis=-1), np.roll(h, -1, axis=-1)
+    nxt = ctx.__dict__.get("_next_vertex")
+    if nxt is None:
+        nxt = ctx._next_vertex = np.arange(1, ctx.m + 1) % ctx.m     # np.roll(., -1) along the vertices
+    sn, hn = s[..., nxt], h[..., nxt]
     ds, dh = sn - s, hn - h
     with np.errstate(divide="ignore", invalid="ignore"):     # lam is inf/nan only where there is no crossing
         for line in (0.0, ctx.L):
@@ -572,10 +586,11 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     q_lift = q1 - delta_part
     # drift after lift-off: sample the rest of the drop, for the modelled turn during lift-off (delta/2,
     # the outcome) and both its extremes (0 and delta, the margins hold for them too): one gap evaluation
-    ts = np.linspace(tau, seg.t1, DRIFT_SAMPLES)
+    ts = np.array(_linspace(tau, seg.t1, DRIFT_SAMPLES))
     qs, _ = seg.sample(ts)
-    shift = np.stack([np.zeros_like(ts), ctx.v * (ts - tau)], axis=1)[:, None, :]
-    hull3 = np.stack([ctx.world_hull(e, r, qx) for qx in (q_lift, q1, q1 - delta)])
+    shift = np.zeros((DRIFT_SAMPLES, 1, 2))
+    shift[:, 0, 1] = ctx.v * (ts - tau)
+    hull3 = ctx.world_hull(e, r, np.array([q_lift, q1, q1 - delta]))
     hulls3 = hull3[:, None, :, :] - shift[None]
     allg = _drift_gap(ctx, hulls3, qs)
     hulls = hulls3[0]
@@ -739,7 +754,7 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     half_pi = 0.5 * math.pi
     for _ in range(ctx.m + 1):
         edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
-        grid = np.linspace(phi, target, LANDING_STEPS + 1).tolist()
+        grid = _linspace(float(phi), float(target), LANDING_STEPS + 1)
         hx, hy = hl[k]
         for phi_a, phi_b in zip(grid[:-1], grid[1:]):
             # _fence_vector and _landing_slip_rate on plain floats (the same arithmetic)
