@@ -540,6 +540,41 @@ def _fence_gap_one(ctx: FeedContext, hull: list, q: float) -> tuple[float, int, 
     return best, jj, best_s
 
 
+def _catch_rule(ctx: FeedContext, state: RestState, q2: float, label: str
+                ) -> tuple[Segment, float, float, float, float, float, tuple[int, float, float, float]]:
+    """The part of release_and_catch that needs no drift geometry: the drop segment, the lift-off time (before
+    and after capping at the ramp), the fence's turn during lift-off, the contact direction, the shift and the
+    catch outcome (steps 1 and 4 of its model). Raises where release_and_catch raises before its drift."""
+    q1 = state.fence_angle
+    seg = _drop_segment(ctx, q1, q2)
+    s_near = state.radius - ctx.edges[state.edge].foot_margins[0]
+    if s_near <= 1e-6:
+        raise PrimitiveInfeasible(f"{label}: the resting edge reaches the pivot (r - m0 = {s_near:.4f} m)")
+    tau_lift = ctx.v * math.cos(q1) / (ctx.acc * s_near)
+    tau = min(tau_lift, seg.peak_speed / ctx.acc)
+    delta = 0.5 * ctx.acc * tau * tau
+    phi_c = ctx.edges[state.edge].normal - (q1 - 0.5 * delta - q2)
+    sigma = min(max(q2, -ctx.friction_angle), ctx.friction_angle)
+    return seg, tau_lift, tau, delta, phi_c, sigma, ctx.catch_outcome(phi_c, sigma)
+
+
+def catch_surely_infeasible(ctx: FeedContext, state: RestState, q2: float, expected_edge: int | None) -> bool:
+    """A cheap test that ``release_and_catch(ctx, state, q2, expected_edge, ...)`` is infeasible or raises,
+    from the margins that need no drift geometry (the same numbers as its own): the catch angle within the
+    fence's range, the fence dropping away faster than the belt near the pivot, the catch away from a basin
+    boundary, on the expected edge. False says nothing. Every model with a catch includes these margins."""
+    if not q2 < state.fence_angle:
+        return True
+    try:
+        seg, tau_lift, tau, delta, phi_c, sigma, (new_edge, _, lo, hi) = _catch_rule(ctx, state, q2, "catch")
+    except PrimitiveInfeasible:
+        return True
+    psi = phi_c - sigma
+    return not (q2 - ctx.q_min >= 0 and ctx.q_max - q2 >= 0 and seg.peak_speed / ctx.acc - tau_lift >= 0
+                and min(psi - lo, hi - psi) - 0.5 * delta - ctx.catch_margin >= 0
+                and (expected_edge is None or new_edge == expected_edge))
+
+
 def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_edge: int | None = None,
                       label: str = "catch", hold: float | str = 0.0, rests: bool = True
                       ) -> tuple[Prediction, CatchInfo]:
@@ -573,15 +608,9 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     m0, m1 = edge.foot_margins
     margins: dict[str, float] = {}
     margins.update(_angle_margins(ctx, q2, f"{label} angle"))
-    seg = _drop_segment(ctx, q1, q2)
-    s_near = r - m0
-    if s_near <= 1e-6:
-        raise PrimitiveInfeasible(f"{label}: the resting edge reaches the pivot (r - m0 = {s_near:.4f} m)")
-    tau = ctx.v * math.cos(q1) / (ctx.acc * s_near)
+    seg, tau_lift, tau, delta, phi_c, sigma, (new_edge, new_normal, lo, hi) = _catch_rule(ctx, state, q2, label)
     t_ramp = seg.peak_speed / ctx.acc
-    margins[f"{label}: fence drops away faster than the belt near the pivot"] = t_ramp - tau
-    tau = min(tau, t_ramp)
-    delta = 0.5 * ctx.acc * tau * tau
+    margins[f"{label}: fence drops away faster than the belt near the pivot"] = t_ramp - tau_lift
     delta_part = 0.5 * delta
     q_lift = q1 - delta_part
     # drift after lift-off: sample the rest of the drop, for the modelled turn during lift-off (delta/2,
@@ -613,9 +642,6 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     s_land = float(s_stop) - max(gap_stop, 0.0) * math.tan(q2)
     margins[f"{label}: first contact on the fence"] = min(s_land, ctx.L - s_land) - FENCE_END_MARGIN
     # catch outcome
-    phi_c = edge.normal - (q1 - delta_part - q2)
-    sigma = min(max(q2, -ctx.friction_angle), ctx.friction_angle)
-    new_edge, new_normal, lo, hi = ctx.catch_outcome(phi_c, sigma)
     psi = phi_c - sigma
     margins[f"{label}: catch away from a basin boundary"] = min(psi - lo, hi - psi) - 0.5 * delta \
         - ctx.catch_margin

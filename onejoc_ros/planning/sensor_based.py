@@ -32,7 +32,8 @@ from onejoc_ros.mechanics.part import Part
 from onejoc_ros.planning.plan import Plan, timed
 from onejoc_ros.planning.primitives import (BALANCE_MARGIN, FENCE_END_MARGIN, FeedContext, Prediction,
                                             PrimitiveInfeasible, RestState, convergent_turn, jog_in, jog_out,
-                                            settle_hold, stable_push, to_primitive, turn)
+                                            catch_surely_infeasible, settle_hold, stable_push, to_primitive,
+                                            turn)
 from onejoc_ros.planning.trajectory import move_time
 
 POSE_ANGLE_TOL = math.radians(3.0)   # rad, sensed orientation vs the nearest stable edge
@@ -435,10 +436,29 @@ def _jog_feasible(ctx: FeedContext, state: RestState, t: float, inward: bool) ->
     angle only (ctx.balance_margin), so it is tested first, without the drop."""
     if not inward and ctx.balance_margin(state.edge, -t) - BALANCE_MARGIN < 0:
         return False
+    if jog_surely_infeasible(ctx, state, t, inward):
+        return False
     try:
         return _jog(ctx, state, t, inward).feasible
     except PrimitiveInfeasible:
         return False
+
+
+def jog_surely_infeasible(ctx: FeedContext, state: RestState, t: float, inward: bool) -> bool:
+    """A cheap test that the jog is infeasible (or raises), without its drift: an inward jog's raise to t (a
+    stable push, its first part) has a negative margin, or its catch at 0 (outward: at -t) fails one of the
+    catch margins that need no drift geometry (primitives.catch_surely_infeasible). The jog's margins include
+    both under their own labels; False says nothing."""
+    t = float(t)
+    if not (state.fence_angle == 0.0 and t > 0):
+        return False                       # the model's own checks decide
+    if inward:
+        try:
+            up = _memoised(ctx, ("jog raise", state, _zkey(t)), lambda: stable_push(ctx, state, t, label="jog raise"))
+        except PrimitiveInfeasible:
+            return True
+        return not up.feasible or catch_surely_infeasible(ctx, up.after, 0.0, state.edge)
+    return catch_surely_infeasible(ctx, state, -t, state.edge)
 
 
 def max_jog_angle(ctx: FeedContext, state: RestState, inward: bool, cap: float = math.radians(45)) -> float:
@@ -662,7 +682,9 @@ def step_surely_infeasible(ctx: FeedContext, state: RestState, st: Step, g: Sequ
                        lambda: stable_push(ctx, state, tp, label="push to theta_plus"))
     except PrimitiveInfeasible:
         return True
-    return not up.feasible
+    # then the catch at theta_minus, from the margins that need no drift (both models catch on the fence
+    # at theta_minus after the push, expecting edge b)
+    return not up.feasible or catch_surely_infeasible(ctx, up.after, tm, st.edges[-1])
 
 
 def _radius_bounds(ctx: FeedContext, edge: int) -> tuple[float, float]:
