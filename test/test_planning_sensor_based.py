@@ -386,3 +386,36 @@ def test_other_parts_with_two_parallel_stable_edges_are_flipped(vertices):
     assert [p.type for p in plan.primitives].count("convergent_turn") == 1
     assert plan.primitives[-1].edge_after == pytest.approx(math.pi / 2)
     check(plan, ctx, start, goal_edge=top, goal_radius=plan.goal_radius)
+
+
+def test_drift_free_pretests_are_sound():
+    """jog_surely_infeasible and step_surely_infeasible (which skip a model's drift when a drift-free margin of
+    its catch already fails) say "infeasible" only where the model is infeasible or raises, on seeded random
+    parts; and they do say it (else they would save nothing)."""
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    rng = np.random.default_rng(8)
+    said_jog = said_step = 0
+    for desc in random_parts(8, 5):
+        ctx = P.FeedContext(part_from_dict(desc), CELL)
+        for _ in range(30):
+            st = P.RestState(int(rng.integers(ctx.k)), float(rng.uniform(0.0, 0.3)), 0.0)
+            t, inward = float(rng.uniform(0.005, 0.8)), bool(rng.random() < 0.5)
+            if S.jog_surely_infeasible(ctx, st, t, inward):
+                said_jog += 1
+                try:
+                    assert not (P.jog_in if inward else P.jog_out)(ctx, st, t).feasible, (st, t, inward)
+                except P.PrimitiveInfeasible:
+                    pass
+            b = int(rng.integers(ctx.k))
+            kind = "turn" if rng.random() < 0.6 else "convergent_turn"
+            g = (float(rng.uniform(0.0, 1.2)), float(rng.uniform(-1.1, 0.0)))
+            step = S.Step(kind, (st.edge, b), 0.0)
+            if S.step_surely_infeasible(ctx, st, step, g):
+                said_step += 1
+                model = P.turn if kind == "turn" else P.convergent_turn
+                try:
+                    assert not model(ctx, st, g[0], g[1], expected_edge=b).feasible, (st, step, g)
+                except P.PrimitiveInfeasible:
+                    pass
+    assert said_jog > 20 and said_step > 20

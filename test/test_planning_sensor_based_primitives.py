@@ -344,3 +344,59 @@ def test_convergent_turn_may_pass_an_edge_that_holds_only_on_the_steep_fence():
     assert ct.margins[name] > 0
     steep, _ = P.release_and_catch(para, P.RestState(bottom, 0.2, tp), tm, 1 - bottom, label="catch at theta_minus")
     assert -1e-3 < steep.margins[name] < 0
+
+
+# ---------------------------------------------------------------------------- fast paths = the reference ones
+# (release_and_catch's drift gap, its stop gap and the sweeps' grids have plain-float or gap-only versions for
+# speed; they must give the very same numbers, so every plan stays the same)
+
+def _random_contexts(seed: int, n: int):
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    return [P.FeedContext(part_from_dict(d), CELL) for d in random_parts(seed, n)]
+
+
+def test_fast_gaps_are_fence_gap_exactly():
+    rng = np.random.default_rng(13)
+    for ctx in _random_contexts(13, 6):
+        for _ in range(12):
+            e, r = int(rng.integers(ctx.k)), float(rng.uniform(-0.05, 0.35))
+            q3 = rng.uniform(-0.8, 0.8, 3)
+            qs = np.sort(rng.uniform(-0.9, 0.9, 9))
+            shift = np.zeros((9, 1, 2))
+            shift[:, 0, 1] = rng.uniform(0, 0.04, 9)
+            hulls = ctx.world_hull(e, r, q3)[:, None] - shift[None]
+            assert np.array_equal(P._drift_gap(ctx, hulls, qs), P.fence_gap(ctx, hulls, np.broadcast_to(qs, (3, 9)))[0])
+            for hull, q in ((hulls[0, -1], float(qs[-1])), (hulls[2, 0], float(q3[0]))):
+                g, j, s = P.fence_gap(ctx, hull, q)
+                assert P._fence_gap_one(ctx, hull.tolist(), q) == (float(g), int(j), float(s))
+
+
+def test_plain_linspace_is_numpys():
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        a, b = (float(v) for v in rng.uniform(-2, 2, 2))
+        n = int(rng.integers(2, 40))
+        assert P._linspace(a, b, n) == np.linspace(a, b, n).tolist()
+    assert P._linspace(0.5, 0.5, 4) == np.linspace(0.5, 0.5, 4).tolist()
+
+
+def test_catch_surely_infeasible_is_sound():
+    """The drift-free pre-test of a catch says "infeasible" only where release_and_catch is infeasible or raises
+    (and it does say it: most random catches fail a drift-free margin)."""
+    rng = np.random.default_rng(21)
+    said = 0
+    for ctx in _random_contexts(21, 6):
+        for _ in range(40):
+            st = P.RestState(int(rng.integers(ctx.k)), float(rng.uniform(0.0, 0.3)), float(rng.uniform(-0.3, 0.9)))
+            q2 = float(rng.uniform(-1.1, 0.9))
+            expected = None if rng.random() < 0.3 else int(rng.integers(ctx.k))
+            if not P.catch_surely_infeasible(ctx, st, q2, expected):
+                continue
+            said += 1
+            try:
+                pred, _ = P.release_and_catch(ctx, st, q2, expected, hold="auto" if rng.random() < 0.5 else 0.0)
+            except P.PrimitiveInfeasible:
+                continue
+            assert not pred.feasible, (st, q2, expected)
+    assert said > 50
