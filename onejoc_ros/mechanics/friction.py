@@ -260,6 +260,26 @@ def _margin(part: Part, edge: Edge, r: float, kappa: float, q: float, facets: np
     return PushCheck(m > 0, m, (math.nan, math.nan, math.nan))
 
 
+def _fence_nodes(part: Part, edge: Edge, pts: np.ndarray) -> np.ndarray:
+    """The quadrature nodes ``pts`` (relative to c, part frame) in the fence frame relative to c, part resting on
+    ``edge``: ``_to_fence(part, edge, 0, pts) - (0, d)``, cached on the part per edge and node array (the same
+    array object: a bracket's many tests reuse it; a table of one edge makes ~100)."""
+    cache = part.__dict__.get("_fence_nodes")
+    if cache is None:
+        cache = {}
+        object.__setattr__(part, "_fence_nodes", cache)
+    key = (id(pts), float(edge.normal), float(edge.distance))
+    hit = cache.get(key)
+    if hit is not None and hit[0] is pts:
+        return hit[1]
+    p = _to_fence(part, edge, 0.0, pts) - np.array([0.0, edge.distance])     # relative to c, fence frame
+    p.setflags(write=False)
+    if len(cache) > 256:
+        cache.clear()
+    cache[key] = (pts, p)       # the array itself is kept: its id cannot be reused while it is cached
+    return p
+
+
 def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu_fence: float, fence_angle,
                  quadrature: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """``push_check(...).margin`` for the known ("uniform") support pressure, vectorised: ``contact_radius``
@@ -270,7 +290,7 @@ def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu
     r_arr, q_arr = np.broadcast_arrays(np.asarray(contact_radius, dtype=float), np.asarray(fence_angle, dtype=float))
     _validate(edge, 0.0, omega_over_v, mu_fence)
     pts, w = _support_quadrature(part) if quadrature is None else quadrature
-    p = _to_fence(part, edge, 0.0, pts) - np.array([0.0, edge.distance])     # relative to c, fence frame
+    p = _fence_nodes(part, edge, pts)
     kappa = float(omega_over_v)
     rf, qf = r_arr.ravel(), q_arr.ravel()
     # V = kappa (-x_w, x_u) + (sin q, cos q), x = p + (r, d)
