@@ -321,11 +321,19 @@ class FeedContext:
             grid = self._grid_lists[edge] = [float(v) for v in self._table(edge)[0]]
         return grid
 
+    def _values(self, edge: int) -> list[float]:
+        """The table's minimum radii as a list of floats (``_node`` without the array lookups)."""
+        vals = self.__dict__.setdefault("_value_lists", {}).get(edge)
+        if vals is None:
+            vals = self._value_lists[edge] = [float(v) for v in self._table(edge)[1]]
+        return vals
+
     def r_min(self, edge: int, q: float = 0.0) -> float:
         """Minimum stable-push radius at fence angle q, linear between the grid nodes."""
         qs = self._grid(edge)
         i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
-        a, b = self._node(edge, i), self._node(edge, i + 1)
+        vals = self._values(edge)
+        a, b = vals[i], vals[i + 1]
         if not (math.isfinite(a) and math.isfinite(b)):
             return math.inf
         f = (q - qs[i]) / (qs[i + 1] - qs[i])
@@ -336,8 +344,9 @@ class FeedContext:
         qs = self._grid(edge)
         lo, hi = min(q_a, q_b), max(q_a, q_b)
         need = max(self.r_min(edge, lo), self.r_min(edge, hi))
+        vals = self._values(edge)
         for i in range(bisect.bisect_right(qs, lo), bisect.bisect_left(qs, hi)):   # lo < qs[i] < hi
-            need = max(need, self._node(edge, i))
+            need = max(need, vals[i])
         return float(need)
 
     def catch_outcome(self, phi_c: float, shift: float) -> tuple[int, float, float, float]:
