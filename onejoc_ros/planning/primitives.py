@@ -1090,7 +1090,7 @@ def to_primitive(ctx: FeedContext, pred: Prediction) -> Primitive:
 
 __all__ = [
     "BALANCE_MARGIN", "CATCH_ANGLE_MARGIN", "CatchInfo", "FeedContext", "Prediction", "PrimitiveInfeasible",
-    "ROLL_SETTLE_RATE", "RestState", "convergent_turn", "converging_push", "settle_hold", "slide_hold", "fence_gap", "jog_in", "jog_in_radius_approx", "jog_in_radius_exact",
+    "ROLL_SETTLE_RATE", "RestState", "catch_surely_infeasible", "convergent_turn", "converging_push", "settle_hold", "slide_hold", "fence_gap", "jog_in", "jog_in_radius_approx", "jog_in_radius_exact",
     "jog_out", "jog_out_radius_approx", "jog_out_radius_exact", "release_and_catch", "stable_push",
     "to_primitive", "turn",
 ]

@@ -1486,5 +1486,6 @@ def _plan(ctx: FeedContext, start: Sequence[float], goal_edge: int | None, goal_
 __all__ = ["Candidate", "GEOMETRIC_REFUSALS", "POSE_ANGLE_TOL", "POSE_HEIGHT_TOL", "PlanningError", "REFUSAL_CATEGORIES",
            "Refusal", "Step", "blocking_edges", "diagnose", "feed_context", "immobile_refusal",
            "default_goal_edge", "immobile_reason", "default_goal_radius", "detail_jogs", "edge_sequences", "jog_feasible_range",
+           "jog_surely_infeasible",
            "max_jog_angle", "optimise_sequence", "plan_feed", "step_options", "step_prediction",
            "plan_with_context", "select_goal", "start_state"]
