@@ -321,11 +321,19 @@ class FeedContext:
             grid = self._grid_lists[edge] = [float(v) for v in self._table(edge)[0]]
         return grid
 
+    def _values(self, edge: int) -> list[float]:
+        """The table's minimum radii as a list of floats (``_node`` without the array lookups)."""
+        vals = self.__dict__.setdefault("_value_lists", {}).get(edge)
+        if vals is None:
+            vals = self._value_lists[edge] = [float(v) for v in self._table(edge)[1]]
+        return vals
+
     def r_min(self, edge: int, q: float = 0.0) -> float:
         """Minimum stable-push radius at fence angle q, linear between the grid nodes."""
         qs = self._grid(edge)
         i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
-        a, b = self._node(edge, i), self._node(edge, i + 1)
+        vals = self._values(edge)
+        a, b = vals[i], vals[i + 1]
         if not (math.isfinite(a) and math.isfinite(b)):
             return math.inf
         f = (q - qs[i]) / (qs[i + 1] - qs[i])
@@ -336,8 +344,9 @@ class FeedContext:
         qs = self._grid(edge)
         lo, hi = min(q_a, q_b), max(q_a, q_b)
         need = max(self.r_min(edge, lo), self.r_min(edge, hi))
+        vals = self._values(edge)
         for i in range(bisect.bisect_right(qs, lo), bisect.bisect_left(qs, hi)):   # lo < qs[i] < hi
-            need = max(need, self._node(edge, i))
+            need = max(need, vals[i])
         return float(need)
 
     def catch_outcome(self, phi_c: float, shift: float) -> tuple[int, float, float, float]:
@@ -387,9 +396,20 @@ class FeedContext:
         return u if q < 0 else -u
 
 
+def _linspace(a: float, b: float, n: int) -> list[float]:
+    """``np.linspace(a, b, n).tolist()`` (n >= 2) in plain floats: numpy's arithmetic (i * step + a, the end
+    set to b), so the same numbers without its call overhead (the models sample many short sweeps)."""
+    div = n - 1
+    delta = b - a
+    step = delta / div
+    ys = [i / div * delta + a for i in range(n)] if step == 0 else [i * step + a for i in range(n)]
+    ys[-1] = b
+    return ys
+
+
 def _sweep(q_a: float, q_b: float, step: float = PUSH_SAMPLE_STEP) -> np.ndarray:
     n = max(2, int(math.ceil(abs(q_b - q_a) / step)) + 1)
-    return np.linspace(q_a, q_b, n)
+    return np.array(_linspace(float(q_a), float(q_b), n))
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -479,6 +499,91 @@ def fence_gap(ctx: FeedContext, hull: np.ndarray, q) -> tuple[np.ndarray, np.nda
     return best, jj, best_s
 
 
+def _drift_gap(ctx: FeedContext, hulls: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``fence_gap(ctx, hulls, broadcast q)[0]`` for ``hulls`` (k, n, m, 2) and angles ``q`` (n,): the gap alone
+    (no argmin vertex or abscissa), cos and sin taken once per angle. The same arithmetic element by element,
+    so the same numbers: the minimum over the vertices over the fence and the hull edges' crossings of the
+    pivot and tip lines (every release and catch evaluates it on its drift samples)."""
+    cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
+    x, y = hulls[..., 0], hulls[..., 1]
+    s = x * cq + y * sq
+    h = -x * sq + y * cq
+    best = np.where((s >= 0) & (s <= ctx.L), h, np.inf).min(axis=-1)
+    nxt = ctx.__dict__.get("_next_vertex")
+    if nxt is None:
+        nxt = ctx._next_vertex = np.arange(1, ctx.m + 1) % ctx.m     # np.roll(., -1) along the vertices
+    sn, hn = s[..., nxt], h[..., nxt]
+    ds, dh = sn - s, hn - h
+    with np.errstate(divide="ignore", invalid="ignore"):     # lam is inf/nan only where there is no crossing
+        for line in (0.0, ctx.L):
+            a = s - line
+            cross = a * (sn - line) < 0
+            hc = np.where(cross, h + (line - s) / ds * dh, np.inf).min(axis=-1)
+            best = np.where(hc < best, hc, best)
+    return best
+
+
+def _fence_gap_one(ctx: FeedContext, hull: list, q: float) -> tuple[float, int, float]:
+    """``fence_gap`` of one hull (a list of [x, y]) at one angle in plain floats: the same arithmetic (the
+    first lowest vertex on a tie, as argmin; a crossing replaces it only when strictly lower)."""
+    cq, sq = math.cos(q), math.sin(q)
+    L = ctx.L
+    ss = [x * cq + y * sq for x, y in hull]
+    hs = [-x * sq + y * cq for x, y in hull]
+    best, jj, best_s = math.inf, 0, ss[0]
+    for i, (si, hi) in enumerate(zip(ss, hs)):
+        if 0 <= si <= L and hi < best:
+            best, jj, best_s = hi, i, si
+    m = len(ss)
+    for line in (0.0, L):
+        hcm = math.inf
+        for i in range(m):
+            si, sn = ss[i], ss[(i + 1) % m]
+            if (si - line) * (sn - line) < 0:
+                hi = hs[i]
+                hc = hi + (line - si) / (sn - si) * (hs[(i + 1) % m] - hi)
+                if hc < hcm:
+                    hcm = hc
+        if hcm < best:
+            best, best_s, jj = hcm, line, -1
+    return best, jj, best_s
+
+
+def _catch_rule(ctx: FeedContext, state: RestState, q2: float, label: str
+                ) -> tuple[Segment, float, float, float, float, float, tuple[int, float, float, float]]:
+    """The part of release_and_catch that needs no drift geometry: the drop segment, the lift-off time (before
+    and after capping at the ramp), the fence's turn during lift-off, the contact direction, the shift and the
+    catch outcome (steps 1 and 4 of its model). Raises where release_and_catch raises before its drift."""
+    q1 = state.fence_angle
+    seg = _drop_segment(ctx, q1, q2)
+    s_near = state.radius - ctx.edges[state.edge].foot_margins[0]
+    if s_near <= 1e-6:
+        raise PrimitiveInfeasible(f"{label}: the resting edge reaches the pivot (r - m0 = {s_near:.4f} m)")
+    tau_lift = ctx.v * math.cos(q1) / (ctx.acc * s_near)
+    tau = min(tau_lift, seg.peak_speed / ctx.acc)
+    delta = 0.5 * ctx.acc * tau * tau
+    phi_c = ctx.edges[state.edge].normal - (q1 - 0.5 * delta - q2)
+    sigma = min(max(q2, -ctx.friction_angle), ctx.friction_angle)
+    return seg, tau_lift, tau, delta, phi_c, sigma, ctx.catch_outcome(phi_c, sigma)
+
+
+def catch_surely_infeasible(ctx: FeedContext, state: RestState, q2: float, expected_edge: int | None) -> bool:
+    """A cheap test that ``release_and_catch(ctx, state, q2, expected_edge, ...)`` is infeasible or raises,
+    from the margins that need no drift geometry (the same numbers as its own): the catch angle within the
+    fence's range, the fence dropping away faster than the belt near the pivot, the catch away from a basin
+    boundary, on the expected edge. False says nothing. Every model with a catch includes these margins."""
+    if not q2 < state.fence_angle:
+        return True
+    try:
+        seg, tau_lift, tau, delta, phi_c, sigma, (new_edge, _, lo, hi) = _catch_rule(ctx, state, q2, "catch")
+    except PrimitiveInfeasible:
+        return True
+    psi = phi_c - sigma
+    return not (q2 - ctx.q_min >= 0 and ctx.q_max - q2 >= 0 and seg.peak_speed / ctx.acc - tau_lift >= 0
+                and min(psi - lo, hi - psi) - 0.5 * delta - ctx.catch_margin >= 0
+                and (expected_edge is None or new_edge == expected_edge))
+
+
 def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_edge: int | None = None,
                       label: str = "catch", hold: float | str = 0.0, rests: bool = True
                       ) -> tuple[Prediction, CatchInfo]:
@@ -512,25 +617,20 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     m0, m1 = edge.foot_margins
     margins: dict[str, float] = {}
     margins.update(_angle_margins(ctx, q2, f"{label} angle"))
-    seg = _drop_segment(ctx, q1, q2)
-    s_near = r - m0
-    if s_near <= 1e-6:
-        raise PrimitiveInfeasible(f"{label}: the resting edge reaches the pivot (r - m0 = {s_near:.4f} m)")
-    tau = ctx.v * math.cos(q1) / (ctx.acc * s_near)
+    seg, tau_lift, tau, delta, phi_c, sigma, (new_edge, new_normal, lo, hi) = _catch_rule(ctx, state, q2, label)
     t_ramp = seg.peak_speed / ctx.acc
-    margins[f"{label}: fence drops away faster than the belt near the pivot"] = t_ramp - tau
-    tau = min(tau, t_ramp)
-    delta = 0.5 * ctx.acc * tau * tau
+    margins[f"{label}: fence drops away faster than the belt near the pivot"] = t_ramp - tau_lift
     delta_part = 0.5 * delta
     q_lift = q1 - delta_part
     # drift after lift-off: sample the rest of the drop, for the modelled turn during lift-off (delta/2,
     # the outcome) and both its extremes (0 and delta, the margins hold for them too): one gap evaluation
-    ts = np.linspace(tau, seg.t1, DRIFT_SAMPLES)
+    ts = np.array(_linspace(tau, seg.t1, DRIFT_SAMPLES))
     qs, _ = seg.sample(ts)
-    shift = np.stack([np.zeros_like(ts), ctx.v * (ts - tau)], axis=1)[:, None, :]
-    hull3 = np.stack([ctx.world_hull(e, r, qx) for qx in (q_lift, q1, q1 - delta)])
+    shift = np.zeros((DRIFT_SAMPLES, 1, 2))
+    shift[:, 0, 1] = ctx.v * (ts - tau)
+    hull3 = ctx.world_hull(e, r, np.array([q_lift, q1, q1 - delta]))
     hulls3 = hull3[:, None, :, :] - shift[None]
-    allg = fence_gap(ctx, hulls3, np.broadcast_to(qs, (3, len(qs))))[0]
+    allg = _drift_gap(ctx, hulls3, qs)
     hulls = hulls3[0]
     finite = np.isfinite(allg[:, 1:])
     min_gap = float(allg[:, 1:][finite].min()) if finite.any() else math.inf
@@ -538,8 +638,8 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     margins[f"{label}: fence clear of the drifting part"] = min_gap
     margins[f"{label}: clearance when the fence stops"] = final_gap - ctx.clearance
     hull_stop = hulls[-1]
-    gap_stop, jv, s_stop = fence_gap(ctx, hull_stop, q2)
-    if not math.isfinite(float(gap_stop)):
+    gap_stop, jv, s_stop = _fence_gap_one(ctx, hull_stop.tolist(), q2)
+    if not math.isfinite(gap_stop):
         raise PrimitiveInfeasible(f"{label}: the drifting part misses the fence at {math.degrees(q2):.1f} deg")
     jv = int(jv)
     if jv < 0:
@@ -551,9 +651,6 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     s_land = float(s_stop) - max(gap_stop, 0.0) * math.tan(q2)
     margins[f"{label}: first contact on the fence"] = min(s_land, ctx.L - s_land) - FENCE_END_MARGIN
     # catch outcome
-    phi_c = edge.normal - (q1 - delta_part - q2)
-    sigma = min(max(q2, -ctx.friction_angle), ctx.friction_angle)
-    new_edge, new_normal, lo, hi = ctx.catch_outcome(phi_c, sigma)
     psi = phi_c - sigma
     margins[f"{label}: catch away from a basin boundary"] = min(psi - lo, hi - psi) - 0.5 * delta \
         - ctx.catch_margin
@@ -692,7 +789,7 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     half_pi = 0.5 * math.pi
     for _ in range(ctx.m + 1):
         edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
-        grid = np.linspace(phi, target, LANDING_STEPS + 1).tolist()
+        grid = _linspace(float(phi), float(target), LANDING_STEPS + 1)
         hx, hy = hl[k]
         for phi_a, phi_b in zip(grid[:-1], grid[1:]):
             # _fence_vector and _landing_slip_rate on plain floats (the same arithmetic)
@@ -993,7 +1090,7 @@ def to_primitive(ctx: FeedContext, pred: Prediction) -> Primitive:
 
 __all__ = [
     "BALANCE_MARGIN", "CATCH_ANGLE_MARGIN", "CatchInfo", "FeedContext", "Prediction", "PrimitiveInfeasible",
-    "ROLL_SETTLE_RATE", "RestState", "convergent_turn", "converging_push", "settle_hold", "slide_hold", "fence_gap", "jog_in", "jog_in_radius_approx", "jog_in_radius_exact",
+    "ROLL_SETTLE_RATE", "RestState", "catch_surely_infeasible", "convergent_turn", "converging_push", "settle_hold", "slide_hold", "fence_gap", "jog_in", "jog_in_radius_approx", "jog_in_radius_exact",
     "jog_out", "jog_out_radius_approx", "jog_out_radius_exact", "release_and_catch", "stable_push",
     "to_primitive", "turn",
 ]
