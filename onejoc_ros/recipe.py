@@ -80,6 +80,21 @@ def single_part_recipe(part: Part, goal_edge: int | None = None, goal_radius: fl
     return Recipe(name=part.name, parts=(RecipePart(part.name, part, goal_edge, goal_radius, mode),))
 
 
+def stream_part(recipe: Recipe, index: int, unknown_every: int = 0,
+                seed: int = 0) -> tuple[RecipePart | None, dict[str, Any] | None]:
+    """Part ``index`` (from 0) of a mixed stream of ``recipe``'s types: the types in turn, and with
+    ``unknown_every`` K > 0 every K-th part (index K-1, 2K-1, ...) a seeded random part in none of them
+    (``random_parts.random_part``, seeded by (seed, index)). Returns (the type, None) or (None, the foreign
+    part's description). What ``onejoc-campaign --recipe`` and ``onejoc-feed --recipe`` feed."""
+    k = unknown_every
+    if k > 0 and index % k == k - 1:
+        from onejoc_ros.mechanics.random_parts import random_part
+
+        return None, random_part(np.random.default_rng([seed, index, 7]))
+    known = index - (index // k if k > 0 else 0)
+    return recipe.parts[known % len(recipe.parts)], None
+
+
 def _same_outline_up_to_rotation(a: Part, b: Part, tol: float) -> bool:
     """Whether outline b is outline a rotated about its area centroid (vertex lists matched cyclically; no
     reflection)."""
@@ -225,4 +240,4 @@ def load_recipe_or_part(path: str | Path) -> Recipe:
 
 
 __all__ = ["RECIPE_MODES", "Recipe", "RecipeError", "RecipePart", "load_recipe", "load_recipe_or_part",
-           "recipe_from_dict", "single_part_recipe"]
+           "recipe_from_dict", "single_part_recipe", "stream_part"]

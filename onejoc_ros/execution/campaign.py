@@ -149,15 +149,12 @@ def feed_type(setup: Setup, index: int) -> tuple[str, Part, dict[str, Any] | Non
     recipe, else None). Without a recipe, the campaign's part."""
     if setup.recipe is None:
         return setup.part.name, setup.part, None
-    k = setup.unknown_every
-    if k > 0 and index % k == k - 1:
-        from onejoc_ros.mechanics import part_from_dict
-        from onejoc_ros.mechanics.random_parts import random_part
+    from onejoc_ros.mechanics import part_from_dict
+    from onejoc_ros.recipe import stream_part
 
-        d = random_part(np.random.default_rng([setup.seed, index, 7]))
+    rp, d = stream_part(setup.recipe, index, setup.unknown_every, setup.seed)
+    if rp is None:
         return UNKNOWN_PART, part_from_dict(d), d
-    known = index - (index // k if k > 0 else 0)
-    rp = setup.recipe.parts[known % len(setup.recipe.parts)]
     return rp.name, rp.part, None
 
 
