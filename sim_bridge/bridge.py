@@ -25,7 +25,8 @@ Services
   under ``config/parts/``, or empty for the configured part); the response has ``success``, ``part_id`` (-1 if
   refused) and a ``message``: JSON ``{"id", "name", "x", "y", "theta", "time"}``, or why it was refused;
 - ``sim/spawn_next`` (std_srvs/Trigger): put the next arriving part on the belt (the sim file's pose list,
-  then seeded random poses); the response's ``message`` is the same JSON;
+  then seeded random poses): the configured part, or with ``arrival_parts`` (part files) the next of them in
+  turn, cycling (a mixed stream; ``onejoc-feed --recipe``); the response's ``message`` is the same JSON;
 - ``sim/reset`` (std_srvs/Trigger): take every part off the belt and clear every fault (the fence stays where it is: it is the
   driver's).
 Fault injection: the parameters ``faults.*`` (set at run time with the parameter services) act on the world
@@ -46,7 +47,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
@@ -97,6 +99,10 @@ class SimBridge(Node):
         cell_file = p("cell_file", "cell_sensor_based.yaml", "the cell (YAML)")
         sim_file = p("sim_file", "sim_sensor_based.yaml", "the plant: physics, camera, barrier, arrivals (YAML)")
         part_file = p("part_file", "parts/right_triangle.yaml", "the part that arrives (YAML)")
+        arrival_parts = self.declare_parameter("arrival_parts", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            name="arrival_parts", type=ParameterType.PARAMETER_STRING_ARRAY,
+            description="part files (YAML) that sim/spawn_next puts on the belt in turn, cycling (a mixed "
+                        "stream); unset or empty: part_file every time")).value or []
         seed = p("seed", -1, "random seed of arrivals, noise and frame drops; -1: the sim file's",
                  int_range=(-1, 2**31 - 1))
         self.real_time_factor = p("real_time_factor", 1.0,
@@ -156,6 +162,8 @@ class SimBridge(Node):
             cell = load_cell(_resolve(cell_file))
             config = load_sim_config(_resolve(sim_file))
             self.part_shape: PartShape = load_part(_resolve(part_file), density=config.density)
+            # the mixed stream of sim/spawn_next (the arrival poses stay the seed's, one per spawn)
+            self.arrival_shapes = [load_part(_resolve(f), density=config.density) for f in arrival_parts]
         except (CellError, SimConfigError, SimPartError, FileNotFoundError) as exc:
             raise ValueError(f"sim_bridge: {exc}") from exc
         if seed >= 0:
@@ -164,6 +172,7 @@ class SimBridge(Node):
         self.world.reset_fence(initial_angle)
         self.cell = cell
         self._shapes: dict[str, PartShape] = {self.part_shape.name: self.part_shape}
+        self.spawned_next = 0       # sim/spawn_next calls that spawned a part (the stream's position)
 
         self.emulator = None
         if self.servo == "dynamixel_pty":
@@ -355,14 +364,17 @@ class SimBridge(Node):
         return response
 
     def _on_spawn_next(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        shapes = self.arrival_shapes or [self.part_shape]
+        shape = shapes[self.spawned_next % len(shapes)]
         try:
-            pose = self.world.next_arrival_pose()
-            pid = self.world.spawn_part(pose)
+            pose = self.world.next_arrival_pose(shape)
+            pid = self.world.spawn_part(pose, shape=shape)
         except SimWorldError as exc:
             response.success, response.message = False, str(exc)
             return response
+        self.spawned_next += 1
         response.success = True
-        response.message = self._spawned(pid, self.part_shape)
+        response.message = self._spawned(pid, shape)
         return response
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
