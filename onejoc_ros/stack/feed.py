@@ -3,6 +3,7 @@ by the simulator's ground truth, and writes a summary and plots.
 
     onejoc-feed [--mode sensor_based|sensorless|combined] [--parts 5] [--seed N] [--part config/parts/right_triangle.yaml]
                 [--out out/] [--rtf 3] [--timeout 120] [--servo sim|dynamixel] [--verbose]
+                [--recipe recipes/FILE.yaml [--unknown-every K] [--switch-recipe N:recipes/OTHER.yaml]]
 
 For each part: the plant's belt is cleared (``sim/reset``), an ``execute_feed`` goal for one part is sent, and
 the next part is put on the belt upstream (``sim/spawn_next``: a seeded random pose). The executor senses it
@@ -14,6 +15,17 @@ true pose (``sim/ground_truth``, which nothing in the stack uses) decides succes
   ``RADIUS_TOL``);
 - sensorless: the part rests on the fence on one of the plan's final orientations (up to the push function's
   period), against the stop of the plan's final tilt (within ``STOP_TOL``).
+
+With ``--recipe`` (sensor-based; docs/recipes.md) the stream is mixed, as ``onejoc-campaign --recipe``'s: part i
+is the recipe's type i mod n, and with ``--unknown-every K`` every K-th part a seeded random part in none of
+the types (``recipe.stream_part``); the plant spawns them in that order (sim_bridge ``arrival_parts``), vision_node
+and executor_node get the recipe (``recipe_file``). A type is judged as above against its plan, and the plan's goal
+must be its recipe entry's (when the entry sets one), the executor must have identified it as that type; a part in
+none of the types must be let pass and reported (the goal succeeds with ``parts_passed`` 1 and part type
+``unknown``) and the ground truth must show it untouched (x and theta unchanged, to ``PASS_TOL``) and past the
+pivot. ``--switch-recipe N:FILE`` sets the executor's and vision_node's ``recipe_file`` to FILE while part N
+(from 1) is being fed (once its plan runs): part N is still judged by the first recipe, the parts after it by
+FILE (the switch applies at the next part). The summary then has ``per_type`` (feeds, right, identified as).
 
 It prints one line per part and a summary, and writes into ``--out``: ``summary.json`` (machine-readable),
 ``feed_<i>.png`` (the part and the fence over time for one feed), ``plan_<i>.png`` (the plan's stages and the
@@ -52,6 +64,8 @@ EDGE_TOL = math.radians(3.0)     # rad: the true edge on the fence vs the goal e
 RADIUS_TOL = 0.005               # m: the true contact radius vs the goal radius (sensor-based)
 CONTACT_TOL = 0.002              # m: the part's lowest point vs the fence's working face
 STOP_TOL = 0.004                 # m: the part's end vs the stop (sensorless)
+PASS_TOL = (0.001, math.radians(1.0))   # m, rad: a part let pass moves only with the belt (x and theta kept)
+GOAL_TOL = 1e-6                  # rad, m: the plan's goal vs the recipe entry's (the core plans for exactly it)
 STACKS = {"sensor_based": "stack_sim.yaml", "sensorless": "stack_sim_sensorless.yaml",
           "combined": "stack_sim_combined.yaml"}      # combined: the combined cell (docs/combined.md)
 # --servo dynamixel: the same stacks with the driver's real `dynamixel` backend against the plant's emulated
@@ -95,6 +109,12 @@ class FeedRecord:
     code: str = ""                         # onejoc-campaign: the feed core's reason code (execution.Reason)
     attempts: list = field(default_factory=list)  # onejoc-campaign: every plan run and how it ended (core Attempt)
     perturbation: dict = field(default_factory=dict)  # onejoc-campaign --perturb: how the plant differed
+    part_type: str = ""                    # onejoc-feed --recipe: the type the plant put on the belt (a foreign
+                                           # part: its own name, foreign_<i>)
+    expected: str = ""                     # --recipe: what the recipe in force makes of it ('unknown': let pass)
+    recipe: str = ""                       # --recipe: the name of the recipe in force for this part
+    identified: list = field(default_factory=list)   # --recipe: the executor's part types (result.part_types)
+    parts_passed: int = 0                  # --recipe: parts the executor let pass (result.parts_passed)
     plan: dict | None = None
     trace: dict = field(default_factory=dict)   # t, x, y, theta, fence t, q
 
@@ -204,6 +224,53 @@ def judge(record: FeedRecord, part: Part, cell: Cell, mode: str, stop_side: floa
     record.judgement = "; ".join(problems) if problems else "ok"
 
 
+def judge_recipe(record: FeedRecord, entry: Any, part: Part, cell: Cell, stop_side: float) -> None:
+    """Judge a part of a mixed stream (``onejoc-feed --recipe``): ``entry`` is the recipe type (RecipePart) it is
+    in the recipe in force, None when it is in none of its types. A type: :func:`judge` (sensor-based), the
+    plan's goal is the entry's (when it sets one) and the executor identified it as the entry; none: let pass
+    and reported (parts_passed 1, type ``unknown``), and the ground truth shows it untouched and past the pivot."""
+    from onejoc_ros.execution.core import UNKNOWN_PART
+
+    problems = []
+    if entry is None:
+        record.expected = UNKNOWN_PART
+        if record.outcome != "succeeded":
+            problems.append(f"executor: {record.outcome}: {record.reason}")
+        if record.parts_passed != 1 or record.identified != [UNKNOWN_PART]:
+            problems.append(f"not let pass: {record.parts_passed} let pass, part types {record.identified}")
+        t = record.trace
+        if not t.get("t"):
+            problems.append("no ground truth (part gone?)")
+        else:
+            dx = max(t["x"]) - min(t["x"])
+            dtheta = max(t["theta"]) - min(t["theta"])
+            if dx > PASS_TOL[0] or dtheta > PASS_TOL[1]:
+                problems.append(f"touched: x moved {dx * 1e3:.1f} mm, theta {math.degrees(dtheta):.1f} deg "
+                                "besides the belt's drift")
+            if t["y"][-1] >= 0.0:
+                problems.append(f"not past the pivot (y {t['y'][-1] * 1e3:.0f} mm)")
+        record.success = not problems
+        record.judgement = "; ".join(problems) if problems else "let pass"
+        return
+    record.expected = entry.name
+    judge(record, part, cell, "sensor_based", stop_side)
+    if record.judgement != "ok":
+        problems.append(record.judgement)
+    if record.identified != [entry.name] or record.parts_passed:
+        problems.append(f"identified as {record.identified} ({record.parts_passed} let pass), not {entry.name}")
+    if entry.goal_edge is not None and math.isfinite(record.goal_edge):
+        want = stable_edges(part)[entry.goal_edge].normal
+        if angle_off(record.goal_edge, want, edge_period(part)) > GOAL_TOL:
+            problems.append(f"plan goal edge {math.degrees(record.goal_edge):.1f} deg, the recipe's is edge "
+                            f"{entry.goal_edge} ({math.degrees(want):.1f} deg)")
+    if entry.goal_radius is not None and math.isfinite(record.goal_radius) and \
+            abs(record.goal_radius - entry.goal_radius) > GOAL_TOL:
+        problems.append(f"plan goal radius {record.goal_radius * 1e3:.1f} mm, the recipe's is "
+                        f"{entry.goal_radius * 1e3:.1f} mm")
+    record.success = record.outcome == "succeeded" and not problems
+    record.judgement = "; ".join(problems) if problems else "ok"
+
+
 # -- the ROS side ---------------------------------------------------------------------------------------------
 def spin_locked(executor: Any, context: Any, lock: threading.Lock, period: float = 0.01,
                 stop: threading.Event | None = None) -> None:
@@ -257,6 +324,7 @@ class FeedClient:
         self.truth: list[tuple[float, float, float, float]] = []
         self.fence: list[tuple[float, float]] = []
         self.feedback: list[Any] = []
+        self.parameter_clients: dict[str, Any] = {}
         self.node.create_subscription(PartPose, "sim/ground_truth", self._on_truth, reliable)
         self.node.create_subscription(JointState, "joint_states", self._on_joint, reliable)
         self.action = ActionClient(self.node, ExecuteFeed, "execute_feed")
@@ -333,10 +401,39 @@ class FeedClient:
                 raise TimeoutError(f"timed out after {sim_timeout:.0f} s of simulated time waiting for {what}")
             time.sleep(0.05)
 
-    def feed_one(self, mode: str, timeout: float, stall_timeout: float = 60.0) -> tuple[Any, dict, float, float, Any]:
+    def parameter_client(self, node: str, timeout: float = 30.0) -> Any:
+        """The client of ``node``'s set_parameters service, made and discovered once (before it is needed: on
+        a loaded machine discovery takes seconds)."""
+        from rcl_interfaces.srv import SetParameters
+
+        client = self.parameter_clients.get(node)
+        if client is None:
+            with self.spin_lock:
+                client = self.parameter_clients[node] = self.node.create_client(
+                    SetParameters, f"/{node}/set_parameters")
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise FeedJobError(f"{node}'s set_parameters service did not come up in {timeout:.0f} s")
+        return client
+
+    def set_parameter(self, node: str, name: str, value: Any, timeout: float = 30.0) -> None:
+        """Set parameter ``name`` of ``node`` (its set_parameters service); FeedJobError when it is refused."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.parameter_client(node, timeout)
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        self._wait(future.done, timeout, f"{node} to set {name}")
+        result = future.result().results[0]
+        if not result.successful:
+            raise FeedJobError(f"{node} refused {name} = {value!r}: {result.reason}")
+
+    def feed_one(self, mode: str, timeout: float, stall_timeout: float = 60.0,
+                 during: Callable[[], None] | None = None) -> tuple[Any, dict, float, float, Any]:
         """Reset the belt, send a one-part goal (``timeout``: simulated s for the part), spawn the part; return
         (result, spawn pose, sim s, wall s, status) when the goal ends. The goal is canceled when it outlives
-        its own timeout by 30 simulated s, or when simulated time stands still for ``stall_timeout`` wall s."""
+        its own timeout by 30 simulated s, or when simulated time stands still for ``stall_timeout`` wall s.
+        ``during``: called with False once the goal's plan runs (its first feedback), or with True when the goal
+        ended before any plan ran (a part let pass)."""
         reply = self.call(self.reset)
         if not reply.success:
             raise FeedJobError(f"sim/reset failed: {reply.message}")
@@ -362,6 +459,10 @@ class FeedClient:
         with self.spin_lock:
             result_future = handle.get_result_async()
         try:
+            if during is not None:
+                self.wait_simulated(lambda: bool(self.feedback) or result_future.done(), timeout + 30.0,
+                                    stall_timeout, "the plan to run")
+                during(not self.feedback)
             self.wait_simulated(result_future.done, timeout + 30.0, stall_timeout, "the feed result")
         except TimeoutError:
             with self.spin_lock:
@@ -403,6 +504,9 @@ class FeedJob:
     echo: bool = True                 # print per-part lines and the summary
     record: str | None = None         # bag folder: record the feed's topics (rosbag2, MCAP); "" = <out>/bag
     stopped: str = ""                 # where and why the run stopped early ('' : it did not)
+    recipe_file: str | None = None    # a recipe: a mixed stream of its types, fed per type (sensor_based)
+    unknown_every: int = 0            # with a recipe: every k-th part a seeded random part in none of its types
+    switch_recipe: tuple[int, str] | None = None   # (part index from 0, recipe file): set while that part is fed
 
     def __post_init__(self) -> None:
         if self.mode not in STACKS:
@@ -417,12 +521,72 @@ class FeedJob:
             raise FeedJobError(f"--parts must be >= 1, got {self.parts}")
         if self.rtf is not None and not self.rtf >= 0:
             raise FeedJobError(f"--rtf must be >= 0, got {self.rtf}")
+        self.out = Path(self.out)
+        self.recipe = self.switch = None
+        if self.recipe_file:
+            self._load_recipes()
+            return
+        if self.unknown_every or self.switch_recipe:
+            raise FeedJobError("--unknown-every and --switch-recipe need --recipe")
         try:
             self.part_path = resolve_config_path(self.part_file)
             self.part = load_part(self.part_path)
         except (FileNotFoundError, PartError) as exc:
             raise FeedJobError(f"--part {self.part_file}: {exc}") from exc
-        self.out = Path(self.out)
+
+    def _load_recipes(self) -> None:
+        """--recipe (and --switch-recipe): the recipes and the stream of part types (``self.stream``: (type name,
+        part, part file or the description of a foreign part) per part)."""
+        from onejoc_ros.mechanics import part_from_dict
+        from onejoc_ros.recipe import RecipeError, load_recipe, stream_part
+
+        if self.mode != "sensor_based":
+            raise FeedJobError(f"--recipe needs --mode sensor_based (vision tells the types apart), got {self.mode}")
+        if self.unknown_every < 0 or self.unknown_every == 1:
+            raise FeedJobError(f"--unknown-every must be 0 (none) or >= 2, got {self.unknown_every}")
+
+        def load(option: str, name: str) -> tuple[Path, Any]:
+            try:
+                path = resolve_config_path(name)
+                return path, load_recipe(path)
+            except (FileNotFoundError, RecipeError) as exc:
+                raise FeedJobError(f"{option} {name}: {exc}") from exc
+
+        self.recipe_path, self.recipe = load("--recipe", self.recipe_file)
+        if self.switch_recipe is not None:
+            k, name = self.switch_recipe
+            if not 0 <= k < self.parts - 1:
+                raise FeedJobError(f"--switch-recipe: part {k + 1} must be one of parts 1..{self.parts - 1} (a "
+                                   "later part must be fed by the new recipe)")
+            self.switch = (k, *load("--switch-recipe", name))
+        first = self.recipe.parts[0]
+        self.part_path, self.part = Path(first.part_file), first.part
+        self.stream = []
+        for i in range(self.parts):
+            rp, d = stream_part(self.recipe, i, self.unknown_every, self.seed)
+            if rp is None:
+                d = dict(d, name=f"foreign_{i + 1}")
+                self.stream.append((d["name"], part_from_dict(d), d))
+            else:
+                self.stream.append((rp.name, rp.part, rp.part_file))
+
+    def recipe_in_force(self, index: int) -> Any:
+        """The recipe part ``index`` is fed by (the switched one after the switch's part)."""
+        return self.switch[2] if self.switch is not None and index > self.switch[0] else self.recipe
+
+    def _stream_files(self) -> list[str]:
+        """The stream's part files for the plant (foreign parts written into the output folder)."""
+        import yaml
+
+        files = []
+        self.out.mkdir(parents=True, exist_ok=True)
+        for name, _part, source in self.stream:
+            if isinstance(source, dict):
+                path = (self.out / f"{name}.yaml").resolve()
+                path.write_text(yaml.safe_dump(source))
+                source = str(path)
+            files.append(str(source))
+        return files
 
     def stack(self):
         stacks = DYNAMIXEL_STACKS if self.servo == "dynamixel" else STACKS
@@ -432,14 +596,19 @@ class FeedJob:
         for node in stack.nodes:
             if node.executable in ("sim_bridge", "vision_node", "planner_node", "executor_node"):
                 overrides.setdefault(node.name, {})["part_file"] = str(self.part_path)
+            if self.recipe is not None and node.executable in ("vision_node", "executor_node"):
+                overrides[node.name]["recipe_file"] = str(self.recipe_path)
             if node.executable == "sim_bridge":
                 overrides[node.name]["seed"] = int(self.seed)
+                if self.recipe is not None:
+                    overrides[node.name]["arrival_parts"] = self._stream_files()
                 if self.rtf is not None:
                     overrides[node.name]["real_time_factor"] = float(self.rtf)
                 else:
                     self.rtf = float(node.parameters.get("real_time_factor", _bridge_rtf(node)))
         self.cell = load_cell(resolve_config_path(stack.node(
             next(n.name for n in stack.nodes if n.executable == "executor_node")).parameters["cell_file"]))
+        self.recipe_nodes = [n.name for n in stack.nodes if n.executable in ("vision_node", "executor_node")]
         return stack.with_parameters(overrides)
 
     def say(self, text: str) -> None:
@@ -447,8 +616,8 @@ class FeedJob:
             print(text, flush=True)
 
     def run(self) -> dict:
-        stack = self.stack()
         self.out.mkdir(parents=True, exist_ok=True)
+        stack = self.stack()
         if self.record is not None:
             from onejoc_ros.stack.description import with_recorder, with_viz
             bag = Path(self.record) if self.record else self.out / "bag"
@@ -468,7 +637,10 @@ class FeedJob:
             stack_ctx.callback(runner.stop)
             wall0 = time.monotonic()
             runner.start()
-            self.say(f"onejoc-feed: {self.mode}, {self.parts} x {self.part.name}, seed {self.seed}, real-time "
+            what = (f"{self.parts} x {self.part.name}" if self.recipe is None else
+                    f"{self.parts} of recipe {self.recipe.name} ({', '.join(n for n, _p, _s in self.stream)})"
+                    + (f", recipe {self.switch[2].name} from part {self.switch[0] + 2}" if self.switch else ""))
+            self.say(f"onejoc-feed: {self.mode}, {what}, seed {self.seed}, real-time "
                      f"factor {self.rtf or 'max'}; stack {stack.name} started (ROS_DOMAIN_ID "
                      f"{os.environ['ROS_DOMAIN_ID']}, logs in {self.out / 'logs'})")
             client = FeedClient()
@@ -479,6 +651,9 @@ class FeedJob:
                 failure = runner.required_failure()
                 raise FeedJobError(f"the stack did not come up: {exc}"
                                    + (f" ({failure[0]} exited with {failure[1]}; see its log)" if failure else ""))
+            if self.switch is not None:   # discovered now, not mid-feed
+                for node in self.recipe_nodes:
+                    client.parameter_client(node, self.startup_timeout)
             startup = time.monotonic() - wall0
             sim0, wall1 = client.now(), time.monotonic()
 
@@ -501,8 +676,10 @@ class FeedJob:
         run (Ctrl-C, a node that exited, an exception), the journal says after which part and why, the summary of
         the parts done is written (``"complete": false``), and the exception goes on; :attr:`stopped` holds the
         text. ``timing()``: (start-up, simulated, wall) seconds so far, for the summary."""
+        extra = {} if self.recipe is None else {"recipe": str(self.recipe_path),
+                                                "stream": [n for n, _p, _s in self.stream]}
         self.journal = RecordLog(self.out, self.parts, job="onejoc-feed", mode=self.mode, part=self.part.name,
-                                 part_file=str(self.part_path), seed=self.seed)
+                                 part_file=str(self.part_path), seed=self.seed, **extra)
         records: list[FeedRecord] = []
         try:
             for i in range(self.parts):
@@ -527,10 +704,26 @@ class FeedJob:
             raise
         return records
 
+    def _switch(self, client: FeedClient, ended: bool) -> None:
+        """--switch-recipe: the new recipe to vision_node and executor_node (their ``recipe_file``), while the
+        part's plan runs (``ended``: its goal ended first: no plan ran)."""
+        for node in self.recipe_nodes:
+            client.set_parameter(node, "recipe_file", str(self.switch[1]))
+        self.say(f"onejoc-feed: recipe {self.switch[2].name!r} set "
+                 + (f"after part {self.switch[0] + 1} (no plan ran)" if ended else
+                    f"while part {self.switch[0] + 1}'s plan runs"))
+
+    def part_of(self, index: int) -> Part:
+        """The part that part ``index`` of the run is (a mixed stream's type, else the job's part)."""
+        return self.stream[index][1] if self.recipe is not None else self.part
+
     def _feed(self, client: FeedClient, index: int) -> FeedRecord:
         from onejoc_ros.nodes.conversions import plan_from_msg
 
-        result, spawn, sim_s, wall_s, _status = client.feed_one(self.mode, self.timeout)
+        during = None
+        if self.switch is not None and index == self.switch[0]:
+            during = lambda ended: self._switch(client, ended)  # noqa: E731
+        result, spawn, sim_s, wall_s, _status = client.feed_one(self.mode, self.timeout, during=during)
         rec = FeedRecord(index=index, initial_pose=(spawn["x"], spawn["y"], spawn["theta"]), outcome=result.outcome,
                          reason=result.reason, feed_time=sim_s, wall_time=wall_s)
         rec.replans = max((f.replans for f in client.feedback), default=0)
@@ -549,7 +742,20 @@ class FeedJob:
         if rec.trace["t"]:
             rec.final_pose = (rec.trace["x"][-1], rec.trace["y"][-1], rec.trace["theta"][-1])
         rec.fence_angle = rec.trace["q"][-1] if rec.trace["q"] else 0.0
-        judge(rec, self.part, self.cell, self.mode, stop_side)
+        if self.recipe is None:
+            judge(rec, self.part, self.cell, self.mode, stop_side)
+        else:
+            name, part, source = self.stream[index]
+            if spawn.get("name") != name:
+                raise FeedJobError(f"part {index + 1}: the plant spawned {spawn.get('name')!r}, the stream has "
+                                   f"{name!r}")
+            recipe = self.recipe_in_force(index)
+            rec.part_type, rec.recipe = name, recipe.name
+            rec.identified, rec.parts_passed = list(result.part_types), int(result.parts_passed)
+            # the recipe type this part is: the same part file (a foreign part is in none)
+            entry = None if isinstance(source, dict) else next(
+                (rp for rp in recipe.parts if Path(rp.part_file).resolve() == Path(source).resolve()), None)
+            judge_recipe(rec, entry, part, self.cell, stop_side)
         self.say(self._line(rec))
         return rec
 
@@ -563,6 +769,9 @@ class FeedJob:
             where += f" r {r.contact_radius * 1e3:5.1f} mm (err {r.radius_error * 1e3:+.1f} mm)"
         elif math.isfinite(r.stop_error):
             where += f", {abs(r.stop_error) * 1e3:.1f} mm from the stop"
+        if r.part_type:        # --recipe: which type, what the executor made of it
+            where = (f"{r.part_type} -> {r.expected} in {r.recipe}, identified {','.join(r.identified) or '-'} | "
+                     + (where if r.expected != "unknown" else f"let pass {r.parts_passed}"))
         return (f"part {r.index + 1}: start ({x:+.4f}, {y:+.4f}, {math.degrees(th):+7.1f} deg) | ran [{plan}] "
                 f"(last plan {r.plan_duration:.2f} s) | {r.feed_time:6.2f} s (wall {r.wall_time:5.1f} s) | "
                 f"final {final} {where} | {'OK' if r.success else 'FAILED: ' + r.judgement}")
@@ -582,7 +791,7 @@ class FeedJob:
                 return None
             return round(r.goal_edge, 9), round(r.goal_radius, 9) if math.isfinite(r.goal_radius) else None
 
-        goals = sorted({k for k in map(goal_key, records) if k is not None})
+        goals = sorted({k for k in map(goal_key, records) if k is not None}) if self.recipe is None else []
         durations = np.array([r.plan_duration for r in records], dtype=float)
         edges = stable_edges(self.part)
         goal = None
@@ -608,6 +817,12 @@ class FeedJob:
             "startup_wall_time": startup, "sim_time": sim_total, "wall_time": wall_total,
             "tolerances": {"edge": EDGE_TOL, "radius": RADIUS_TOL, "contact": CONTACT_TOL, "stop": STOP_TOL},
         }
+        if self.recipe is not None:
+            summary.update(recipe=self.recipe.name, unknown_every=self.unknown_every,
+                           switch=None if self.switch is None else {"part": self.switch[0] + 1,
+                                                                    "recipe": self.switch[2].name},
+                           per_type=per_type_summary(records))
+            summary["part"] = ",".join(self.recipe.names)
         if goal is not None:
             text = f"goal: edge {goal['edge']} (normal {math.degrees(goal['edge_normal']):.1f} deg)"
             if goal["radius"] is not None:
@@ -615,7 +830,12 @@ class FeedJob:
             if self.mode == "sensorless":
                 text += " at the stop of the final tilt"
             self.say(text + ("" if goal["same_for_every_part"] else f"; NOT the same for every part: {goals}"))
-        self.say(f"summary: {len(ok)}/{len(records)} parts fed ({self.mode}, {self.part.name}); feed time mean "
+        for name, d in summary.get("per_type", {}).items():
+            counts = {k: ", ".join(f"{t} {n}" for t, n in d[k].items()) for k in ("expected", "identified")}
+            self.say(f"  {name}: {d['right']}/{d['feeds']} right (as {counts['expected']}); identified "
+                     f"{counts['identified']}")
+        self.say(f"summary: {len(ok)}/{len(records)} parts {'fed' if self.recipe is None else 'right'} ({self.mode}, "
+                 f"{summary['part']}); feed time mean "
                  f"{summary['feed_time_mean']:.2f} s, max {summary['feed_time_max']:.2f} s (simulated); "
                  f"{sim_total:.1f} s simulated in {wall_total:.1f} s wall (x{summary['achieved_real_time_factor']:.2f})"
                  + (f"; radius error max {summary['radius_error_max'] * 1e3:.2f} mm" if radius_err else ""))
@@ -633,12 +853,30 @@ class FeedJob:
             from onejoc_ros.stack import plots
             written = []
             for r in records:     # every feed: the failed ones are the interesting ones
-                written.append(plots.plot_feed(r, self.part, self.cell, self.out / f"feed_{r.index + 1}.png"))
+                written.append(plots.plot_feed(r, self.part_of(r.index), self.cell,
+                                               self.out / f"feed_{r.index + 1}.png"))
                 if r.plan:
                     written.append(plots.plot_plan(r.plan, self.cell, self.out / f"plan_{r.index + 1}.png"))
             self.say(f"wrote {self.out / 'summary.json'} and {len(written)} plots (feed_<i>.png, plan_<i>.png)")
         except Exception as exc:  # plots are a report, not the result
             self.say(f"wrote {self.out / 'summary.json'} (plots failed: {type(exc).__name__}: {exc})")
+
+
+def per_type_summary(records: Sequence[FeedRecord]) -> dict[str, dict[str, Any]]:
+    """A mixed stream's records per type the plant spawned (foreign parts as one type, ``foreign``): feeds,
+    right, what the recipe in force made of them (expected), what the executor identified, the failures."""
+    out: dict[str, dict[str, Any]] = {}
+    for r in records:
+        name = "foreign" if r.part_type.startswith("foreign_") else r.part_type
+        d = out.setdefault(name, {"feeds": 0, "right": 0, "expected": {}, "identified": {}, "failures": []})
+        d["feeds"] += 1
+        d["right"] += bool(r.success)
+        d["expected"][r.expected] = d["expected"].get(r.expected, 0) + 1
+        for t in r.identified or ["-"]:
+            d["identified"][t] = d["identified"].get(t, 0) + 1
+        if not r.success:
+            d["failures"].append({"part": r.index + 1, "judgement": r.judgement})
+    return out
 
 
 def _bridge_rtf(node: Any) -> float:
@@ -671,15 +909,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--servo", default="sim", choices=SERVOS,
                    help="fence actuation: sim (the plant's sim channel, default) or dynamixel (the driver's real "
                         "dynamixel backend against the plant's emulated XM430-W350 on a pty; real-time factor 1)")
+    p.add_argument("--recipe", default=None, metavar="FILE",
+                   help="a recipe (recipes/*.yaml, docs/recipes.md): a mixed stream of its types, part i of type i mod "
+                        "n, each identified by vision and fed with its goal (sensor_based; replaces --part)")
+    p.add_argument("--unknown-every", type=int, default=0, metavar="K",
+                   help="with --recipe: every K-th part a seeded random part in none of its types, to be let pass")
+    p.add_argument("--switch-recipe", default=None, metavar="N:FILE",
+                   help="with --recipe: set the recipe FILE (executor and vision) while part N (from 1) is fed; "
+                        "it applies from part N+1")
     p.add_argument("--verbose", action="store_true", help="echo every node's log")
     p.add_argument("--record", nargs="?", const="", default=None, metavar="BAG_DIR",
                    help="record the feed's topics into a rosbag2 bag in MCAP storage (default OUT/bag)")
     args = p.parse_args(argv)
     job: FeedJob | None = None
     try:
+        switch = None
+        if args.switch_recipe is not None:
+            n, sep, name = args.switch_recipe.partition(":")
+            if not sep or not n.strip().isdigit() or not name:
+                raise FeedJobError(f"--switch-recipe must be N:FILE (N a part number from 1), got "
+                                   f"{args.switch_recipe!r}")
+            switch = (int(n) - 1, name)
         job = FeedJob(mode=args.mode, parts=args.parts, seed=args.seed, part_file=args.part, out=Path(args.out),
                       rtf=args.rtf, timeout=args.timeout, verbose=args.verbose, stack_file=args.stack,
-                      record=args.record, servo=args.servo)
+                      record=args.record, servo=args.servo, recipe_file=args.recipe,
+                      unknown_every=args.unknown_every, switch_recipe=switch)
         summary = job.run()
         if args.record is not None:
             print(f"onejoc-feed: bag {job.bag} (rosbag2, MCAP storage)")
