@@ -1,6 +1,7 @@
 """End to end: the whole simulated stack (plant, driver, vision, planner, executor as processes) feeds parts,
-judged by the plant's ground truth (never seen by the stack), in both modes (sensor-based: the right triangle
-and the rectangle; sensorless: the L bracket; the default part's sensorless job is in test_e2e_servo.py), and
+judged by the plant's ground truth (never seen by the stack), in both modes (sensor-based: the right triangle;
+the rectangle is part 1 of the mixed stream in test_e2e_recipe.py; sensorless: the L bracket; the default part's
+sensorless job is in test_e2e_servo.py), and
 the combined cell's mode and vision fallback (judged like sensor-based). Sensor-based: every part ends on the
 plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal contact radius (within feed.RADIUS_TOL, 5 mm),
 resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless: every part ends on one of the plan's final
@@ -22,14 +23,14 @@ pytestmark = pytest.mark.xdist_group("stack")
 
 CASES = [
     # the ROS wiring is the same for every part: these cases are the default part (one part; that later parts
-    # get the first part's goal is test_node_executor's), the rectangle's seed 3 (a long turn with a steep catch that the stack's once jerky fence
-    # made slide 30 mm too far, docs/stack.md; the rectangle is symmetric, so its goal edge is judged up to that
-    # symmetry, feed.edge_period) and a sensorless part other than the default (the default part's sensorless
-    # main job runs end to end through the emulated servo in test_e2e_servo.py). Every config part in both modes
-    # is fed by the same core, planners and plant in one process in test_campaign_parts.py (seconds a part, not
-    # a minute).
+    # get the first part's goal is test_node_executor's) and a sensorless part other than the default (the
+    # default part's sensorless main job runs end to end through the emulated servo in test_e2e_servo.py). The
+    # rectangle's seed 3 (a steep catch that the stack's once jerky fence made slide 30 mm too far, docs/stack.md;
+    # the rectangle is symmetric, so its goal edge is judged up to that symmetry, feed.edge_period) was a case
+    # here; it is now part 1 of test_e2e_recipe.py's mixed stream (seed 3's first spawn: the same start pose,
+    # plan and goal, judged the same way). Every config part in both modes is fed by the same core, planners and
+    # plant in one process in test_campaign_parts.py (seconds a part, not a minute).
     ("sensor_based", "parts/right_triangle.yaml", 1, 1),
-    ("sensor_based", "parts/rectangle.yaml", 1, 3),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
     # the combined cell (docs/combined.md: the sensorless stages, the hand-over at the +u stop, a jog to the goal
     # radius, no camera) runs end to end in test_a_sensor_based_feed_falls_back_when_vision_is_lost below: the
