@@ -30,6 +30,9 @@ pytestmark = pytest.mark.xdist_group("stack")
 FIRST, SWITCHED = "recipes/rectangle_triangle.yaml", "recipes/triangle_only.yaml"
 
 
+# three feeds, ~50 s simulated: at the x0.26 of a load of 12 on the 2 cores that was 190 s wall plus the start-up,
+# near ./run test's 300 s per test; the job bounds itself in simulated time and stalls, this is the backstop
+@pytest.mark.timeout(600)
 def test_a_mixed_stream_is_fed_per_type_and_a_recipe_switched_mid_feed_applies_from_the_next_part(tmp_path):
     first, switched = load_recipe(resolve_config_path(FIRST)), load_recipe(resolve_config_path(SWITCHED))
     tri_a, tri_b = first.get("right_triangle"), switched.get("right_triangle")
