@@ -428,7 +428,7 @@ class FeedClient:
             raise FeedJobError(f"{node} refused {name} = {value!r}: {result.reason}")
 
     def feed_one(self, mode: str, timeout: float, stall_timeout: float = 60.0,
-                 during: Callable[[], None] | None = None) -> tuple[Any, dict, float, float, Any]:
+                 during: Callable[[bool], None] | None = None) -> tuple[Any, dict, float, float, Any]:
         """Reset the belt, send a one-part goal (``timeout``: simulated s for the part), spawn the part; return
         (result, spawn pose, sim s, wall s, status) when the goal ends. The goal is canceled when it outlives
         its own timeout by 30 simulated s, or when simulated time stands still for ``stall_timeout`` wall s.
@@ -781,8 +781,8 @@ class FeedJob:
         times = [r.feed_time for r in records]
         radius_err = [abs(r.contact_radius - r.goal_radius) for r in records
                       if math.isfinite(r.contact_radius) and math.isfinite(r.goal_radius)]
-        edge_err = [angle_off(r.edge_normal, r.goal_edge, 2 * math.pi) for r in records
-                    if math.isfinite(r.edge_normal) and math.isfinite(r.goal_edge)]
+        # the judged errors (up to the part's symmetry: a rectangle on its other long edge is on its goal)
+        edge_err = [r.edge_error for r in records if math.isfinite(r.edge_error)]
         def goal_key(r: FeedRecord) -> tuple | None:
             if self.mode == "sensorless":
                 orientations = r.final_orientations or ((r.goal_edge,) if math.isfinite(r.goal_edge) else ())
