@@ -302,7 +302,7 @@ class FeedClient:
     def __init__(self) -> None:
         import rclpy
         from rclpy.action import ActionClient
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
         from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
         from onejoc_interfaces.action import ExecuteFeed
@@ -330,7 +330,9 @@ class FeedClient:
         self.action = ActionClient(self.node, ExecuteFeed, "execute_feed")
         self.spawn = self.node.create_client(Trigger, "sim/spawn_next")
         self.reset = self.node.create_client(Trigger, "sim/reset")
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # rclpy's EventsExecutor (a C++ event queue: no wait set built per message; no coroutines or guard
+        # conditions here, see nodes.parameters.run_node), spun by spin_once like the nodes' own
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.spin_lock = threading.Lock()       # action calls from this thread: see spin_locked
         self.thread = threading.Thread(target=self._spin, daemon=True)
