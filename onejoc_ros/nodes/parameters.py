@@ -104,7 +104,7 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
 
     quiet_sigint()
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         try:
             node = factory()
@@ -135,6 +135,8 @@ def run_node(factory: Callable[[], Any], threads: int = 0, args: list[str] | Non
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:     # first: an EventsExecutor must not hold entities destroyed under it
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -335,11 +335,12 @@ class FeedClient:
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.spin_lock = threading.Lock()       # action calls from this thread: see spin_locked
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
-        spin_locked(self.executor, self.context, self.spin_lock)
+        spin_locked(self.executor, self.context, self.spin_lock, stop=self._stop)
 
     def _on_truth(self, msg: Any) -> None:
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
@@ -481,12 +482,16 @@ class FeedClient:
                 "theta": [r[3] for r in truth], "fence_t": [r[0] for r in fence], "q": [r[1] for r in fence]}
 
     def close(self) -> None:
+        """Stop spinning, then take the executor down, then the node's entities: the EventsExecutor holds
+        each entity it serves, and one destroyed under it fails its next spin and its shutdown ("Couldn't find
+        sub-entities entry for removed Waitable", then std::terminate at exit)."""
+        self._stop.set()
+        self.thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=2.0)
         with contextlib.suppress(Exception):
             self.action.destroy()
-        self.executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
-        self.thread.join(timeout=2.0)
 
 
 # -- the job ------------------------------------------------------------------------------------------------
