@@ -120,11 +120,7 @@ class CameraModel:
         self._rng = np.random.default_rng(seed)
         self._noise_bank: np.ndarray | None = None
         self._margin = 32
-        if c.noise_sigma > 0:
-            # a bank of noise larger than the image; each frame takes a random window (fast, seeded)
-            bank = self._rng.normal(0.0, c.noise_sigma,
-                                    (4, c.height + self._margin, c.width + self._margin))
-            self._noise_bank = np.round(bank).astype(np.int16)
+        self._noisy = c.noise_sigma > 0
         self._blur_ksize = 2 * max(1, int(round(3 * c.blur_sigma))) + 1 if c.blur_sigma > 0 else 0
         self._view: np.ndarray | None = None
         # the camera blur is folded into the parts' edge ramp: a linear ramp of width w has the variance of a
@@ -314,7 +310,13 @@ class CameraModel:
         img = self._background.copy()
         for poly in parts:
             self._composite(img, poly, c.part_level)
-        if self._noise_bank is not None:
+        if self._noisy:
+            if self._noise_bank is None:
+                # a bank of noise larger than the image; each frame takes a random window (fast, seeded). Drawn
+                # at the first frame, the rng's first use, as it was when drawn at construction: the same
+                # images, and a camera that never renders (the sensorless cell) costs nothing
+                bank = self._rng.normal(0.0, c.noise_sigma, (4, c.height + self._margin, c.width + self._margin))
+                self._noise_bank = np.round(bank).astype(np.int16)
             i = int(self._rng.integers(self._noise_bank.shape[0]))
             oy, ox = (int(v) for v in self._rng.integers(self._margin, size=2))
             noise = self._noise_bank[i, oy:oy + c.height, ox:ox + c.width]

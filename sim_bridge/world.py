@@ -26,6 +26,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import lib as _cp     # the raw accessors: the same values without pymunk's wrappers
 
 from onejoc_ros.cell import Cell
 
@@ -261,19 +262,19 @@ class World:
 
     def _update_fence(self, h: float) -> None:
         q1 = self._fence_next_angle(h)
-        body = self._fence
+        cb = self._fence._body
         self._qdot = (q1 - self._q) / h
         if q1 == self._q and self._D == 0.0:
-            if body.angular_velocity != 0.0:
-                body.angular_velocity = 0.0
+            if _cp.cpBodyGetAngularVelocity(cb) != 0.0:
+                _cp.cpBodySetAngularVelocity(cb, 0.0)
             self._q = q1
             return
         # velocities that take the kinematic body exactly to its pose at q1 at the end of the step
-        body.angular_velocity = (q1 - body.angle) / h
+        _cp.cpBodySetAngularVelocity(cb, (q1 - _cp.cpBodyGetAngle(cb)) / h)
         if self._D > 0.0:
             ox, oy = fence_origin(q1, self._D)
-            px, py = body.position
-            body.velocity = ((ox - px) / h, (oy - py) / h)
+            p = _cp.cpBodyGetPosition(cb)
+            _cp.cpBodySetVelocity(cb, ((ox - p.x) / h, (oy - p.y) / h))
         self._q = q1
 
     def fence_polygons(self) -> list[np.ndarray]:
@@ -434,26 +435,36 @@ class World:
         self._update_fence(h)
         vb = self.belt_speed
         eps = 1e-6 * vb + 1e-9
+        # the hot loop reads and writes chipmunk directly (the values pymunk's properties return and set):
+        # the physics is the same, bit for bit, at a fraction of the Python overhead (docs/plant.md)
+        get_v, get_w, get_imp, set_max = (_cp.cpBodyGetVelocity, _cp.cpBodyGetAngularVelocity,
+                                          _cp.cpConstraintGetImpulse, _cp.cpConstraintSetMaxForce)
         for part in self._parts.values():
-            b = part.body
-            v = b.velocity
-            w = b.angular_velocity
+            cb = part.body._body
+            v = get_v(cb)
+            w = get_w(cb)
             speed = math.hypot(v.x, v.y + vb)
-            f_cap, m_cap = part.limit.caps(speed, w, part.pivot.impulse / h, part.gear.impulse / h,
-                                           eps, part.char_len)
+            f_cap, m_cap = part.limit.caps(speed, w, get_imp(part.pivot._constraint) / h,
+                                           get_imp(part.gear._constraint) / h, eps, part.char_len)
             if (f_cap, m_cap) != part.caps:          # pymunk attribute writes are the costly part
-                part.pivot.max_force = f_cap
-                part.gear.max_force = m_cap
+                set_max(part.pivot._constraint, f_cap)
+                set_max(part.gear._constraint, m_cap)
                 part.caps = (f_cap, m_cap)
-        self.space.step(h)
+        space = self.space
+        if (space._bodies_to_check or space._add_later or space._remove_later or space._post_step_callbacks
+                or space._removed_shapes):
+            space.step(h)                            # pymunk's own bookkeeping (after an add or a remove)
+        else:                                        # nothing for it to do: the solver step alone
+            _cp.cpSpaceStep(space._space, h)
         t0 = self.time
         self.time = t0 + h
         self._after_step(t0, h)
 
     def _y_extent(self, part: _Part) -> tuple[float, float]:
-        b = part.body
-        c, s = math.cos(b.angle), math.sin(b.angle)
-        py = b.position.y
+        cb = part.body._body
+        a = _cp.cpBodyGetAngle(cb)
+        c, s = math.cos(a), math.sin(a)
+        py = _cp.cpBodyGetPosition(cb).y
         ys = [py + s * x + c * y for x, y in part.hull_local]
         return min(ys), max(ys)
 
@@ -464,7 +475,7 @@ class World:
         gone = []
         for part in self._parts.values():
             ymin0 = part.ymin
-            py = part.body.position.y
+            py = _cp.cpBodyGetPosition(part.body._body).y
             if abs(py - yb) > part.reach and py - part.reach > self.y_remove:
                 # far from the beam and from the removal line: bounds on the same side are enough
                 part.ymin, part.ymax = py - part.reach, py + part.reach
@@ -475,7 +486,7 @@ class World:
                 blocked = True
                 if ymin0 > yb >= ymin:        # front edge entered the beam during this step
                     # back along the part's velocity to the crossing (exact for a drifting part)
-                    vy = part.body.velocity.y
+                    vy = _cp.cpBodyGetVelocity(part.body._body).y
                     t_edge = max(t0, self.time - (yb - ymin) / -vy) if vy < 0 else self.time
                     rising_at = t_edge if rising_at is None else min(rising_at, t_edge)
             if ymax < self.y_remove:
