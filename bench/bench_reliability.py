@@ -13,6 +13,12 @@ camera): those cases are skipped there.
 
     python bench/bench_reliability.py [--parts 10] [--modes sensor_based,sensorless] [--all-parts]
                                       [--cases nominal,all,latency,...] [--seed 0] [--jobs 1]
+                                      [--interleave --work DIR]
+
+``--interleave`` (one process, no worker pool) runs feed i of every case before feed i + 1 of any, and writes
+``--out`` after every round: a run cut short (a deadline, Ctrl-C) has the same number of feeds, ±1, in every
+case, each case's feeds those a full run starts with. Each case's journal and summary go to ``--work``
+(``DIR/<mode>_<part>_<case>/records.jsonl``, ``summary.json``), as onejoc-campaign writes them.
 """
 from __future__ import annotations
 
@@ -61,6 +67,96 @@ def run_case(mode: str, part_file: str, case: str, parts: int, seed: int, jobs: 
             "recovered": sum(1 for f in feeds if f["success"] and any(k == "recovery" for k, _ in f["attempts"])),
             "sim_time": summary["sim_time"], "wall_time": time.perf_counter() - t0,
             "cpu_time": summary["cpu_time_workers"], "feeds": feeds}
+
+
+def _row(mode: str, part_file: str, case: str, summary: dict, parts: list[dict], wall: float) -> dict:
+    feeds = [{"index": p["index"], "success": p["success"], "code": p["code"],
+              "perturbation": p.get("perturbation", {}),
+              "attempts": [(a["kind"], a["code"]) for a in p.get("attempts", [])],
+              "radius_error": p.get("radius_error"), "stop_error": p.get("stop_error")} for p in parts]
+    return {"mode": mode, "part": summary["part"], "part_file": part_file, "case": case, "parts": summary["parts"],
+            "succeeded": summary["succeeded"], "success_rate": summary["success_rate"],
+            "success_rate_95": summary["success_rate_95"], "failures": summary["failures"],
+            "recoveries": sum(1 for f in feeds for kind, _ in f["attempts"] if kind == "recovery"),
+            "recovered": sum(1 for f in feeds if f["success"] and any(k == "recovery" for k, _ in f["attempts"])),
+            "sim_time": summary["sim_time"], "wall_time": wall, "cpu_time": summary["cpu_time_workers"],
+            "cpu_real_time_factor": summary["cpu_real_time_factor"], "feeds": feeds}
+
+
+def run_interleaved(modes: list[str], parts_files: list[str], wanted: list[str], parts: int, seed: int,
+                    work: Path, report) -> list[dict]:
+    """Every case's feed i before any case's feed i + 1, in this process; ``report(rows)`` after each round.
+    The plant, vision and planner caches of each mode are kept apart (campaign._CACHE is per mode and part)."""
+    from dataclasses import replace
+
+    from onejoc_ros.execution import campaign as cmod
+    from onejoc_ros.execution.core import PlanRequest
+    from onejoc_ros.stack.records import RecordLog
+
+    cases = []
+    saved: dict[str, dict] = {}
+    for mode in modes:
+        for part_file in parts_files:
+            for case in cases_for(mode, wanted):
+                perturbation, _, variant = case.partition("/")
+                c = Campaign(mode=mode, part_file=part_file, parts=parts, seed=seed,
+                             out=work / f"{mode}_{Path(part_file).stem}_{case.replace('/', '_')}", progress=False,
+                             plots=False, perturb="none" if perturbation == "nominal" else perturbation,
+                             recovery_attempts=0 if variant == "no_recovery" else None)
+                setup = cmod.Setup(c.mode, c.part_path, c.seed, c.timeout, perturb=c.perturb_names)
+                if c.recovery_attempts is not None:
+                    setup.core_config = replace(setup.core_config, recovery_attempts=c.recovery_attempts)
+                cmod._prepare(setup)
+                if mode == "sensorless":
+                    cmod.plan_in_process(setup, PlanRequest(0, mode))
+                key = cmod._CACHE["key"]
+                saved[key] = dict(cmod._CACHE)
+                journal = RecordLog(c.out, parts, job="bench_reliability", mode=mode, part=setup.part.name,
+                                    part_file=str(c.part_path), seed=seed, perturb=list(setup.perturb))
+                cases.append({"campaign": c, "setup": setup, "key": key, "results": [], "journal": journal,
+                              "case": case, "part_file": part_file, "wall": 0.0})
+    rows: list[dict] = []
+    try:
+        for i in range(parts):
+            for k in cases:
+                c, setup = k["campaign"], k["setup"]
+                if cmod._CACHE.get("key") != k["key"]:
+                    saved[cmod._CACHE["key"]] = dict(cmod._CACHE)
+                    cmod._CACHE.clear()
+                    cmod._CACHE.update(saved[k["key"]])
+                t0 = time.perf_counter()
+                res = cmod.run_feed(setup, i)
+                k["wall"] += time.perf_counter() - t0
+                if i == 0 and setup.mode != "sensorless" and setup.goal is None:
+                    edge, radius = res["goal"]          # the planner's choice for the first part, then for all
+                    if edge is not None and radius is not None:
+                        setup.goal = (edge, radius)
+                k["journal"].append(c._record_dict(res))
+                k["results"].append(res)
+            rows = _rows(cases)
+            report(rows)
+    except BaseException as exc:
+        for k in cases:
+            k["journal"].stopped(exc)
+        raise
+    for k in cases:
+        c = k["campaign"]
+        summary = c.summary(k["setup"], k["results"], k["wall"])
+        c.write(k["setup"], k["results"], summary, plots=False)
+        k["journal"].end()
+    return rows
+
+
+def _rows(cases: list[dict]) -> list[dict]:
+    from onejoc_ros.stack.feed import record_dict
+
+    rows = []
+    for k in cases:
+        c = k["campaign"]
+        summary = c.summary(k["setup"], k["results"], k["wall"])
+        rows.append(_row(c.mode, k["part_file"], k["case"], summary,
+                         [record_dict(r["record"]) for r in k["results"]], k["wall"]))
+    return rows
 
 
 def plot_curves(rows: list[dict], mode: str, path: Path) -> None:
@@ -130,6 +226,9 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default=str(RESULTS / "reliability.json"))
     ap.add_argument("--plot-only", action="store_true", help="only redraw the curves from --out")
+    ap.add_argument("--interleave", action="store_true", help="feed i of every case before feed i + 1 of any, "
+                    "--out written after every round (one process; --jobs is not used)")
+    ap.add_argument("--work", default="out/reliability", help="with --interleave: each case's journal and summary")
     args = ap.parse_args()
     if args.plot_only:
         out = Path(args.out)
@@ -148,8 +247,21 @@ def main() -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
+    if args.interleave:
+        def report(rows: list[dict]) -> None:
+            out.write_text(json.dumps(_report(rows, args, wall0), indent=1))
+            r = rows[0]
+            print(f"round {r['parts']}: " + "; ".join(f"{x['mode']} {x['case']} {x['succeeded']}/{x['parts']}"
+                                                      for x in rows) + f" [{time.perf_counter() - wall0:.0f} s]",
+                  flush=True)
+
+        try:
+            rows = run_interleaved(modes, parts, wanted, args.parts, args.seed, Path(args.work), report)
+        except KeyboardInterrupt:
+            print("interrupted: --out has the rounds done", flush=True)
+            rows = json.loads(out.read_text())["cases"] if out.exists() else []
     with tempfile.TemporaryDirectory() as tmp:
-        for mode in modes:
+        for mode in (() if args.interleave else modes):
             for part_file in parts:
                 for case in cases_for(mode, wanted):
                     row = run_case(mode, part_file, case, args.parts, args.seed, args.jobs, Path(tmp))
