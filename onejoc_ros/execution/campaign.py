@@ -321,7 +321,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     trace = {"t": [], "x": [], "y": [], "theta": [], "fence_t": [], "q": []}
     next_trace = world.time
     frames = plans = 0
-    plan_wall = vision_wall = 0.0
+    plan_wall = vision_wall = plan_cpu = vision_cpu = 0.0
     result = None
     end = math.inf               # like onejoc-feed: 0.3 s after the result (the chain still holds the fence)
     tick = 0
@@ -362,7 +362,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             wanted = vision is not None and not camera_lost and core.wants_poses(t) and _in_view(world)
             # --perturb dropped_frames: the frame is lost on its way to the vision
             if wanted and not (perturbation.dropped_frames and drop_rng.random() < perturbation.dropped_frames):
-                w0 = time.perf_counter()
+                w0, c0 = time.perf_counter(), time.process_time()
                 image = world.render_image()
                 name = setup.part.name
                 if setup.recipe is not None:          # which type is it? (vision_node's recipe mode, in process)
@@ -374,6 +374,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                 else:
                     found = vision.estimate(image)
                 vision_wall += time.perf_counter() - w0
+                vision_cpu += time.process_time() - c0
                 frames += 1
                 if found is not None and found.ok and found.pose.confidence >= 0.3:
                     p = found.pose
@@ -386,9 +387,10 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             continue
         for out in core.step(t):
             if isinstance(out, PlanRequest):
-                w0 = time.perf_counter()
+                w0, c0 = time.perf_counter(), time.process_time()
                 core.on_plan_result(plan_in_process(setup, out))
                 plan_wall += time.perf_counter() - w0
+                plan_cpu += time.process_time() - c0
                 plans += 1
             elif isinstance(out, Feedback):
                 feedback.append(out)
@@ -434,8 +436,8 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                     result.code.value if result.outcome != "succeeded" else "judged_off_goal")
     rec.wall_time = time.perf_counter() - wall0
     return {"record": rec, "sim_time": world.time, "cpu_time": time.process_time() - cpu0, "frames": frames,
-            "plans": plans, "plan_wall": plan_wall,
-            "vision_wall": vision_wall, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid(),
+            "plans": plans, "plan_wall": plan_wall, "plan_cpu": plan_cpu,
+            "vision_wall": vision_wall, "vision_cpu": vision_cpu, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid(),
             "type": type_name, "identified": result.part_types, "camera_lost": camera_lost,
             "fallbacks": result.fallbacks}
 
@@ -627,6 +629,8 @@ class Campaign:
         cpu = float(sum(r["cpu_time"] for r in results))
         plan_wall = float(sum(r["plan_wall"] for r in results))
         vision_wall = float(sum(r["vision_wall"] for r in results))
+        plan_cpu = float(sum(r.get("plan_cpu", 0.0) for r in results))
+        vision_cpu = float(sum(r.get("vision_cpu", 0.0) for r in results))
 
         def dist(x: np.ndarray) -> dict[str, float]:
             if not len(x):
@@ -652,6 +656,7 @@ class Campaign:
             "real_time_factor": sim / elapsed if elapsed > 0 else math.nan,
             "cpu_time_workers": cpu, "cpu_real_time_factor": sim / cpu if cpu > 0 else math.nan,
             "plan_wall_time": plan_wall, "vision_wall_time": vision_wall,
+            "plan_cpu_time": plan_cpu, "vision_cpu_time": vision_cpu,   # CPU s of the planners, of the camera + vision
             "frames": int(sum(r["frames"] for r in results)), "plans": int(sum(r["plans"] for r in results)),
         }
         if setup.recipe is not None:
