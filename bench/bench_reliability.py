@@ -159,7 +159,7 @@ def _rows(cases: list[dict]) -> list[dict]:
     return rows
 
 
-def plot_curves(rows: list[dict], mode: str, path: Path) -> None:
+def plot_curves(rows: list[dict], mode: str, path: Path) -> bool:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -168,7 +168,7 @@ def plot_curves(rows: list[dict], mode: str, path: Path) -> None:
 
     singles = [r for r in rows if r["mode"] == mode and r["case"] in perturb.NAMES]
     if not singles:
-        return
+        return False
     nominal = [r for r in rows if r["mode"] == mode and r["case"] == "nominal"]
     cols = 4
     nrows = math.ceil(len(singles) / cols)
@@ -205,6 +205,7 @@ def plot_curves(rows: list[dict], mode: str, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+    return True
 
 
 def _pert(d: dict) -> dict:
@@ -284,8 +285,8 @@ def main() -> int:
               f"{r['recoveries']} ({r['recovered']}) |")
     for mode in modes:
         png = out.with_name(f"{out.stem}_{mode}.png")
-        plot_curves(rows, mode, png)
-        print(f"curves: {png}")
+        if plot_curves(rows, mode, png):          # only with single-perturbation cases
+            print(f"curves: {png}")
     print(f"results: {out} ({time.perf_counter() - wall0:.0f} s wall)")
     return 0
 
