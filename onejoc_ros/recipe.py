@@ -87,6 +87,8 @@ def stream_part(recipe: Recipe, index: int, unknown_every: int = 0,
     (``random_parts.random_part``, seeded by (seed, index)). Returns (the type, None) or (None, the foreign
     part's description). What ``onejoc-campaign --recipe`` and ``onejoc-feed --recipe`` feed."""
     k = unknown_every
+    if k > 0 and seed < 0:      # numpy refuses a negative seed entry: name it (onejoc-feed's default is 0)
+        raise RecipeError(f"a stream with foreign parts (unknown_every {k}) needs a seed >= 0, got {seed}")
     if k > 0 and index % k == k - 1:
         from onejoc_ros.mechanics.random_parts import random_part
 

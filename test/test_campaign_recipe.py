@@ -31,4 +31,6 @@ def test_recipe_arguments_are_checked():
         Campaign(mode="sensorless", recipe="recipes/mixed_three.yaml", parts=1)
     with pytest.raises(CampaignError, match="unknown-every"):
         Campaign(recipe="recipes/mixed_three.yaml", unknown_every=1, parts=1)
+    with pytest.raises(CampaignError, match="--seed >= 0"):      # the foreign parts' seed (recipe.stream_part)
+        Campaign(recipe="recipes/mixed_three.yaml", unknown_every=2, seed=-1, parts=1)
     assert main(["--recipe", "recipes/nope.yaml", "--parts", "1"]) == 2

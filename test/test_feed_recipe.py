@@ -47,6 +47,7 @@ def test_the_stream_is_the_campaigns_and_the_stack_gets_it(tmp_path):
     (dict(switch_recipe=(0, "recipes/nope.yaml")), "--switch-recipe recipes/nope.yaml"),
     (dict(recipe_file="recipes/nope.yaml"), "--recipe recipes/nope.yaml"),
     (dict(recipe_file=None, unknown_every=2), "need --recipe"),
+    (dict(seed=-1, unknown_every=2), "--seed -1 with --unknown-every"),     # numpy refuses the foreign part's seed
 ])
 def test_bad_recipe_arguments_are_refused_naming_them(kwargs, words):
     args = dict(parts=3, recipe_file=RECIPE, echo=False) | kwargs

@@ -545,6 +545,8 @@ class Campaign:
                 raise CampaignError(f"--recipe {self.recipe}: {exc}") from exc
             if self.mode != "sensor_based":
                 raise CampaignError("--recipe needs --mode sensor_based (a sensorless cell cannot identify parts)")
+            if self.unknown_every and self.seed < 0:     # recipe.stream_part seeds the foreign parts with it
+                raise CampaignError(f"--unknown-every needs --seed >= 0, got {self.seed}")
 
     def run(self) -> dict[str, Any]:
         setup = Setup(self.mode, self.part_path, self.seed, self.timeout, perturb=self.perturb_names,

@@ -563,7 +563,10 @@ class FeedJob:
         self.part_path, self.part = Path(first.part_file), first.part
         self.stream = []
         for i in range(self.parts):
-            rp, d = stream_part(self.recipe, i, self.unknown_every, self.seed)
+            try:
+                rp, d = stream_part(self.recipe, i, self.unknown_every, self.seed)
+            except RecipeError as exc:
+                raise FeedJobError(f"--seed {self.seed} with --unknown-every: {exc}") from exc
             if rp is None:
                 d = dict(d, name=f"foreign_{i + 1}")
                 self.stream.append((d["name"], part_from_dict(d), d))
