@@ -105,8 +105,13 @@ def test_a_recipe_switched_while_a_part_runs_takes_effect_at_the_next_part():
     assert core.recipe.name == "trapezoids"
 
 
-def test_a_sensorless_feed_refuses_a_recipe_of_several_types():
-    core = FeedCore(CELL, RECIPE.parts[0].part, CoreConfig(mode="sensorless"), recipe=RECIPE)
+@pytest.mark.parametrize("config, words", [
+    (dict(mode="sensorless"), "cannot tell part types apart"),
+    # pipelined, a part let pass before it is identified is taken to be as long as the current type
+    (dict(mode="sensor_based", arrival_interval=20.0), "pipelined feeding takes one part type"),
+])
+def test_a_feed_that_needs_one_part_type_refuses_a_recipe_of_several(config, words):
+    core = FeedCore(CELL, RECIPE.parts[0].part, CoreConfig(**config), recipe=RECIPE)
     assert core.accept(0.0)
     core.start(FeedGoal(), 0.0)
     t = 0.0
@@ -115,7 +120,7 @@ def test_a_sensorless_feed_refuses_a_recipe_of_several_types():
         core.on_joint_state(0.0, 0.0, t)
         done = [o for o in core.step(t) if isinstance(o, Done)]
         if done:
-            assert not done[0].result.success and "cannot tell part types apart" in done[0].result.reason
+            assert not done[0].result.success and words in done[0].result.reason
             break
 
 

@@ -928,6 +928,12 @@ class FeedCore:
         feedback = self.feedback
         arrival = math.nan
         if cfg.pipelined:         # the previous part was taken away: the next one is the next barrier stamp
+            if len(self.recipe.parts) > 1:
+                # before a part is identified its extent is taken as the current type's (how long a part let
+                # pass takes to clear the fence's sweep): a longer type of the recipe would be swept into
+                raise FeedFailure(ABORTED, f"pipelined feeding takes one part type; recipe {self.recipe.name!r} "
+                                  f"has {len(self.recipe.parts)} ({', '.join(self.recipe.names)})",
+                                  Reason.PLAN_FAILED)
             self.phase = "waiting for a part to arrive"
             arrival = yield from self._wait_arrival(deadline)
             clash = self._move_clear(cfg.home_angle, arrival)
