@@ -301,3 +301,22 @@ def test_the_pipelined_core_lets_a_part_pass_before_it_lands_when_the_next_one_i
     parked = [t for t, q, _w in near.commands if abs(q - park) < 1e-9]
     assert parked and parked[0] < landing
     assert all(q <= 1e-9 for _t, q, _w in near.commands)       # it only ever went down, away from the parts
+
+
+def test_the_camera_keep_out_line_is_the_views_upstream_edge_whatever_the_yaw():
+    """view_top bounds every pixel of the image on the belt (a camera turned on its mount sees farther upstream
+    along its image's long side) and is reached by a corner of the view."""
+    from onejoc_ros.execution.pipeline_campaign import view_top
+    from onejoc_ros.vision.camera import CameraModel
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        cam = CameraModel(width=int(rng.integers(160, 640)), height=int(rng.integers(120, 480)),
+                          fx=float(rng.uniform(400, 900)), fy=float(rng.uniform(400, 900)),
+                          cx=float(rng.uniform(60, 100)), cy=float(rng.uniform(50, 90)), cam_x=0.15, cam_y=0.1,
+                          height_m=float(rng.uniform(0.3, 0.6)), yaw=float(rng.uniform(-math.pi, math.pi)))
+        top = view_top(cam)
+        u, v = np.meshgrid(np.linspace(-0.5, cam.width - 0.5, 9), np.linspace(-0.5, cam.height - 0.5, 7))
+        ys = cam.pixel_to_belt(np.stack([u.ravel(), v.ravel()], axis=1))[:, 1]
+        assert ys.max() <= top + 1e-12 and ys.max() == pytest.approx(top, abs=1e-9)
+    assert view_top(None) == math.inf

@@ -33,13 +33,12 @@ from onejoc_ros.stack.feed import FeedRecord, judge, take_plan
 FIRST_ARRIVAL = 0.2       # s of an empty belt before the first part (like onejoc-feed)
 
 
-def view_top(setup: Setup, sim_config: Any) -> float:
-    """Belt y of the camera view's upstream edge (the stack's camera pose and the plant's intrinsics)."""
-    if setup.camera_pose is None:
+def view_top(camera: Any) -> float:
+    """Belt y of the camera view's upstream edge: the highest of the image area's corners on the belt (the vision's
+    :class:`~onejoc_ros.vision.camera.CameraModel`, its yaw included; pixel edges, not centres); inf without one."""
+    if camera is None:
         return math.inf
-    x, y, h, _yaw = setup.camera_pose
-    cam = sim_config.camera
-    return y + max(cam.cy, cam.height - 1 - cam.cy) * h / cam.fy
+    return float(camera.view_corners()[:, 1].max())
 
 
 def floor_of(setup: Setup) -> dict[str, float]:
@@ -63,13 +62,14 @@ def run_pipelined(setup: Setup, interval: float, parts: int, log_lines: int = 60
     sim_config = replace(cache["sim_config"], seed=setup.seed)
     world = World(cell, cache["shape"], sim_config)
     world.reset_fence(0.0)
+    vision = cache.get("vision")
     config = replace(setup.core_config, arrival_interval=interval,
-                     view_top=view_top(setup, sim_config) if mode == "sensor_based" else math.inf)
+                     view_top=view_top(vision.camera if vision is not None else None) if mode == "sensor_based"
+                     else math.inf)
     if setup.goal is not None:
         config = replace(config, goal_edge=setup.goal[0], goal_radius=setup.goal[1])
     core = FeedCore(cell, setup.part, config)
     chain = FenceChain(world, cell, DIRECT_DELAY)
-    vision = cache.get("vision")
     frame_period = 1.0 / 15.0
     next_frame = world.time
 
