@@ -210,13 +210,17 @@ def test_next_arrival_and_pass_clear_time():
 
 
 def test_bad_input_is_named():
+    from onejoc_ros.execution.core import CoreConfig
+
+    for fallback in ("vision_fallback", "plan_fallback"):      # their combined plans would go unchecked
+        with pytest.raises(ValueError, match="does not combine with vision_fallback or plan_fallback"):
+            CoreConfig(arrival_interval=20.0, **{fallback: True})
+    CoreConfig(vision_fallback=True, plan_fallback=True)        # not pipelined: fine
     cell = load_cell(CONFIG_DIR / "cell_sensor_based.yaml")
     with pytest.raises(PipelineError, match="s0 < s1"):
         FenceBox(0.3, 0.0, 0.004, 0.0, 1.0)
     with pytest.raises(PipelineError, match="duration >= 0"):
         first_conflict(lambda t: 0.0, 0.0, -1.0, Incoming(0.0, 0.26, 0.05), FenceBox.of(cell, 0.0))
-    from onejoc_ros.execution.core import CoreConfig
-
     with pytest.raises(ValueError, match="arrival_interval"):
         CoreConfig(arrival_interval=-1.0)
 

@@ -162,6 +162,11 @@ class CoreConfig:
                              f"{self.arrival_interval}")
         if not (math.isfinite(self.check_slack) and self.check_slack >= 0):
             raise ValueError(f"check_slack must be a finite number of seconds >= 0, got {self.check_slack}")
+        if self.pipelined and (self.vision_fallback or self.plan_fallback):
+            # their combined plans run unchecked against the next part (and the vision fallback takes the arrival
+            # stamp after the previous part's end, which pipelined is a later part's)
+            raise ValueError("pipelined feeding (arrival_interval > 0) does not combine with vision_fallback or "
+                             "plan_fallback")
 
     @property
     def pipelined(self) -> bool:
