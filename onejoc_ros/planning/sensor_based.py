@@ -666,10 +666,11 @@ def step_prediction(ctx: FeedContext, state: RestState, st: Step, g: Sequence[fl
 
 
 def step_surely_infeasible(ctx: FeedContext, state: RestState, st: Step, g: Sequence[float]) -> bool:
-    """A cheap test that the model of step ``st`` at ``g`` is infeasible (or raises), without the drop and catch:
+    """A cheap test that the model of step ``st`` at ``g`` is infeasible (or raises), without the catch's drift:
     its first part, the stable push to theta_plus, has a negative margin (the step's margins include it under
     its own label), or, for a turn, the part caught at theta_minus cannot balance on the expected edge b (the
-    catch's "balance on the new edge" margin for b; any other caught edge fails "lands on the expected edge").
+    catch's "balance on the new edge" margin for b; any other caught edge fails "lands on the expected edge"),
+    or the catch at theta_minus fails a margin that needs no drift (primitives.catch_surely_infeasible).
     False says nothing. Used where only feasibility matters (the beam, the blocking and immobility tests):
     most grid points of a hard step fail the push up (nearly_collinear_0: 8 in 10 of some steps)."""
     tp, tm = float(g[0]), float(g[1])
