@@ -3,8 +3,8 @@ pipelined campaign in process.
 
 The property: whenever ``first_conflict`` says a fence motion stays clear of the incoming part, the plant's fence
 polygons (bar and stops, ``sim_bridge.World.fence_polygons``) and a part carried on the fence never intersect that
-part's drifted outline, sampled ten times finer than the check; seeded random parts, poses, trajectories and
-arrival times in both cells. The check must also not be vacuous: it says clear in a good share of the cases.
+part's drifted outline, sampled five times finer than the check (4 ms against its 20 ms); seeded random parts,
+poses, trajectories and arrival times in both cells. The check must also not be vacuous: it says clear in a good share of the cases.
 """
 from __future__ import annotations
 
