@@ -68,7 +68,7 @@ def test_a_mixed_stream_is_fed_per_type_and_an_unknown_part_is_let_pass():
     assert result.outcome == SUCCEEDED and result.success
     assert result.parts_fed == 3 and result.parts_passed == 1
     assert result.part_types == ["trapezoid", UNKNOWN_PART, "l_bracket", "right_triangle"]
-    assert "let pass" in result.reason
+    assert "1 part(s) let pass (1 not in the recipe)" in result.reason
     # each plan is asked for that type's part (the configured first type: the planner's own part)
     assert [r.part.name if r.part is not None else RECIPE.parts[0].name for r in requests] == \
         ["trapezoid", "l_bracket", "right_triangle"]

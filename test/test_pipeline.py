@@ -300,6 +300,7 @@ def test_the_pipelined_core_lets_a_part_pass_before_it_lands_when_the_next_one_i
     near.arrivals += [0.7, 1.5]
     result = near.run(FeedGoal(part_count=2, timeout=60.0))
     assert result.success and result.parts_fed == 0 and result.pass_codes == [PASS_NEXT_PART] * 2, result.reason
+    assert "2 part(s) let pass (2 no time before the next part)" in result.reason      # not "not in the recipe"
     park = near.core.pass_angle()
     landing = 0.7 + 0.1 / near.core.cell.belt.speed            # part 0's front reaches the fence's line
     parked = [t for t, q, _w in near.commands if abs(q - park) < 1e-9]

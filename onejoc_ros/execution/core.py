@@ -1408,7 +1408,11 @@ class FeedCore:
             result.success, result.outcome, result.code = True, SUCCEEDED, Reason.FED
             result.duration = self.now - t_start
             if result.parts_passed:
-                result.reason = f"{result.parts_passed} part(s) let pass (not in the recipe or not for this mode)"
+                why = {PASS_UNKNOWN: "not in the recipe", PASS_MODE: "not for this mode",
+                       PASS_NEXT_PART: "no time before the next part"}
+                result.reason = (f"{result.parts_passed} part(s) let pass ("
+                                 + ", ".join(f"{result.pass_codes.count(c)} {why[c]}" for c in PASS_CODES
+                                             if c in result.pass_codes) + ")")
             self._log(f"feed done: {result.parts_fed} part(s) fed" + (f", {result.parts_passed} let pass"
                                                                      if result.parts_passed else "")
                       + f" in {result.duration:.2f} s")
