@@ -3,8 +3,8 @@ pipelined campaign in process.
 
 The property: whenever ``first_conflict`` says a fence motion stays clear of the incoming part, the plant's fence
 polygons (bar and stops, ``sim_bridge.World.fence_polygons``) and a part carried on the fence never intersect that
-part's drifted outline, sampled ten times finer than the check; seeded random parts, poses, trajectories and
-arrival times in both cells. The check must also not be vacuous: it says clear in a good share of the cases.
+part's drifted outline, sampled five times finer than the check (4 ms against its 20 ms); seeded random parts,
+poses, trajectories and arrival times in both cells. The check must also not be vacuous: it says clear in a good share of the cases.
 """
 from __future__ import annotations
 
@@ -210,13 +210,17 @@ def test_next_arrival_and_pass_clear_time():
 
 
 def test_bad_input_is_named():
+    from onejoc_ros.execution.core import CoreConfig
+
+    for fallback in ("vision_fallback", "plan_fallback"):      # their combined plans would go unchecked
+        with pytest.raises(ValueError, match="does not combine with vision_fallback or plan_fallback"):
+            CoreConfig(arrival_interval=20.0, **{fallback: True})
+    CoreConfig(vision_fallback=True, plan_fallback=True)        # not pipelined: fine
     cell = load_cell(CONFIG_DIR / "cell_sensor_based.yaml")
     with pytest.raises(PipelineError, match="s0 < s1"):
         FenceBox(0.3, 0.0, 0.004, 0.0, 1.0)
     with pytest.raises(PipelineError, match="duration >= 0"):
         first_conflict(lambda t: 0.0, 0.0, -1.0, Incoming(0.0, 0.26, 0.05), FenceBox.of(cell, 0.0))
-    from onejoc_ros.execution.core import CoreConfig
-
     with pytest.raises(ValueError, match="arrival_interval"):
         CoreConfig(arrival_interval=-1.0)
 
@@ -296,8 +300,28 @@ def test_the_pipelined_core_lets_a_part_pass_before_it_lands_when_the_next_one_i
     near.arrivals += [0.7, 1.5]
     result = near.run(FeedGoal(part_count=2, timeout=60.0))
     assert result.success and result.parts_fed == 0 and result.pass_codes == [PASS_NEXT_PART] * 2, result.reason
+    assert "2 part(s) let pass (2 no time before the next part)" in result.reason      # not "not in the recipe"
     park = near.core.pass_angle()
     landing = 0.7 + 0.1 / near.core.cell.belt.speed            # part 0's front reaches the fence's line
     parked = [t for t, q, _w in near.commands if abs(q - park) < 1e-9]
     assert parked and parked[0] < landing
     assert all(q <= 1e-9 for _t, q, _w in near.commands)       # it only ever went down, away from the parts
+
+
+def test_the_camera_keep_out_line_is_the_views_upstream_edge_whatever_the_yaw():
+    """view_top bounds every pixel of the image on the belt (a camera turned on its mount sees farther upstream
+    along its image's long side) and is reached by a corner of the view."""
+    from onejoc_ros.execution.pipeline_campaign import view_top
+    from onejoc_ros.vision.camera import CameraModel
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        cam = CameraModel(width=int(rng.integers(160, 640)), height=int(rng.integers(120, 480)),
+                          fx=float(rng.uniform(400, 900)), fy=float(rng.uniform(400, 900)),
+                          cx=float(rng.uniform(60, 100)), cy=float(rng.uniform(50, 90)), cam_x=0.15, cam_y=0.1,
+                          height_m=float(rng.uniform(0.3, 0.6)), yaw=float(rng.uniform(-math.pi, math.pi)))
+        top = view_top(cam)
+        u, v = np.meshgrid(np.linspace(-0.5, cam.width - 0.5, 9), np.linspace(-0.5, cam.height - 0.5, 7))
+        ys = cam.pixel_to_belt(np.stack([u.ravel(), v.ravel()], axis=1))[:, 1]
+        assert ys.max() <= top + 1e-12 and ys.max() == pytest.approx(top, abs=1e-9)
+    assert view_top(None) == math.inf

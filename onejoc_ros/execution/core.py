@@ -162,6 +162,11 @@ class CoreConfig:
                              f"{self.arrival_interval}")
         if not (math.isfinite(self.check_slack) and self.check_slack >= 0):
             raise ValueError(f"check_slack must be a finite number of seconds >= 0, got {self.check_slack}")
+        if self.pipelined and (self.vision_fallback or self.plan_fallback):
+            # their combined plans run unchecked against the next part (and the vision fallback takes the arrival
+            # stamp after the previous part's end, which pipelined is a later part's)
+            raise ValueError("pipelined feeding (arrival_interval > 0) does not combine with vision_fallback or "
+                             "plan_fallback")
 
     @property
     def pipelined(self) -> bool:
@@ -928,6 +933,12 @@ class FeedCore:
         feedback = self.feedback
         arrival = math.nan
         if cfg.pipelined:         # the previous part was taken away: the next one is the next barrier stamp
+            if len(self.recipe.parts) > 1:
+                # before a part is identified its extent is taken as the current type's (how long a part let
+                # pass takes to clear the fence's sweep): a longer type of the recipe would be swept into
+                raise FeedFailure(ABORTED, f"pipelined feeding takes one part type; recipe {self.recipe.name!r} "
+                                  f"has {len(self.recipe.parts)} ({', '.join(self.recipe.names)})",
+                                  Reason.PLAN_FAILED)
             self.phase = "waiting for a part to arrive"
             arrival = yield from self._wait_arrival(deadline)
             clash = self._move_clear(cfg.home_angle, arrival)
@@ -1397,7 +1408,11 @@ class FeedCore:
             result.success, result.outcome, result.code = True, SUCCEEDED, Reason.FED
             result.duration = self.now - t_start
             if result.parts_passed:
-                result.reason = f"{result.parts_passed} part(s) let pass (not in the recipe or not for this mode)"
+                why = {PASS_UNKNOWN: "not in the recipe", PASS_MODE: "not for this mode",
+                       PASS_NEXT_PART: "no time before the next part"}
+                result.reason = (f"{result.parts_passed} part(s) let pass ("
+                                 + ", ".join(f"{result.pass_codes.count(c)} {why[c]}" for c in PASS_CODES
+                                             if c in result.pass_codes) + ")")
             self._log(f"feed done: {result.parts_fed} part(s) fed" + (f", {result.parts_passed} let pass"
                                                                      if result.parts_passed else "")
                       + f" in {result.duration:.2f} s")
