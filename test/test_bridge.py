@@ -94,13 +94,14 @@ def bridge(processes, make_node, ros_context):
 
 
 def test_clock_follows_the_real_time_factor_and_stamps_everything(bridge):
-    _proc, probe = bridge(real_time_factor=4.0)
+    _proc, probe = bridge(real_time_factor=4.0, max_lag=0.05)
     n0, t0, w0 = len(probe.data["clock"]), probe.sim_time(), time.monotonic()
     wait_for(lambda: time.monotonic() - w0 > 3.0, 10, "3 s")
     sim = probe.sim_time() - t0
     wall = time.monotonic() - w0
-    # paced to x4 at most (it may fall behind on a loaded machine, never run ahead)
-    assert 0.3 * 4.0 * wall < sim <= 4.0 * wall + 0.1
+    # paced to x4 at most: it may fall behind on a loaded machine and then catch up by at most max_lag of wall
+    # time (seen in CI: 12.31 s simulated in 3.02 s wall), never run further ahead (x5 would be 15 s)
+    assert 0.3 * 4.0 * wall < sim <= 4.0 * (wall + 0.05) + 0.1
     clocks = [time_to_seconds(m.clock) for m in probe.data["clock"][n0:]]
     steps = np.diff(clocks)
     assert np.all(steps > 0) and np.allclose(np.median(steps), 0.005, atol=1e-9)

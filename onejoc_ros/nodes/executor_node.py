@@ -23,7 +23,7 @@ from dataclasses import fields
 from typing import Any, Callable
 
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -41,57 +41,17 @@ from onejoc_ros.cell import CellError, load_cell
 from onejoc_ros.execution.core import (MODES, CancelPlan, CoreConfig, Done, FeedCore, FeedGoal, Feedback, Log,
                                        PlanRequest, PlanResult, Reason)
 from onejoc_ros.execution.parameters import PARAMETERS
-from onejoc_ros.execution.plan_requests import Answer, PlanRequests
+from onejoc_ros.execution.plan_requests import PlanRequests
 from onejoc_ros.mechanics import PartError, load_part
 from onejoc_ros.recipe import RecipeError, load_recipe_or_part
-from onejoc_ros.nodes.conversions import (fence_command_msg, fence_from_joint_state, part_from_msg, plan_from_msg,
-                                          plan_goal_msg, plan_to_msg, pose_from_msg, time_to_seconds)
+from onejoc_ros.nodes.conversions import (fence_command_msg, fence_from_joint_state, plan_to_msg, pose_from_msg,
+                                          time_to_seconds)
+from onejoc_ros.nodes.plan_client import ActionPlanner
 from onejoc_ros.nodes.parameters import declare, run_node
 from onejoc_ros.nodes.qos import ARRIVAL_QOS, STATUS_QOS
 from onejoc_ros.stack.description import resolve_config_path
 
 CATCH_UP = 5              # command periods a late timer callback sends at most
-
-
-class _Answer:
-    """A plan goal's result future, its result taken (once) as an :class:`Answer`; a plan is published on
-    ``executor/plan``."""
-
-    def __init__(self, future: Future, node: "ExecutorNode") -> None:
-        self.future, self.node = future, node
-
-    def done(self) -> bool:
-        return self.future.done()
-
-    def result(self) -> Answer:
-        res = self.future.result().result
-        if not res.success:
-            return Answer(None, reason=res.reason)
-        self.node.plan_pub.publish(res.plan)
-        return Answer(plan_from_msg(res.plan), part_from_msg(res.plan.part) if len(res.plan.part.vertices) else None)
-
-
-class _Planner:
-    """An rclpy action client as a :class:`~onejoc_ros.execution.plan_requests.PlannerClient`."""
-
-    def __init__(self, node: "ExecutorNode", action_type: Any, action: str) -> None:
-        self.node, self.action = node, action
-        self.client = ActionClient(node, action_type, self.action)
-        self.server_is_ready = self.client.server_is_ready
-
-    def servers(self) -> int:
-        """The servers the graph shows (a killed one stays in it for a while)."""
-        return self.node.count_publishers(f"{self.action}/_action/status")
-
-    def send(self, request: PlanRequest, on_feedback: Callable[[float], None]) -> Future:
-        return self.client.send_goal_async(plan_goal_msg(request),
-                                           feedback_callback=lambda _msg: on_feedback(time.monotonic()))
-
-    def get_result(self, handle: Any) -> _Answer:
-        return _Answer(handle.get_result_async(), self.node)
-
-    def cancel(self, handle: Any) -> None:
-        handle.cancel_goal_async()
 
 
 def _load(name: str, value: str, loader: Callable[[str], Any]) -> Any:
@@ -150,8 +110,8 @@ class ExecutorNode(Node):
             self._timer = self.create_timer(1.0 / self.command_rate, self._on_timer)
         self._wall_timer = self.create_timer(0.05, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._wake = self.create_guard_condition(lambda: None)
-        planners = {"feed": _Planner(self, PlanFeed, "plan_feed"),
-                    "sensorless": _Planner(self, PlanSensorless, "plan_sensorless")}
+        planners = {"feed": ActionPlanner(self, PlanFeed, "plan_feed", self.plan_pub),
+                    "sensorless": ActionPlanner(self, PlanSensorless, "plan_sensorless", self.plan_pub)}
         planners["combined"] = planners["sensorless"]      # plan_sensorless with combined = true
         self._plans = PlanRequests(planners, values["plan_timeout"], values["planner_silence_timeout"])
         self._server = ActionServer(self, ExecuteFeed, "execute_feed", execute_callback=self._execute,
