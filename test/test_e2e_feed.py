@@ -32,10 +32,10 @@ CASES = [
     # plant in one process in test_campaign_parts.py (seconds a part, not a minute).
     ("sensor_based", "parts/right_triangle.yaml", 1, 1),
     ("sensorless", "parts/l_bracket.yaml", 1, 3),
-    # the combined cell (docs/combined.md: the sensorless stages, the hand-over at the +u stop, a jog to the goal
-    # radius, no camera) runs end to end in test_a_sensor_based_feed_falls_back_when_vision_is_lost below: the
-    # same combined plan through the planner and executor nodes, reached by the fallback (a goal of mode
-    # combined differs only in the core's mode, tested in test_combined.py)
+    # the combined cell (docs/combined.md): the sensorless stages, the hand-over at the +u stop, a jog to the goal
+    # radius, no camera; judged like sensor-based (goal edge at the goal radius). Its vision fallback (a
+    # sensor-based goal whose camera is silent) is test_a_sensor_based_feed_falls_back_when_vision_is_lost below
+    ("combined", "parts/rectangle.yaml", 1, 1),
 ]
 
 
