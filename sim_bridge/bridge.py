@@ -47,8 +47,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
@@ -63,7 +62,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from onejoc_ros.cell import CellError, load_cell
-from onejoc_ros.nodes.parameters import run_node
+from onejoc_ros.nodes.parameters import declare, run_node
 from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from sim_bridge.config import SimConfigError, load_sim_config, replace
 from sim_bridge.fence import SetpointTimeline
@@ -95,14 +94,12 @@ class SimBridge(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sim_bridge", **kwargs)
-        p = self._declare
+        p = lambda *args, **kwargs: declare(self, *args, **kwargs)    # noqa: E731
         cell_file = p("cell_file", "cell_sensor_based.yaml", "the cell (YAML)")
         sim_file = p("sim_file", "sim_sensor_based.yaml", "the plant: physics, camera, barrier, arrivals (YAML)")
         part_file = p("part_file", "parts/right_triangle.yaml", "the part that arrives (YAML)")
-        arrival_parts = self.declare_parameter("arrival_parts", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            name="arrival_parts", type=ParameterType.PARAMETER_STRING_ARRAY,
-            description="part files (YAML) that sim/spawn_next puts on the belt in turn, cycling (a mixed "
-                        "stream); unset or empty: part_file every time")).value or []
+        arrival_parts = p("arrival_parts", [], "part files (YAML) that sim/spawn_next puts on the belt in turn, "
+                          "cycling (a mixed stream); unset or empty: part_file every time") or []
         seed = p("seed", -1, "random seed of arrivals, noise and frame drops; -1: the sim file's",
                  int_range=(-1, 2**31 - 1))
         self.real_time_factor = p("real_time_factor", 1.0,
@@ -240,16 +237,6 @@ class SimBridge(Node):
             f"real-time factor {self.real_time_factor or 'max'}, clock period {self.clock_period * 1e3:.1f} ms")
 
     # -- parameters --------------------------------------------------------------------------------------
-    def _declare(self, name: str, default: Any, description: str, *, float_range: tuple | None = None,
-                 int_range: tuple | None = None) -> Any:
-        d = ParameterDescriptor(name=name, description=description)
-        if float_range is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]),
-                                                         to_value=float(float_range[1]), step=0.0)]
-        if int_range is not None:
-            d.integer_range = [IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]), step=1)]
-        return self.declare_parameter(name, default, d).value
-
     def _current_faults(self) -> dict[str, Any]:
         return {n: self.get_parameter(f"faults.{n}").value for n in
                 ("drop_frame_probability", "camera_delay", "freeze_fence", "hardware_error", "link_lost")}

@@ -204,7 +204,7 @@ def test_next_arrival_and_pass_clear_time():
     assert next_arrival([], 1.0, 0.0) == math.inf
     cell = load_cell(CONFIG_DIR / "cell_sensor_based.yaml")
     box = FenceBox.of(cell, 0.0)
-    t = pass_clear_time(2.0, 0.26, 0.05, 0.06, box, 0.005)
+    t = pass_clear_time(2.0, 0.26, 0.05, 0.06, box.sweep_radius, 0.005)
     # its back, 0.06 m above the front, is then beyond the fence's reach downstream
     assert 0.26 + 0.06 - 0.05 * (t - 2.0) == pytest.approx(-(box.sweep_radius + 0.005))
 

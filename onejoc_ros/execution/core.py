@@ -1208,9 +1208,8 @@ class FeedCore:
         self.phase = "letting a part pass"
         yield from self._move_to(park, deadline)
         if last is not None:
-            v = self.cell.belt.speed
-            t_clear = last.stamp + (max(last.y, 0.0) + self.config.pass_radius + self.cell.fence.length
-                                    + self.cell.timing.clearance) / v
+            t_clear = pass_clear_time(last.stamp, max(last.y, 0.0), self.cell.belt.speed, self.config.pass_radius,
+                                      self.cell.fence.length, self.cell.timing.clearance)
             yield from self._sleep_until(t_clear, deadline, "letting a part pass", Reason.TIMEOUT_CLEAR)
             self.passed.append(last)
         self._unknown.clear()
@@ -1278,7 +1277,7 @@ class FeedCore:
         self._log(f"part {index}: let pass ({why})", "warning")
         self.phase = "letting a part pass"
         t_clear = pass_clear_time(arrival, cfg.barrier_distance, self.cell.belt.speed, part_extent(self.part),
-                                  self._box(False), self.cell.timing.clearance)
+                                  self._box(False).sweep_radius, self.cell.timing.clearance)
         yield from self._sleep_until(t_clear, deadline, "letting a part pass", Reason.TIMEOUT_CLEAR)
 
     def _park_and_pass(self, index: int, arrival: float, deadline: float, why: str):

@@ -142,11 +142,11 @@ def first_conflict(q_at: Callable[[float], float], t0: float, duration: float, i
     return None
 
 
-def pass_clear_time(arrival: float, barrier_y: float, speed: float, part_extent: float, box: FenceBox,
+def pass_clear_time(stamp: float, front_y: float, speed: float, part_extent: float, sweep_radius: float,
                     clearance: float) -> float:
-    """When a part let pass (front at the barrier at ``arrival``, at most ``part_extent`` long along the belt) has
-    drifted beyond everything the fence can sweep: its back below ``-sweep_radius - clearance``."""
-    return arrival + (barrier_y + part_extent + box.sweep_radius + clearance) / speed
+    """When a part let pass (its front at ``front_y`` at ``stamp``, at most ``part_extent`` long along the belt)
+    has drifted beyond everything the fence can sweep: its back below ``-sweep_radius - clearance``."""
+    return stamp + (front_y + part_extent + sweep_radius + clearance) / speed
 
 
 def belt_floor(barrier_distance: float, speed: float, part_extent: float, drop: float, settle: float,

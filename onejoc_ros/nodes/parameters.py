@@ -22,9 +22,11 @@ def declare(node: Any, name: str, default: Any, description: str, *, float_range
     """Declare ``name`` with a typed descriptor (and range) and return its value.
 
     ``choices``: the allowed strings (listed in the description; checked here, since ROS has no string ranges).
+    A list default declares a string array (an empty one has no type of its own for rclpy to infer).
     """
-    descriptor = ParameterDescriptor(name=name, type=_TYPES[type(default)], description=description,
-                                     read_only=read_only)
+    is_list = isinstance(default, list)
+    descriptor = ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING_ARRAY if is_list
+                                     else _TYPES[type(default)], description=description, read_only=read_only)
     if choices:
         descriptor.additional_constraints = "one of: " + ", ".join(choices)
     if float_range is not None:
@@ -32,6 +34,9 @@ def declare(node: Any, name: str, default: Any, description: str, *, float_range
                                                               to_value=float(float_range[1]), step=0.0)]
     if int_range is not None:
         descriptor.integer_range = [IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]), step=1)]
+    if is_list and not default:
+        from rclpy.parameter import Parameter
+        default = Parameter.Type.STRING_ARRAY
     value = node.declare_parameter(name, default, descriptor).value
     if choices and value not in choices:
         raise ValueError(f"parameter {name} must be one of {', '.join(choices)}; got {value!r}")
