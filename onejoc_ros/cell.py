@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
+from onejoc_ros.yamlfile import read_yaml
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 
@@ -197,14 +197,7 @@ def cell_from_parameters(params: Mapping[str, Any], prefix: str = "cell") -> Cel
 def load_cell(path: str | Path) -> Cell:
     """Load a cell file (plain or ROS parameter YAML). Raises CellError naming the problem."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8-sig"))
-    except OSError as exc:
-        raise CellError(f"cannot read cell file {path}: {exc.strerror}") from exc
-    except UnicodeDecodeError as exc:
-        raise CellError(f"cell file {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
-    except yaml.YAMLError as exc:
-        raise CellError(f"cell file {path} is not valid YAML: {exc}") from exc
+    data = read_yaml(path, CellError, "cell file")
     if data is None:
         raise CellError(f"cell file {path} is empty")
     return cell_from_dict(data)

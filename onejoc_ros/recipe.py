@@ -23,9 +23,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from onejoc_ros.mechanics import Part, PartError, load_part, stable_edges
+from onejoc_ros.yamlfile import read_yaml
 
 RECIPE_MODES = ("sensor_based", "sensorless")
 _PART_KEYS = {"part", "name", "goal_edge", "goal_radius", "mode"}
@@ -206,16 +206,7 @@ def recipe_from_dict(d: Any, base: Path | None = None, where: str = "recipe") ->
 def load_recipe(path: str | Path) -> Recipe:
     """Load a recipe YAML file; every problem is a :class:`RecipeError` naming the file and the field."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise RecipeError(f"recipe {p}: cannot read: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise RecipeError(f"recipe {p}: not UTF-8 text ({exc})") from exc
-    try:
-        d = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RecipeError(f"recipe {p}: bad YAML: {exc}") from exc
+    d = read_yaml(p, RecipeError, "recipe")
     r = recipe_from_dict(d, p.resolve().parent, f"recipe {p}")
     return Recipe(name=r.name, parts=r.parts, path=str(p))
 
@@ -229,10 +220,7 @@ def load_recipe_or_part(path: str | Path) -> Recipe:
         p = resolve_config_path(path)
     except FileNotFoundError as exc:
         raise RecipeError(f"recipe {path!r}: {exc}") from exc
-    try:
-        d = yaml.safe_load(p.read_text(encoding="utf-8-sig"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise RecipeError(f"recipe {p}: cannot read: {exc}") from exc
+    d = read_yaml(p, RecipeError, "recipe")
     if isinstance(d, Mapping) and "parts" in d:
         return load_recipe(p)
     try:

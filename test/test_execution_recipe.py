@@ -175,7 +175,7 @@ def test_recipe_files_and_part_files_load_and_bad_files_name_the_problem(tmp_pat
     one = load_recipe_or_part("parts/l_bracket.yaml")
     assert one.names == ("l_bracket",) and one.parts[0].goal == (None, None)
     (tmp_path / "bad.yaml").write_text("name: [unclosed\n")
-    with pytest.raises(RecipeError, match="bad YAML"):
+    with pytest.raises(RecipeError, match=r"not valid YAML: .*\(line 2, column 1\)"):
         load_recipe(tmp_path / "bad.yaml")
     with pytest.raises(RecipeError, match="cannot read"):
         load_recipe(tmp_path / "missing.yaml")

@@ -24,6 +24,7 @@ from onejoc_ros.mechanics import PartError, load_part, part_from_dict, part_from
 from onejoc_ros.mechanics.part import part_from_msg
 from onejoc_ros.cad.importer import CadError, import_drawing
 from onejoc_ros.recipe import RecipeError, load_recipe, recipe_from_dict
+from onejoc_ros.stack.description import StackError, load_stack
 from onejoc_ros.vision.calibration import CalibrationError, load_camera_info_yaml
 from sim_bridge.config import SimConfigError, load_sim_config, sim_config_from_dict
 from sim_bridge.parts import SimPartError
@@ -200,6 +201,7 @@ def test_files_of_any_bytes_are_loaded_or_refused(tmp_path_factory, data):
     _check(load_sim_config, SimConfigError, path)
     _check(load_recipe, RecipeError, path)
     _check(load_camera_info_yaml, CalibrationError, path)
+    _check(load_stack, StackError, path)
     for suffix in (".dxf", ".svg"):                     # CAD drawings: CadError, or PartError for the outline
         drawing = path.with_suffix(suffix)
         drawing.write_bytes(data)

@@ -36,6 +36,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from onejoc_ros.yamlfile import read_yaml
+
 REL_TOL: float = 1e-9
 MAX_COORD: float = 1e100  # m; larger coordinates overflow the products of the radius function
 MIN_SIZE: float = 1e-100  # m; smaller parts underflow them
@@ -388,19 +390,7 @@ def load_part(path: str | Path) -> Part:
     """Load a part YAML file. Raises PartError naming the problem (unreadable file, not UTF-8, bad YAML,
     duplicate keys, bad part). The part's name defaults to the file's stem."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise PartError(f"cannot read part file {path}: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise PartError(f"part file {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
-    try:
-        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-        raise PartError(f"part file {path} is not valid YAML: {' '.join(str(problem).split())}{where}") from exc
+    data = read_yaml(path, PartError, "part file", loader=_StrictLoader)
     if data is None:
         raise PartError(f"part file {path} is empty")
     return part_from_dict(data, default_name=path.stem)

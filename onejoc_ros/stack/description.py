@@ -28,6 +28,8 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from onejoc_ros.yamlfile import read_yaml
+
 PACKAGE = "onejoc_ros"
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 
@@ -174,10 +176,7 @@ def load_stack(path: str | Path) -> StackDescription:
             path = candidate
         else:
             raise StackError(f"stack description {path} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise StackError(f"stack description {path} is not valid YAML: {str(exc).splitlines()[0]}") from exc
+    data = read_yaml(path, StackError, "stack description")
     return stack_from_dict(data, path.resolve().parent, path.resolve())
 
 

@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from onejoc_ros.vision.camera import CameraError
+from onejoc_ros.yamlfile import read_yaml
 
 
 class CalibrationError(ValueError):
@@ -191,14 +192,7 @@ class CameraInfoFile:
 def load_camera_info_yaml(path: str | Path) -> CameraInfoFile:
     """Read a camera_calibration_parsers YAML; raises :class:`CalibrationError` naming a missing field."""
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8-sig"))
-    except OSError as exc:
-        raise CalibrationError(f"cannot read camera info {path}: {exc.strerror}") from exc
-    except UnicodeDecodeError as exc:
-        raise CalibrationError(f"camera info {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"camera info {path} is not valid YAML: {exc}") from exc
+    doc = read_yaml(path, CalibrationError, "camera info")
     try:
         k = tuple(float(v) for v in doc["camera_matrix"]["data"])
         d = tuple(float(v) for v in doc.get("distortion_coefficients", {}).get("data", []))
