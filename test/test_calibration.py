@@ -40,7 +40,7 @@ def test_corners_are_found_in_the_canonical_order(views):
         assert np.abs(found - true_corners(LENS, r, t)).max() < 0.3
 
 
-def test_intrinsics_reprojection_and_the_camera_info_yaml(views, tmp_path):
+def test_intrinsics_reprojection_and_the_camera_info_yaml(views, tmp_path, capsys):
     _, images = views
     paths = []
     for i, img in enumerate(images):
@@ -50,7 +50,9 @@ def test_intrinsics_reprojection_and_the_camera_info_yaml(views, tmp_path):
     cv2.imwrite(paths[-1], np.full((480, 640), 200, np.uint8))          # no board: skipped, not fatal
     out = tmp_path / "camera_info.yaml"
     assert main(["intrinsics", *paths, "-o", str(out)]) == 0
-    doc = yaml.safe_load(out.read_text())
+    printed = capsys.readouterr().out
+    text = out.read_text()
+    doc = yaml.safe_load(text)
     for key in ("image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
                 "distortion_coefficients", "rectification_matrix", "projection_matrix"):
         assert key in doc
@@ -59,6 +61,10 @@ def test_intrinsics_reprojection_and_the_camera_info_yaml(views, tmp_path):
     info = load_camera_info_yaml(out)
     intr = calibrate_intrinsics(images, SPEC)
     assert intr.rms_px < 0.3 and max(intr.per_image_px) < 0.3
+    # the reprojection error is reported, on the terminal and in the file's head (the format has no field)
+    assert f"RMS reprojection error {intr.rms_px:.4f} px" in printed and "not in: " in printed
+    assert text.startswith(f"# onejoc-calibrate intrinsics: 8 views, RMS reprojection error {intr.rms_px:.4f} px")
+    assert doc["camera_name"] == "camera" and doc["rectification_matrix"]["data"] == [1, 0, 0, 0, 1, 0, 0, 0, 1]
     assert info.k == pytest.approx(intr.k) and (info.width, info.height) == (640, 480)
     # the calibrated camera maps belt-plane points within 0.3 px of the true one over the whole view
     rng = np.random.default_rng(2)
@@ -106,9 +112,14 @@ def test_extrinsics_from_a_board_on_the_belt(seed, tmp_path):
     assert main(["extrinsics", str(tmp_path / "belt.png"), "--camera-info", str(tmp_path / "cam.yaml"),
                  "--board-x", str(bx), "--board-y", str(by), "--board-yaw", str(math.degrees(byaw)),
                  "-o", str(out)]) == 0
-    params = yaml.safe_load(out.read_text())["vision_node"]["ros__parameters"]
+    # a ROS 2 parameter file for vision_node, as rcl's parser reads it (what --params-file loads)
+    from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
+    params = {k: parameter_value_to_python(v.value)
+              for k, v in parameter_dict_from_yaml_file(str(out), target_nodes=["vision_node"]).items()}
+    assert set(params) == {"camera.x", "camera.y", "camera.height", "camera.yaw"}
     assert params["camera.x"] == pytest.approx(cfg.x, abs=1e-3) and params["camera.y"] == pytest.approx(cfg.y, abs=1e-3)
     assert params["camera.height"] == pytest.approx(cfg.mount_height, abs=1e-3)
+    assert abs(math.degrees(math.remainder(params["camera.yaw"] - cfg.yaw, 2 * math.pi))) < 0.1
 
 
 def test_the_whole_chain_calibrated_intrinsics_then_the_pose_over_the_belt(views):
@@ -149,6 +160,39 @@ def test_bad_input_is_a_clear_error(tmp_path, capsys):
     assert main(["extrinsics", str(blank), "--camera-info", str(tmp_path / "none.yaml"), "--board-x", "0",
                  "--board-y", "0"]) == 2
     assert "cannot read camera info" in capsys.readouterr().err
+    # a camera info for the image's size, but no board in the image; an image of another size
+    cam = tmp_path / "cam.yaml"
+    info = {"image_width": 640, "image_height": 480, "camera_matrix": {"data": k_of(CameraConfig()).ravel().tolist()},
+            "distortion_model": "plumb_bob", "distortion_coefficients": {"data": [0.0] * 5}}
+    cam.write_text(yaml.safe_dump(info))
+    extr = ["--camera-info", str(cam), "--board-x", "0.08", "--board-y", "0.05", "-o", str(tmp_path / "v.yaml")]
+    assert main(["extrinsics", str(blank), *extr]) == 2
+    assert "no whole 9x6 checkerboard found in the image" in capsys.readouterr().err
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.full((240, 320), 200, np.uint8))
+    assert main(["extrinsics", str(small), *extr]) == 2
+    assert "is 320 x 240, the camera info" in capsys.readouterr().err
+    assert main(["intrinsics", str(blank), str(small)]) == 2
+    assert "all images must come from one camera mode" in capsys.readouterr().err
+    (tmp_path / "text.png").write_text("not an image")
+    assert main(["intrinsics", str(tmp_path / "text.png")]) == 2
+    assert "cannot read image" in capsys.readouterr().err
+    # a board place that is not a number is refused before anything else
+    assert main(["extrinsics", str(blank), *extr[:2], "--board-x", "nan", "--board-y", "0.05"]) == 2
+    assert "must be finite numbers" in capsys.readouterr().err
+    # camera info the vision node could not use either: OpenCV would take a fisheye's 4 coefficients for
+    # plumb_bob's k1, k2, p1, p2
+    for model, d, match in (("equidistant", [0.1, 0.0, 0.0, 0.0], "'equidistant' is not supported"),
+                            ("plumb_bob", [0.1, 0.0, 0.0, 0.0], "takes 5 distortion_coefficients, got 4"),
+                            ("none", [0.1, 0.0, 0.0, 0.0, 0.0], "takes 0")):
+        cam.write_text(yaml.safe_dump({**info, "distortion_model": model, "distortion_coefficients": {"data": d}}))
+        assert main(["extrinsics", str(blank), *extr]) == 2
+        err = capsys.readouterr().err
+        assert match in err and err.count("\n") == 1, err
+    cam.write_text("camera_matrix: {data: [1, 2\nimage_width: 640\n")
+    assert main(["extrinsics", str(blank), *extr]) == 2
+    err = capsys.readouterr().err
+    assert "is not valid YAML (line" in err and err.count("\n") == 1, err
     with pytest.raises(CalibrationError, match="180 degrees"):
         estimate_extrinsics(np.zeros((480, 640), np.uint8), BoardSpec(7, 7, 0.02), k_of(CameraConfig()).ravel(),
                             [0.0] * 5, 0.0, 0.0, 0.0)

@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from onejoc_ros.vision.camera import CameraError
+from onejoc_ros.vision.undistort import DISTORTION_MODELS
 
 
 class CalibrationError(ValueError):
@@ -198,7 +199,10 @@ def load_camera_info_yaml(path: str | Path) -> CameraInfoFile:
     except UnicodeDecodeError as exc:
         raise CalibrationError(f"camera info {path} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
     except yaml.YAMLError as exc:
-        raise CalibrationError(f"camera info {path} is not valid YAML: {exc}") from exc
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        raise CalibrationError(f"camera info {path} is not valid YAML{where}: "
+                               f"{getattr(exc, 'problem', None) or exc}") from exc
     try:
         k = tuple(float(v) for v in doc["camera_matrix"]["data"])
         d = tuple(float(v) for v in doc.get("distortion_coefficients", {}).get("data", []))
@@ -213,6 +217,16 @@ def load_camera_info_yaml(path: str | Path) -> CameraInfoFile:
     if out.width <= 0 or out.height <= 0:
         raise CalibrationError(f"camera info {path}: image_width and image_height must be positive, "
                                f"got {out.width} x {out.height}")
+    # OpenCV reads d by its length alone: an equidistant (fisheye) model's 4 coefficients would pass for
+    # plumb_bob's k1, k2, p1, p2; the vision node refuses the same models (vision.undistort)
+    model = out.distortion_model.strip().lower()
+    if model not in DISTORTION_MODELS:
+        raise CalibrationError(f"camera info {path}: distortion_model {out.distortion_model!r} is not supported "
+                               f"(plumb_bob or rational_polynomial)")
+    n = DISTORTION_MODELS[model]
+    if (n and len(out.d) not in (0, n)) or (not n and any(out.d)):
+        raise CalibrationError(f"camera info {path}: distortion_model {out.distortion_model!r} takes {n} "
+                               f"distortion_coefficients, got {len(out.d)}")
     return out
 
 
@@ -258,6 +272,9 @@ def estimate_extrinsics(image: np.ndarray, board: BoardSpec, k: Sequence[float],
     """The camera pose over the belt from one image of ``board`` lying face up on the belt, its origin corner
     (the inner corner next to the black corner square) at belt (board_x, board_y), its x axis (along the
     rows of ``cols`` corners) at ``board_yaw`` from the belt's x axis."""
+    if not all(math.isfinite(v) for v in (board_x, board_y, board_yaw)):
+        raise CalibrationError(f"the board's place on the belt must be finite numbers, got x {board_x}, "
+                               f"y {board_y}, yaw {board_yaw}")
     if (board.cols + board.rows) % 2 == 0:
         raise CalibrationError(f"a {board.cols}x{board.rows} board looks the same turned by 180 degrees: use "
                                f"one with an odd and an even number of inner corners (e.g. 9x6)")
