@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from onejoc_ros.cell import CellError, default_cell, load_cell
-from onejoc_ros.fence.backend import FenceBackendError, FenceConfigError
+from onejoc_ros.fence.backend import FenceBackendError, FenceConfigError, FenceHardwareError
 from onejoc_ros.fence.dynamixel_backend import (HARDWARE_ERROR_BITS, KNOWN_MODELS, RAD_PER_TICK,
                                                 RAD_S_PER_VELOCITY_UNIT, SUPPORTED_BAUD_RATES, DynamixelBackend,
                                                 describe_hardware_error, joint_to_ticks, ticks_to_joint)
@@ -186,6 +186,7 @@ def _motion_test(b: DynamixelBackend, rep: Report, start: int, q: float, fe, joi
     b.write_register(98, 1, 0, "clear bus watchdog")
     b.write_register(64, 1, 1, "torque on")
     rep.moved = True
+    what = "move"
     try:
         for what, goal in targets:
             b.write_register(116, 4, goal, f"goal position {goal}")
@@ -203,10 +204,17 @@ def _motion_test(b: DynamixelBackend, rep: Report, start: int, q: float, fe, joi
                     "" if good else "the fence does not follow: check for a jam, the horn screw, the supply")
             if not good:
                 break
+    except FenceHardwareError as exc:
+        # the alert bit of an answer: the servo shut itself down while moving (the status is read next)
+        rep.add(what, f"servo shut down: {exc}", FAIL, "see 'hardware error after'")
     finally:
-        b.write_register(64, 1, 0, "torque off")
-        if mode != 3:
-            b.write_register(11, 1, mode, "restore operating mode")
+        for address, value, text in ((64, 0, "torque off"), (11, mode, "restore operating mode")):
+            if address == 11 and mode == 3:
+                continue
+            try:
+                b.write_register(address, 1, value, text)
+            except FenceHardwareError:
+                pass                   # the servo still does the write; the alert is its shutdown, reported
 
 
 class _Parser(argparse.ArgumentParser):
@@ -237,6 +245,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         cell = load_cell(resolve_config_path(args.cell)) if args.cell else default_cell()
         if not 0 <= args.servo_id <= 252:
             raise FenceConfigError(f"--id must be in 0..252, got {args.servo_id}")
+        if not 0 < args.latency <= 1:                      # nan fails too
+            raise FenceConfigError(f"--latency must be in (0, 1] s, got {args.latency}")
+        if args.joint_zero is not None and not math.isfinite(args.joint_zero):
+            raise FenceConfigError(f"--joint-zero must be a finite angle in rad, got {args.joint_zero}")
         zero = math.pi / RAD_PER_TICK
         if args.joint_zero is not None:
             zero = args.joint_zero / RAD_PER_TICK

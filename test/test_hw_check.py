@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+from onejoc_ros.fence.dynamixel_backend import RAD_S_PER_VELOCITY_UNIT
 from onejoc_ros.hw_check import main
 from sim_bridge.dynamixel_emulator import HW_OVERLOAD, DynamixelEmulator
 
@@ -46,7 +47,11 @@ def test_a_good_servo_passes_and_moves_five_degrees_and_back(make_servo, capsys)
         assert row in out
     assert "FIX" not in out
     assert abs(emu.register("present_position") - start) <= 2 and emu.register("torque_enable") == 0
-    assert len(emu.goal_writes) == 3
+    # +5 deg, -5 deg from the start, and back, slowly (0.2 rad/s)
+    goals = [int.from_bytes(p.params[2:6], "little", signed=True) - start for p in emu.goal_writes]
+    five = round(math.radians(5.0) / TICK)
+    assert goals == [five, -five, 0], goals
+    assert emu.register("profile_velocity") == round(0.2 / RAD_S_PER_VELOCITY_UNIT)
 
 
 def test_a_wrong_model_is_refused_without_moving(make_servo, capsys):
@@ -92,8 +97,44 @@ def test_limits_against_the_cell(make_servo, capsys):
     assert code == 1 and "so the range fits 0..4095" in out
 
 
+def test_old_firmware_is_refused_and_a_wrong_mode_is_restored(make_servo, capsys):
+    emu = make_servo()
+    emu.servo(1).values["firmware_version"] = 37                  # no Bus Watchdog
+    code, out = run(capsys, "--port", emu.port_name)
+    assert code == 1 and "update to >= 38" in out and emu.goal_writes == []
+    emu2 = make_servo()
+    emu2.servo(1).values["operating_mode"] = 1                     # velocity control, left by another tool
+    code, out = run(capsys, "--port", emu2.port_name)
+    assert code == 0, out
+    assert "1 (velocity)" in out and "the driver sets position mode (3)" in out
+    assert len(emu2.goal_writes) == 3 and emu2.register("operating_mode") == 1   # moved in mode 3, restored
+
+
+def test_a_shutdown_during_the_motion_test_is_reported(make_servo, capsys):
+    emu = make_servo()
+    hook = emu.packet_hook
+
+    def overload_on_the_second_goal(packet):
+        hook(packet)
+        if len(emu.goal_writes) == 2 and not emu.register("hardware_error_status"):
+            emu.raise_hardware_error(HW_OVERLOAD)
+    emu.packet_hook = overload_on_the_second_goal
+    code, out = run(capsys, "--port", emu.port_name)
+    assert code == 1, out
+    rows = {line.split("  ")[0]: line for line in out.splitlines()}
+    assert " ok " in rows["move +5 deg"] and "servo shut down" in rows["move -5 deg"] and "FIX" in rows["move -5 deg"]
+    assert "overload" in rows["hardware error after"] and "FIX" in rows["hardware error after"]
+    assert "communication" not in rows                               # not a cable problem
+    assert "all checks passed" not in out and emu.register("torque_enable") == 0
+
+
 def test_bad_arguments_exit_2(capsys):
     assert main(["check", "--id", "300", "--port", "/dev/null"]) == 2
     assert "--id must be in 0..252" in capsys.readouterr().err
+    for args, match in ((["--latency", "-1"], "--latency must be in (0, 1] s"),
+                        (["--latency", "nan"], "--latency must be in (0, 1] s"),
+                        (["--joint-zero", "nan"], "--joint-zero must be a finite angle")):
+        assert main(["check", "--port", "/dev/null", *args]) == 2
+        assert match in capsys.readouterr().err
     code, out = run(capsys, "--port", "/nonexistent/ttyUSB9")
     assert code == 1 and "cannot open serial port" in out
