@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import yaml
 from std_srvs.srv import Trigger
 
@@ -30,6 +31,8 @@ def test_homing_on_start_and_by_service_keeps_the_zero_across_restarts(ros_conte
         h.wait(lambda: h.joints, "joint_states after homing")
         saved = yaml.safe_load(state_file.read_text())
         assert abs(saved["joint_zero_ticks"] - TRUE_ZERO) <= 2.0
+        # the homed zero is the driver's joint_zero parameter (it was given pi, tick 2048)
+        assert h.driver.get_parameter("joint_zero").value == pytest.approx(saved["joint_zero_ticks"] * TICK, abs=1e-12)
         assert abs(h.position() - (-0.8 + 0.05)) < 3 * TICK            # parked inside the range
         # the service homes again while the fence is idle, and the driver reconnects with the zero
         home_cli = h.client.create_client(Trigger, "fence/home")
@@ -46,6 +49,9 @@ def test_homing_on_start_and_by_service_keeps_the_zero_across_restarts(ros_conte
         made.append(h2)
         h2.wait(lambda: h2.joints, "joint_states after the restart")
         assert abs(h2.position() - (-0.75)) < 3 * TICK
+        again = yaml.safe_load(state_file.read_text())["joint_zero_ticks"]
+        assert h2.driver.get_parameter("joint_zero").value == pytest.approx(again * TICK, abs=1e-12)
+        assert abs(again - TRUE_ZERO) <= 2.0
     finally:
         for m in made:
             m.close()

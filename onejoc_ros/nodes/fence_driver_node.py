@@ -21,8 +21,8 @@ of the transition); the executor ends a feed on an e-stop, a fault or a watchdog
 Services (std_srvs/Trigger): ``fence/estop`` (stop at the acceleration limit and hold; latched) and
 ``fence/reset`` (leave the e-stop, or clear a fault: the servo is rebooted and configured again), ``fence/home``
 (dynamixel, fence not commanded: home on the hard stop at ``homing.stop_angle``, keep the joint zero in
-``homing.state_file``, which is read at start; ``homing.on_start`` homes before the first connection;
-onejoc_ros/fence/homing.py).
+``homing.state_file``, which is read at start, and show it as ``joint_zero``; ``homing.on_start`` homes before
+the first connection; onejoc_ros/fence/homing.py).
 Without a command for ``watchdog_timeout`` s the fence brakes and holds, and the next command resumes.
 A communication failure (no valid answer from the servo in time, a stale plant state) is logged and
 tolerated for up to ``comm_failures_to_fault`` - 1 consecutive cycles; the next one is a FAULT (a fault the
@@ -356,6 +356,20 @@ class FenceDriverNode(Node):
                 self.homed_zero_ticks = state.joint_zero_ticks
                 self.get_logger().info(f"joint zero {state.joint_zero_ticks:.1f} ticks from "
                                        f"{self.homing_state_file} (homed {state.homed_at})")
+                self._show_homed_zero()
+
+    def _show_homed_zero(self) -> None:
+        """The homed zero as the ``joint_zero`` parameter (what ``ros2 param get`` shows, in rad), so the
+        parameter is the zero the driver runs with; the state file keeps it across restarts."""
+        from rclpy.parameter import Parameter
+        from onejoc_ros.fence.homing import RAD_PER_TICK
+        rad = float(self.homed_zero_ticks) * RAD_PER_TICK
+        result = self.set_parameters([Parameter("joint_zero", value=rad)])[0]
+        if result.successful:
+            self.joint_zero = rad
+        else:
+            self.get_logger().warning(f"the homed joint zero {rad:.5f} rad cannot be shown as parameter "
+                                      f"joint_zero: {result.reason}")
 
     def _home(self) -> tuple[bool, str]:
         """Home on the hard stop (blocking, seconds), keep the zero (and write the state file)."""
@@ -387,6 +401,7 @@ class FenceDriverNode(Node):
             backend.close()
         self.homed_zero_ticks = result.joint_zero_ticks
         self._homing_error = None
+        self._show_homed_zero()
         if self.homing_state_file:
             save_home_state(self.homing_state_file, self.servo_id, result, cfg)
         message = (f"homed: stop at tick {result.stop_ticks}, joint zero {result.joint_zero_ticks:.1f} ticks "
