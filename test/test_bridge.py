@@ -121,6 +121,22 @@ def test_clock_follows_the_real_time_factor_and_stamps_everything(bridge):
     assert probe.data["state"][-1].name == ["fence"] and probe.data["state"][-1].position[0] == 0.0
 
 
+def test_a_distorting_lens_is_published_in_camera_info(bridge, tmp_path):
+    """The sim file's camera.distortion (plumb_bob k1, k2, p1, p2, k3) reaches camera/camera_info d, which is
+    all a vision node learns of the lens (test_node_vision_lens takes it from there)."""
+    import yaml
+    doc = yaml.safe_load((REPO_ROOT / "config" / "sim_sensor_based.yaml").read_text())
+    lens = [-0.2, 0.05, 0.0012, -0.0008, 0.001]
+    doc["/**"]["ros__parameters"]["sim"]["camera"]["distortion"] = lens
+    sim_file = tmp_path / "sim_lens.yaml"
+    sim_file.write_text(yaml.safe_dump(doc))
+    _proc, probe = bridge(sim_file=str(sim_file), real_time_factor=4.0)
+    wait_for(lambda: probe.data["info"] and probe.data["image"], TIMEOUT, "camera frames and their info")
+    info = probe.data["info"][-1]
+    assert info.distortion_model == "plumb_bob" and list(info.d) == lens
+    assert info.k[0] == 1000.0 and (info.width, info.height) == (640, 480)
+
+
 def test_as_fast_as_possible_runs_faster_than_real_time(bridge):
     _proc, probe = bridge(real_time_factor=0.0, lockstep="false")
     t0, w0 = probe.sim_time(), time.monotonic()
