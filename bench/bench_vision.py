@@ -78,6 +78,12 @@ LENSES = {"barrel k1=-0.20": (-0.2, 0.05, 0.0012, -0.0008, 0.0),
           "pincushion k1=+0.20": (0.2, -0.03, -0.001, 0.0005, 0.0)}
 
 
+def _shown(path: Path) -> Path:
+    """``path`` relative to the repository when inside it (an --out elsewhere failed after writing)."""
+    path = Path(path).resolve()
+    return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+
+
 def lens_campaign(args) -> int:
     """Pose error over the view through a distorting lens, with and without undistortion (see the docstring)."""
     from sim_bridge.camera import CameraModel as SimCamera
@@ -168,7 +174,7 @@ def lens_campaign(args) -> int:
                                "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                                            "load_average_1min_at_end": os.getloadavg()[0]},
                                "rows": rows}, indent=2) + "\n")
-    print(f"written {out.relative_to(ROOT)}")
+    print(f"written {_shown(out)}")
     return 0
 
 
@@ -245,7 +251,7 @@ def main(argv=None) -> int:
         "seed": args.seed, "machine": {"python": platform.python_version(), "processor": platform.machine(),
                                        "cpus": os.cpu_count(), "load_average_1min_at_end": os.getloadavg()[0]},
         "parts": rows, "total": total, "targets": targets, "targets_met": bool(met)}, indent=2) + "\n")
-    print(f"written {args.out.relative_to(ROOT)}")
+    print(f"written {_shown(args.out)}")
     return 0
 
 
