@@ -75,6 +75,10 @@ def test_the_check_against_the_cell():
     assert not ok and "+7.0%" in text and "belt.speed" in text
     ok, _ = belt_speed_check(feed(BeltSpeedMonitor(), *track(rng, 0.0515)), 0.05)
     assert ok
+    ok, text = belt_speed_check(feed(BeltSpeedMonitor(), *track(rng, 0.0465)), 0.05)   # a slow belt warns too
+    assert not ok and "-7.0%" in text
+    ok, _ = belt_speed_check(feed(BeltSpeedMonitor(), *track(rng, 0.0485)), 0.05)
+    assert ok
     assert belt_speed_check(None, 0.05)[0]
     with pytest.raises(ValueError):
         belt_speed_check(est, 0.0)
