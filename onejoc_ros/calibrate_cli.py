@@ -1,7 +1,9 @@
-"""onejoc-calibrate: the camera's intrinsics and its pose over the belt, from checkerboard images.
+"""onejoc-calibrate: the camera's intrinsics and its pose over the belt, from checkerboard or ChArUco images.
 
-    onejoc-calibrate intrinsics IMAGES... [--board 9x6] [--square 0.02] [-o camera_info.yaml] [--name camera]
-        Views of the board held at different tilts (15-40 deg) over the whole image. Writes a camera_info
+    onejoc-calibrate intrinsics IMAGES... [--board 9x6] [--square 0.02] [--charuco DICT [--marker M]]
+                                [-o camera_info.yaml] [--name camera]
+        Views of the board (a checkerboard, or a ChArUco board with --charuco: its markers name the corners,
+        so a view may show part of it) held at different tilts (15-40 deg) over the whole image. Writes a camera_info
         YAML in the camera_calibration_parsers format (a ROS camera driver's ``camera_info_url``) and prints
         the RMS reprojection error. Exits 1 when it is above --max-error (0.5 px).
     onejoc-calibrate extrinsics IMAGE --camera-info camera_info.yaml --board-x X --board-y Y [--board-yaw DEG]
@@ -43,7 +45,7 @@ def _read(path: str):
 
 
 def _board(args) -> BoardSpec:
-    return BoardSpec.parse(args.board, args.square)
+    return BoardSpec.parse(args.board, args.square, getattr(args, "charuco", ""), getattr(args, "marker", None))
 
 
 def run_intrinsics(args) -> int:
@@ -103,7 +105,12 @@ def build_parser() -> argparse.ArgumentParser:
     board_args(p)
     p.add_argument("-o", "--output", default="camera_info.yaml", help="camera_info YAML to write")
     p.add_argument("--name", default="camera", help="camera_name in the YAML")
-    p.add_argument("--min-views", type=int, default=5, help="views with a whole board needed (default 5)")
+    p.add_argument("--charuco", default="", metavar="DICT",
+                   help="a ChArUco board with markers from this OpenCV dictionary (e.g. DICT_5X5_100); --board "
+                        "counts its inner corners as for a checkerboard (9x6: 10 x 7 squares)")
+    p.add_argument("--marker", type=float, default=None, help="ChArUco marker side, m (default 0.75 x --square)")
+    p.add_argument("--min-views", type=int, default=5,
+                   help="views with the board found (a whole checkerboard, or 8 ChArUco corners) needed (default 5)")
     p.add_argument("--max-error", type=float, default=0.5, help="exit 1 above this RMS error, px (default 0.5)")
     p.set_defaults(handler=run_intrinsics)
 

@@ -10,7 +10,8 @@ squares alternate from there; around them a white margin of one square. Inner co
 Drawing: each pixel centre is undistorted to its ray (Newton's method, :func:`undistort_normalised`), the ray
 is cut with the board plane and the pattern is evaluated there with a pixel-wide box filter per board axis
 (the product of the two filtered square waves: symmetric about every corner, so the corners carry no bias),
-then the camera blur and noise of the camera configuration.
+then the camera blur and noise of the camera configuration. A :class:`Charuco` board is OpenCV's own print
+(``cv2.aruco.CharucoBoard.generateImage``, 64 px a square) sampled bilinearly at 4 x 4 points of each pixel.
 No import of the vision code: the calibration commands are tested against this drawing.
 """
 from __future__ import annotations
@@ -42,6 +43,35 @@ class Checkerboard:
         """The inner corners (rows*cols, 3) in the board frame, row by row (OpenCV's order)."""
         j, i = np.mgrid[0:self.rows, 0:self.cols]
         return np.c_[i.ravel() * self.square, j.ravel() * self.square, np.zeros(i.size)]
+
+
+@dataclass(frozen=True)
+class Charuco(Checkerboard):
+    """A ChArUco board: the checkerboard of ``cols`` x ``rows`` inner corners (``cols + 1`` x ``rows + 1``
+    squares) with ArUco markers of side ``marker`` m from OpenCV's predefined ``dictionary`` in its white
+    squares, as ``cv2.aruco.CharucoBoard.generateImage`` prints it. Board frame as the checkerboard's; the
+    print's rows run along -y (OpenCV's board frame has z into the board), so OpenCV's ChArUco corner id
+    ``i + cols j`` is the inner corner (i, rows - 1 - j) here (:meth:`corner_ids`)."""
+
+    marker: float = 0.015
+    dictionary: str = "DICT_5X5_100"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0 < self.marker < self.square:
+            raise ValueError(f"ChArUco marker must be smaller than the square, got {self.marker} m")
+
+    def corner_ids(self) -> np.ndarray:
+        """OpenCV's ChArUco corner id of each of :meth:`corners` (row by row here)."""
+        j, i = np.mgrid[0:self.rows, 0:self.cols]
+        return (i + self.cols * (self.rows - 1 - j)).ravel()
+
+    def texture(self, px_per_square: int = 64) -> np.ndarray:
+        """The printed board (uint8: 0 black, 255 white), one white square of margin all round."""
+        d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        b = cv2.aruco.CharucoBoard((self.cols + 1, self.rows + 1), self.square, self.marker, d)
+        p = int(px_per_square)
+        return b.generateImage(((self.cols + 3) * p, (self.rows + 3) * p), marginSize=p, borderBits=1)
 
 
 def camera_from_belt(cfg: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -125,6 +155,8 @@ def render_board(cfg: CameraConfig, board: Checkerboard, rotation: np.ndarray, t
         sign = 1.0 - 2.0 * (np.floor(g).astype(np.int64) & 1)
         return sign * np.clip(2.0 * dist_px, 0.0, 1.0)
 
+    if isinstance(board, Charuco):
+        return _finish(cfg, _charuco_levels(board, gx, gy, hit, white, black, background), rng)
     v = wave(gx) * wave(gy)                              # +1 black (i + j even), -1 white
     on_board = hit & (gx >= -1.0) & (gx <= board.cols) & (gy >= -1.0) & (gy <= board.rows)
     margin = hit & (gx >= -2.0) & (gx <= board.cols + 1) & (gy >= -2.0) & (gy <= board.rows + 1)
@@ -132,6 +164,37 @@ def render_board(cfg: CameraConfig, board: Checkerboard, rotation: np.ndarray, t
     img[margin] = white
     mid, amp = 0.5 * (white + black), 0.5 * (white - black)
     img = np.where(on_board, mid - amp * v, img)
+    return _finish(cfg, img, rng)
+
+
+def _charuco_levels(board: Charuco, gx: np.ndarray, gy: np.ndarray, hit: np.ndarray, white: float, black: float,
+                    background: float, px_per_square: int = 64, sub: int = 4) -> np.ndarray:
+    """Grey levels of a ChArUco board from each pixel's board coordinates (in squares): the printed texture
+    averaged over ``sub`` x ``sub`` points of the pixel (placed by the local derivatives of the coordinates),
+    each sampled bilinearly; the plate (board and margin) white, beyond it the background."""
+    tex = board.texture(px_per_square).astype(np.float32)
+    p = float(px_per_square)
+    d = [(np.gradient(g, axis=1), np.gradient(g, axis=0)) for g in (gx, gy)]
+    acc = np.zeros(gx.shape)
+    offsets = (np.arange(sub) + 0.5) / sub - 0.5
+    for ou in offsets:
+        for ov in offsets:
+            sx = gx + ou * d[0][0] + ov * d[0][1]
+            sy = gy + ou * d[1][0] + ov * d[1][1]
+            # texture pixel centres: edge coordinate (margin + squares from the board's edge) minus half a
+            # pixel; the print's rows run down the board's -y (its z is out of the face: a print seen face on
+            # has its x to the right and y up)
+            mx = ((sx + 2.0) * p - 0.5).astype(np.float32)
+            my = ((board.rows + 1 - sy) * p - 0.5).astype(np.float32)
+            acc += cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=255.0)
+    acc /= sub * sub
+    img = black + (white - black) * acc / 255.0
+    plate = hit & (gx >= -2.0) & (gx <= board.cols + 1) & (gy >= -2.0) & (gy <= board.rows + 1)
+    return np.where(plate, img, float(background))
+
+
+def _finish(cfg: CameraConfig, img: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+    """The camera's blur and noise, then 8 bits."""
     if cfg.blur_sigma > 0:
         k = 2 * max(1, int(round(3 * cfg.blur_sigma))) + 1
         img = cv2.GaussianBlur(img, (k, k), cfg.blur_sigma, borderType=cv2.BORDER_REPLICATE)
@@ -141,4 +204,4 @@ def render_board(cfg: CameraConfig, board: Checkerboard, rotation: np.ndarray, t
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
-__all__ = ["Checkerboard", "board_on_belt", "camera_from_belt", "random_board_views", "render_board"]
+__all__ = ["Charuco", "Checkerboard", "board_on_belt", "camera_from_belt", "random_board_views", "render_board"]

@@ -1,12 +1,15 @@
-"""Camera calibration from checkerboard images (OpenCV): the intrinsics and the camera's pose over the belt.
+"""Camera calibration from checkerboard or ChArUco images (OpenCV): the intrinsics and the camera's pose over
+the belt.
 
 - :func:`find_board`: the inner corners of a checkerboard (sub-pixel), in a canonical order: row by row from
   the corner next to the board's black corner square, the board's x axis along a row, seen face on. OpenCV's
   detector may return the grid mirrored or turned by 180 degrees; the handedness in the image and the colour
   of the square diagonally outside the first corner fix it (a board with ``cols + rows`` odd has no 180-degree
   colour symmetry, so the order - and the board's place on the belt - is unique).
+- :func:`find_charuco`: a ChArUco board's corners (``cv2.aruco.CharucoDetector``), each named by its
+  markers, so a view that shows only part of the board counts (at least 8 corners, not on one line).
 - :func:`calibrate_intrinsics`: ``cv2.calibrateCamera`` (plumb_bob k1, k2, p1, p2, k3) over many views of
-  the board at different tilts, with the RMS reprojection error; :func:`camera_info_yaml` writes it in the
+  the board (either kind) at different tilts, with the RMS reprojection error; :func:`camera_info_yaml` writes it in the
   camera_calibration_parsers format ROS camera drivers read (``camera_info_url``).
 - :func:`estimate_extrinsics`: from one image of the board lying flat on the belt, its origin corner at a
   known belt point and yaw, ``cv2.solvePnP`` (IPPE for planar targets, refined by Levenberg-Marquardt) gives
@@ -38,26 +41,56 @@ class CalibrationError(ValueError):
 
 @dataclass(frozen=True)
 class BoardSpec:
-    """A printed checkerboard: ``cols`` x ``rows`` inner corners, squares of ``square`` m."""
+    """A printed checkerboard: ``cols`` x ``rows`` inner corners, squares of ``square`` m. With ``charuco``
+    (an OpenCV ArUco dictionary name, e.g. ``DICT_5X5_100``) a ChArUco board: the same checkerboard
+    (``cols + 1`` x ``rows + 1`` squares) with markers of side ``marker`` m in its white squares, as
+    ``cv2.aruco.CharucoBoard`` prints it (its markers name each corner, so a partly seen board counts)."""
 
     cols: int = 9
     rows: int = 6
     square: float = 0.02
+    charuco: str = ""
+    marker: float = 0.0
 
     def __post_init__(self) -> None:
         if self.cols < 3 or self.rows < 3:
             raise CalibrationError(f"checkerboard needs at least 3 x 3 inner corners, got {self.cols} x {self.rows}")
         if not (self.square > 0 and math.isfinite(self.square)):
             raise CalibrationError(f"checkerboard square must be a positive length in m, got {self.square}")
+        if self.charuco:
+            if not (str(self.charuco).startswith("DICT_") and hasattr(cv2.aruco, str(self.charuco))):
+                names = ", ".join(n for n in dir(cv2.aruco) if n.startswith("DICT_") and "APRILTAG" not in n)
+                raise CalibrationError(f"unknown ArUco dictionary {self.charuco!r} (one of {names})")
+            if not 0 < self.marker < self.square:
+                raise CalibrationError(f"ChArUco marker side must be between 0 and the square "
+                                       f"({self.square} m), got {self.marker}")
+            size = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.charuco)).bytesList.shape[0]
+            needed = (self.cols + 1) * (self.rows + 1) // 2
+            if needed > size:
+                raise CalibrationError(f"a {self.cols}x{self.rows} ChArUco board needs {needed} markers, "
+                                       f"{self.charuco} has {size}")
+
+    @property
+    def name(self) -> str:
+        return f"{self.cols}x{self.rows} " + ("ChArUco board" if self.charuco else "checkerboard")
 
     @classmethod
-    def parse(cls, text: str, square: float) -> "BoardSpec":
-        """From ``"9x6"`` (inner corners along a row x rows) and the square size in m."""
+    def parse(cls, text: str, square: float, charuco: str = "", marker: float | None = None) -> "BoardSpec":
+        """From ``"9x6"`` (inner corners along a row x rows), the square size in m and, for a ChArUco board,
+        the dictionary name and the marker side (default 0.75 of the square)."""
         try:
             cols, rows = (int(v) for v in str(text).lower().split("x"))
         except ValueError as exc:
             raise CalibrationError(f"board size must look like 9x6 (inner corners), got {text!r}") from exc
-        return cls(cols, rows, float(square))
+        square = float(square)
+        if charuco and marker is None:
+            marker = 0.75 * square
+        return cls(cols, rows, square, str(charuco or ""), float(marker or 0.0))
+
+    def charuco_board(self):
+        """The ``cv2.aruco.CharucoBoard`` of a ChArUco spec."""
+        d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.charuco))
+        return cv2.aruco.CharucoBoard((self.cols + 1, self.rows + 1), self.square, self.marker, d)
 
     def object_points(self) -> np.ndarray:
         """Inner corners (rows*cols, 3) in the board frame (z = 0), row by row."""
@@ -105,6 +138,27 @@ def find_board(image: np.ndarray, board: BoardSpec) -> np.ndarray | None:
     return grid.reshape(-1, 2)
 
 
+#: corners a ChArUco view needs to count (over at least two rows and two columns: not on one line)
+MIN_CHARUCO_CORNERS = 8
+
+
+def find_charuco(image: np.ndarray, board: BoardSpec) -> tuple[np.ndarray, np.ndarray] | None:
+    """A ChArUco board's corners seen in the image: (pixels (N, 2), their board points (N, 3) in OpenCV's
+    ChArUco frame), or None when fewer than :data:`MIN_CHARUCO_CORNERS` (or all on one line) are found."""
+    if not board.charuco:
+        raise CalibrationError("find_charuco needs a ChArUco board spec (charuco = the dictionary)")
+    gray = _gray(image)
+    b = board.charuco_board()
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(b).detectBoard(gray)
+    if corners is None or ids is None or len(ids) < MIN_CHARUCO_CORNERS:
+        return None
+    ids = np.ravel(ids).astype(int)
+    if len(set(ids % board.cols)) < 2 or len(set(ids // board.cols)) < 2:
+        return None
+    obj = np.asarray(b.getChessboardCorners(), dtype=np.float64)[ids]
+    return np.asarray(corners, dtype=np.float64).reshape(-1, 2), obj
+
+
 @dataclass(frozen=True)
 class Intrinsics:
     """A calibrated camera: ``k`` row-major 3x3, plumb_bob ``d``, image size, reprojection errors (px)."""
@@ -136,15 +190,19 @@ def calibrate_intrinsics(images: Sequence[np.ndarray], board: BoardSpec,
         elif gray.shape[::-1] != size:
             raise CalibrationError(f"{name} is {gray.shape[1]} x {gray.shape[0]}, the first image "
                                    f"{size[0]} x {size[1]}: all images must come from one camera mode")
-        corners = find_board(gray, board)
+        if board.charuco:
+            found = find_charuco(gray, board)
+            corners, view_obj = (None, None) if found is None else found
+        else:
+            corners, view_obj = find_board(gray, board), obj
         if corners is None:
             skipped.append(name)
             continue
-        obj_pts.append(obj)
+        obj_pts.append(np.asarray(view_obj, dtype=np.float32))
         img_pts.append(corners.astype(np.float32).reshape(-1, 1, 2))
         used.append(name)
     if len(used) < min_views:
-        raise CalibrationError(f"the {board.cols}x{board.rows} board was found in {len(used)} of {len(names)} "
+        raise CalibrationError(f"the {board.name} was found in {len(used)} of {len(names)} "
                                f"images; at least {min_views} views at different tilts are needed")
     k0 = np.array([[size[0], 0.0, 0.5 * (size[0] - 1)], [0.0, size[0], 0.5 * (size[1] - 1)], [0.0, 0.0, 1.0]])
     rms, k, d, rvecs, tvecs = cv2.calibrateCamera(
@@ -272,6 +330,9 @@ def estimate_extrinsics(image: np.ndarray, board: BoardSpec, k: Sequence[float],
     """The camera pose over the belt from one image of ``board`` lying face up on the belt, its origin corner
     (the inner corner next to the black corner square) at belt (board_x, board_y), its x axis (along the
     rows of ``cols`` corners) at ``board_yaw`` from the belt's x axis."""
+    if board.charuco:
+        raise CalibrationError("extrinsics takes a plain checkerboard (its origin corner is the one laid at "
+                               "the measured place), not a ChArUco board")
     if not all(math.isfinite(v) for v in (board_x, board_y, board_yaw)):
         raise CalibrationError(f"the board's place on the belt must be finite numbers, got x {board_x}, "
                                f"y {board_y}, yaw {board_yaw}")
@@ -323,5 +384,5 @@ def vision_params_yaml(ext: Extrinsics, node: str = "vision_node") -> str:
 
 
 __all__ = ["BoardSpec", "CalibrationError", "CameraError", "CameraInfoFile", "Extrinsics", "Intrinsics",
-           "calibrate_intrinsics", "camera_info_yaml", "estimate_extrinsics", "find_board", "load_camera_info_yaml",
-           "vision_params_yaml"]
+           "MIN_CHARUCO_CORNERS", "calibrate_intrinsics", "camera_info_yaml", "estimate_extrinsics", "find_board",
+           "find_charuco", "load_camera_info_yaml", "vision_params_yaml"]
