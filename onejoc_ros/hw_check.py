@@ -138,14 +138,21 @@ def check_servo(port: str, servo_id: int, baud: int, cell, joint_zero_ticks: flo
                 "" if fits else f"move joint_zero (now tick {joint_zero_ticks:.0f}) or the horn so the range fits "
                                 f"0..4095 (home the fence: docs/hardware.md)")
         pmin, pmax = (b.read_register(addr, 4, "read of position limit", check=False) for addr in (52, 48))
-        rep.add("position limits", f"[{pmin}, {pmax}] ticks", OK if (pmin, pmax) == (t_lo, t_hi) else WARN,
-                "" if (pmin, pmax) == (t_lo, t_hi) else f"the driver sets them to [{t_lo}, {t_hi}] when it connects")
         vlim = b.read_register(44, 4, "read of velocity limit", check=False) * RAD_S_PER_VELOCITY_UNIT
         rep.add("velocity limit", f"{vlim:.2f} rad/s (cell {fe.max_speed:.2f})", OK if vlim >= fe.max_speed else FAIL,
                 "" if vlim >= fe.max_speed else
                 f"raise Velocity Limit(44) to >= {math.ceil(fe.max_speed / RAD_S_PER_VELOCITY_UNIT)}")
         present = b.read_register(132, 4, "read of present position", signed=True, check=False)
         q = ticks_to_joint(present, joint_zero_ticks, joint_direction)
+        # the servo refuses goals beyond its own limits (Data Limit Error): the motion test's must lie inside
+        blocked = [goal for _, goal in _motion_targets(present, q, fe, joint_direction)
+                   if goal is not None and not pmin <= goal <= pmax]
+        verdict = OK if (pmin, pmax) == (t_lo, t_hi) else FAIL if blocked and move else WARN
+        rep.add("position limits", f"[{pmin}, {pmax}] ticks", verdict,
+                "" if verdict == OK else f"the driver sets them to [{t_lo}, {t_hi}] when it connects"
+                + (f"; the motion test's goal {blocked[0]} lies outside them: set Min/Max Position Limit(52/48) "
+                   f"to [{t_lo}, {t_hi}] (Dynamixel Wizard), or run the driver once, then check again"
+                   if verdict == FAIL else ""))
         inside = fe.angle_min <= q <= fe.angle_max
         rep.add("fence position", f"{q:.4f} rad ({math.degrees(q):.1f} deg, tick {present})", OK if inside else FAIL,
                 "" if inside else "move the fence into the range by hand (torque off), or check joint_zero and "
@@ -167,17 +174,25 @@ def check_servo(port: str, servo_id: int, baud: int, cell, joint_zero_ticks: flo
     return rep
 
 
+def _motion_targets(start: int, q: float, fe, joint_direction: int) -> list[tuple[str, int | None]]:
+    """The motion test's goals in ticks: +5 and -5 deg in the joint frame (None where that would leave the
+    joint range), then back to the start."""
+    steps = int(round(MOVE / RAD_PER_TICK))
+    targets: list[tuple[str, int | None]] = []
+    for sign in (1, -1):
+        inside = fe.angle_min <= q + sign * MOVE <= fe.angle_max
+        targets.append((f"move {sign * 5:+d} deg", start + joint_direction * sign * steps if inside else None))
+    return targets + [("move back", start)]
+
+
 def _motion_test(b: DynamixelBackend, rep: Report, start: int, q: float, fe, joint_direction: int, mode: int,
                  sleep, clock) -> None:
-    steps = int(round(MOVE / RAD_PER_TICK))
     targets = []
-    for sign in (1, -1):                 # +5 and -5 deg in the joint frame, where the range allows
-        qq = q + sign * MOVE
-        if fe.angle_min <= qq <= fe.angle_max:
-            targets.append((f"move {sign * 5:+d} deg", start + joint_direction * sign * steps))
+    for what, goal in _motion_targets(start, q, fe, joint_direction):
+        if goal is None:
+            rep.add(what, "skipped: would leave the joint range", WARN)
         else:
-            rep.add(f"move {sign * 5:+d} deg", "skipped: would leave the joint range", WARN)
-    targets.append(("move back", start))
+            targets.append((what, goal))
     b.write_register(64, 1, 0, "torque off")
     if mode != 3:
         b.write_register(11, 1, 3, "position control mode")

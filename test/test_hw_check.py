@@ -95,6 +95,15 @@ def test_limits_against_the_cell(make_servo, capsys):
     emu2 = make_servo()
     code, out = run(capsys, "--port", emu2.port_name, "--joint-zero", "0.5")
     assert code == 1 and "so the range fits 0..4095" in out
+    # the servo's own position limits would refuse the -5 deg goal (Data Limit Error): refused before moving
+    emu3 = make_servo()
+    p = emu3.register("present_position")
+    emu3.servo(1).values["min_position_limit"], emu3.servo(1).values["max_position_limit"] = p - 20, p + 100
+    code, out = run(capsys, "--port", emu3.port_name)
+    assert code == 1 and f"goal {p - round(math.radians(5) / TICK)} lies outside them" in out
+    assert "nothing was moved" in out and emu3.goal_writes == []
+    code, out = run(capsys, "--port", emu3.port_name, "--no-move")       # no motion test: only a warning
+    assert code == 0, out
 
 
 def test_old_firmware_is_refused_and_a_wrong_mode_is_restored(make_servo, capsys):
