@@ -52,3 +52,29 @@ def test_distorted_frames_give_accurate_poses_and_the_belt_speed(ros_context, ma
         assert "+20" in status.message
     finally:
         h.close()
+
+
+def test_a_lens_model_it_cannot_undo_is_named_and_no_pose_is_published(ros_context, make_node):
+    """A CameraInfo with a fisheye (equidistant) lens: every frame is ignored, the diagnostics say why."""
+    class FisheyeHarness(Harness):
+        def _publish(self) -> None:
+            if self.frame is not None:
+                i = SimCamera(LENS).info()
+                self.info_pub.publish(CameraInfo(width=i.width, height=i.height, distortion_model="equidistant",
+                                                 d=[0.1, 0.01, 0.0, 0.0], k=list(i.k)))
+                self.image_pub.publish(self.frame)
+
+    h = FisheyeHarness(ros_context, make_node)
+    try:
+        outline = load_outline(resolve_config_path("parts/right_triangle.yaml"))
+        h.show(SimCamera(LENS, seed=2).render([part_polygon(outline.vertices, 0.15, 0.1, 0.3)]), Time(sec=5))
+
+        def named():
+            return [s for s in h.diagnostics if s.name == "vision_node: part pose"
+                    and {kv.key: kv.value for kv in s.values}.get("state") == "bad_camera_info"]
+        spin_until(h.executor, lambda: named(), TIMEOUT, "a bad_camera_info diagnostic")
+        detail = {kv.key: kv.value for kv in named()[-1].values}["detail"]
+        assert "'equidistant' is not supported" in detail and named()[-1].level == DiagnosticStatus.WARN
+        assert not h.poses
+    finally:
+        h.close()
