@@ -80,3 +80,27 @@ def test_a_failed_homing_on_start_is_not_retried_on_its_own(ros_context, make_no
         if h is not None:
             h.close()
         emu.stop()
+
+
+def test_a_state_file_that_cannot_be_written_is_named_and_the_zero_still_used(ros_context, make_node, tmp_path):
+    """homing.state_file under a path that is a file: homing succeeds, the driver runs with the zero and says
+    the file could not be written (it would be lost at the next restart), instead of dying in its timer."""
+    stops = ((TRUE_ZERO + STOP / TICK) * TICK, (TRUE_ZERO + STOP / TICK) * TICK + 4.0)
+    emu = DynamixelEmulator((1,), clock="wall", initial_positions_rad=((TRUE_ZERO - 0.7 / TICK) * TICK,),
+                            hard_stops_rad=stops).start()
+    (tmp_path / "not_a_folder").write_text("")
+    h = None
+    try:
+        h = Harness(ros_context, make_node, {
+            "backend": "dynamixel", "port": emu.port_name, "servo_id": 1, "joint_zero": math.pi,
+            "joint_direction": 1, "latency_timer": 0.1, "cell_file": "", **CELL, "diagnostics_period": 0.1,
+            "homing.on_start": True, "homing.stop_angle": STOP, "homing.speed": 1.0,
+            "homing.state_file": str(tmp_path / "not_a_folder" / "home.yaml")})
+        h.wait(lambda: h.joints, "joint_states after homing")
+        assert abs(h.position() - (-0.75)) < 3 * TICK                  # the homed zero, not pi
+        h.wait(lambda: any("cannot be written" in d.get("homing", "") for d in h.diag), "the state file named")
+        assert "lost at the next restart" in h.diag[-1]["homing"] and "not_a_folder" in h.diag[-1]["homing"]
+    finally:
+        if h is not None:
+            h.close()
+        emu.stop()

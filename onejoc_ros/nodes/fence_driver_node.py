@@ -350,6 +350,7 @@ class FenceDriverNode(Node):
                                 float_range=(0.05, 1.0))
         self.homed_zero_ticks: float | None = None
         self._homing_error: str | None = None
+        self._homing_warning: str | None = None       # homed, but the state file could not be written
         if self.homing_state_file and self.backend_name == "dynamixel":
             state = load_home_state(self.homing_state_file, self.servo_id, self.joint_direction)
             if state is not None:
@@ -401,12 +402,21 @@ class FenceDriverNode(Node):
             backend.close()
         self.homed_zero_ticks = result.joint_zero_ticks
         self._homing_error = None
+        self._homing_warning = None
         self._show_homed_zero()
-        if self.homing_state_file:
-            save_home_state(self.homing_state_file, self.servo_id, result, cfg)
         message = (f"homed: stop at tick {result.stop_ticks}, joint zero {result.joint_zero_ticks:.1f} ticks "
                    f"({result.joint_zero:.5f} rad) after {math.degrees(result.travel):.1f} deg in "
-                   f"{result.duration:.1f} s" + (f", kept in {self.homing_state_file}" if self.homing_state_file else ""))
+                   f"{result.duration:.1f} s")
+        if self.homing_state_file:
+            try:
+                save_home_state(self.homing_state_file, self.servo_id, result, cfg)
+            except OSError as exc:
+                # the zero is used now; only its survival across a restart is lost, and that is said
+                self._homing_warning = (f"homing.state_file {self.homing_state_file} cannot be written "
+                                        f"({exc.strerror or exc}): the zero is lost at the next restart")
+                self.get_logger().error(f"{message}, but {self._homing_warning}")
+                return False, f"{message}, but {self._homing_warning}"
+            message += f", kept in {self.homing_state_file}"
         self.get_logger().info(message)
         return True, message
 
@@ -466,6 +476,11 @@ class FenceDriverNode(Node):
                 values["velocity"] = f"{status.measured.velocity:.6f}"
             if self.controller is not None:
                 values.update(self.controller.backend.describe())
+        if self._homing_warning:
+            values["homing"] = self._homing_warning
+            if st.level < DiagnosticStatus.WARN:
+                st.level = DiagnosticStatus.WARN
+                st.message += f"; {self._homing_warning}"
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         self._publish(self.diag_pub, DiagnosticArray(header=_header(t), status=[st]))
 
