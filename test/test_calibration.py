@@ -128,7 +128,8 @@ def test_charuco_intrinsics_with_views_that_show_part_of_the_board(tmp_path, cap
     # bad ChArUco specs are named
     for args, match in ((["--charuco", "DICT_9X9_1"], "unknown ArUco dictionary 'DICT_9X9_1'"),
                         (["--charuco", "DICT_4X4_50", "--marker", "0.03"], "marker side must be between 0"),
-                        (["--charuco", "DICT_4X4_50", "--board", "11x8"], "needs 54 markers, DICT_4X4_50 has 50")):
+                        (["--charuco", "DICT_4X4_50", "--board", "11x8"], "needs 54 markers, DICT_4X4_50 has 50"),
+                        (["--marker", "0.015"], "give its dictionary too (--charuco)")):
         assert main(["intrinsics", paths[0], *args]) == 2
         assert match in capsys.readouterr().err
     with pytest.raises(CalibrationError, match="not a ChArUco board"):

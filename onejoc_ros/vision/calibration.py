@@ -57,6 +57,8 @@ class BoardSpec:
             raise CalibrationError(f"checkerboard needs at least 3 x 3 inner corners, got {self.cols} x {self.rows}")
         if not (self.square > 0 and math.isfinite(self.square)):
             raise CalibrationError(f"checkerboard square must be a positive length in m, got {self.square}")
+        if self.marker and not self.charuco:
+            raise CalibrationError("a marker size is for a ChArUco board: give its dictionary too (--charuco)")
         if self.charuco:
             if not (str(self.charuco).startswith("DICT_") and hasattr(cv2.aruco, str(self.charuco))):
                 names = ", ".join(n for n in dir(cv2.aruco) if n.startswith("DICT_") and "APRILTAG" not in n)
