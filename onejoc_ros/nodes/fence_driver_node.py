@@ -21,8 +21,8 @@ of the transition); the executor ends a feed on an e-stop, a fault or a watchdog
 Services (std_srvs/Trigger): ``fence/estop`` (stop at the acceleration limit and hold; latched) and
 ``fence/reset`` (leave the e-stop, or clear a fault: the servo is rebooted and configured again), ``fence/home``
 (dynamixel, fence not commanded: home on the hard stop at ``homing.stop_angle``, keep the joint zero in
-``homing.state_file``, which is read at start; ``homing.on_start`` homes before the first connection;
-onejoc_ros/fence/homing.py).
+``homing.state_file``, which is read at start, and show it as ``joint_zero``; ``homing.on_start`` homes before
+the first connection; onejoc_ros/fence/homing.py).
 Without a command for ``watchdog_timeout`` s the fence brakes and holds, and the next command resumes.
 A communication failure (no valid answer from the servo in time, a stale plant state) is logged and
 tolerated for up to ``comm_failures_to_fault`` - 1 consecutive cycles; the next one is a FAULT (a fault the
@@ -350,12 +350,27 @@ class FenceDriverNode(Node):
                                 float_range=(0.05, 1.0))
         self.homed_zero_ticks: float | None = None
         self._homing_error: str | None = None
+        self._homing_warning: str | None = None       # homed, but the state file could not be written
         if self.homing_state_file and self.backend_name == "dynamixel":
             state = load_home_state(self.homing_state_file, self.servo_id, self.joint_direction)
             if state is not None:
                 self.homed_zero_ticks = state.joint_zero_ticks
                 self.get_logger().info(f"joint zero {state.joint_zero_ticks:.1f} ticks from "
                                        f"{self.homing_state_file} (homed {state.homed_at})")
+                self._show_homed_zero()
+
+    def _show_homed_zero(self) -> None:
+        """The homed zero as the ``joint_zero`` parameter (what ``ros2 param get`` shows, in rad), so the
+        parameter is the zero the driver runs with; the state file keeps it across restarts."""
+        from rclpy.parameter import Parameter
+        from onejoc_ros.fence.homing import RAD_PER_TICK
+        rad = float(self.homed_zero_ticks) * RAD_PER_TICK
+        result = self.set_parameters([Parameter("joint_zero", value=rad)])[0]
+        if result.successful:
+            self.joint_zero = rad
+        else:
+            self.get_logger().warning(f"the homed joint zero {rad:.5f} rad cannot be shown as parameter "
+                                      f"joint_zero: {result.reason}")
 
     def _home(self) -> tuple[bool, str]:
         """Home on the hard stop (blocking, seconds), keep the zero (and write the state file)."""
@@ -387,11 +402,21 @@ class FenceDriverNode(Node):
             backend.close()
         self.homed_zero_ticks = result.joint_zero_ticks
         self._homing_error = None
-        if self.homing_state_file:
-            save_home_state(self.homing_state_file, self.servo_id, result, cfg)
+        self._homing_warning = None
+        self._show_homed_zero()
         message = (f"homed: stop at tick {result.stop_ticks}, joint zero {result.joint_zero_ticks:.1f} ticks "
                    f"({result.joint_zero:.5f} rad) after {math.degrees(result.travel):.1f} deg in "
-                   f"{result.duration:.1f} s" + (f", kept in {self.homing_state_file}" if self.homing_state_file else ""))
+                   f"{result.duration:.1f} s")
+        if self.homing_state_file:
+            try:
+                save_home_state(self.homing_state_file, self.servo_id, result, cfg)
+            except OSError as exc:
+                # the zero is used now; only its survival across a restart is lost, and that is said
+                self._homing_warning = (f"homing.state_file {self.homing_state_file} cannot be written "
+                                        f"({exc.strerror or exc}): the zero is lost at the next restart")
+                self.get_logger().error(f"{message}, but {self._homing_warning}")
+                return False, f"{message}, but {self._homing_warning}"
+            message += f", kept in {self.homing_state_file}"
         self.get_logger().info(message)
         return True, message
 
@@ -451,6 +476,11 @@ class FenceDriverNode(Node):
                 values["velocity"] = f"{status.measured.velocity:.6f}"
             if self.controller is not None:
                 values.update(self.controller.backend.describe())
+        if self._homing_warning:
+            values["homing"] = self._homing_warning
+            if st.level < DiagnosticStatus.WARN:
+                st.level = DiagnosticStatus.WARN
+                st.message += f"; {self._homing_warning}"
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         self._publish(self.diag_pub, DiagnosticArray(header=_header(t), status=[st]))
 
