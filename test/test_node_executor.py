@@ -368,13 +368,23 @@ def test_a_plan_request_the_planner_falls_silent_on_is_sent_again(rig):
 
 
 def test_a_goal_naming_a_bad_recipe_is_aborted_with_the_reason(rig):
-    _proc, _harness, client = rig()
+    """... and every goal's result, the refused one's and the run one's, is also on ``executor/feed_result``
+    (latched; what a bag records of action results)."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    _proc, harness, client = rig()
+    published = []
+    harness.node.create_subscription(ExecuteFeed.Result, "executor/feed_result", published.append, QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     result, _, status = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=5.0, recipe="recipes/nope.yaml"))
     assert not result.success and result.outcome == "aborted" and status == 6
     assert "recipe" in result.reason and "nope.yaml" in result.reason
+    wait_for(lambda: len(published) >= 1, WALL_TIMEOUT, "the first result on executor/feed_result")
+    assert published[0] == result
     # the executor is free again: a goal naming a part file runs (and times out: no part comes)
     result, _, _ = run_goal(client, ExecuteFeed.Goal(part_count=1, timeout=1.0, recipe="parts/trapezoid.yaml"))
     assert result.outcome == "timed_out" and result.parts_fed == 0 and list(result.part_types) == []
+    wait_for(lambda: len(published) >= 2, WALL_TIMEOUT, "the second result on executor/feed_result")
+    assert published[1] == result and len(published) == 2
 
 
 def test_no_part_times_out_in_simulated_time(rig):

@@ -1,7 +1,9 @@
-"""recorder_node: a bag written from a small publisher set-up, read back with another reader (mcap + mcap_ros2).
+"""recorder_node: a bag written from a small publisher set-up, read back with other readers than its writer.
 
 The writer is rosbags (rosbag2 format 9, MCAP storage); the reader is the mcap library with its ROS 2
-decoder, which knows nothing of the project's messages but the schema text stored in the bag.
+decoder, which knows nothing of the project's messages but the schema text stored in the bag, and rclpy's
+deserializer (rosidl's C type support) for the action result recorded from ``executor/feed_result``.
+The feed's own bag (``onejoc-feed --record``) is read back in test_e2e_feed.py.
 """
 from __future__ import annotations
 
@@ -19,7 +21,8 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
     from onejoc_interfaces.action import ExecuteFeed
     from onejoc_interfaces.msg import PartPose
     from rclpy.parameter import Parameter
-    from rclpy.qos import qos_profile_sensor_data
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import Image, JointState
 
     from onejoc_ros.nodes.recorder_node import RecorderNode
@@ -32,9 +35,16 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
     joint_pub = pub.create_publisher(JointState, "joint_states", 10)
     image_pub = pub.create_publisher(Image, "camera/image_raw", qos_profile_sensor_data)
     fb_pub = pub.create_publisher(ExecuteFeed.Impl.FeedbackMessage, "execute_feed/_action/feedback", 10)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    result_pub = pub.create_publisher(ExecuteFeed.Result, "executor/feed_result", latched)
+    sent_result = ExecuteFeed.Result(success=True, outcome="succeeded", code="fed", parts_fed=1, duration=12.5,
+                                     part_types=["right_triangle"])
+    sent_result.last_plan.mode, sent_result.last_plan.goal_radius = "sensor_based", 0.15
+    result_pub.publish(sent_result)      # before the recorder subscribed: latched, it still gets it
     other = pub.create_publisher(JointState, "not_recorded", 10)
     executor = make_executor(ros_context, [rec, pub])
-    wanted = {"/part/pose", "/joint_states", "/camera/image_raw", "/execute_feed/_action/feedback"}
+    wanted = {"/part/pose", "/joint_states", "/camera/image_raw", "/execute_feed/_action/feedback",
+              "/executor/feed_result"}
     try:
         spin_until(executor, lambda: wanted <= set(rec._subs) and pose_pub.get_subscription_count() > 0
                    and fb_pub.get_subscription_count() > 0 and image_pub.get_subscription_count() > 0
@@ -55,7 +65,8 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
             executor.spin_once(timeout_sec=0.01)
         spin_until(executor, lambda: rec.bag.counts.get("/part/pose", 0) == 5 and rec.bag.counts.get(
             "/joint_states", 0) == 5 and rec.bag.counts.get("/execute_feed/_action/feedback", 0) == 5
-            and rec.bag.counts.get("/camera/image_raw", 0) >= 1, TIMEOUT, "every message recorded")
+            and rec.bag.counts.get("/camera/image_raw", 0) >= 1 and rec.bag.counts.get("/executor/feed_result", 0)
+            == 1, TIMEOUT, "every message recorded")
     finally:
         executor.shutdown()
         rec.destroy_node()
@@ -64,8 +75,15 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
     assert meta["storage_identifier"] == "mcap"
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     assert counts == {"/part/pose": 5, "/joint_states": 5, "/execute_feed/_action/feedback": 5,
-                      "/camera/image_raw": 1}   # one image per image_period
-    assert meta["message_count"] == 16
+                      "/camera/image_raw": 1, "/executor/feed_result": 1}   # one image per image_period
+    assert meta["message_count"] == 17
+    # the publishers' offered QoS, as rosbag2 format 9 stores them (and ros2 bag play offers them again)
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+           for t in meta["topics_with_message_count"]}
+    assert [(q["reliability"], q["durability"]) for q in qos["/executor/feed_result"]] == [
+        ("reliable", "transient_local")]
+    assert [(q["reliability"], q["durability"]) for q in qos["/part/pose"]] == [("best_effort", "volatile")]
+    assert [(q["reliability"], q["durability"]) for q in qos["/joint_states"]] == [("reliable", "volatile")]
 
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -83,7 +101,9 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
         for schema, channel, message in make_reader(f).iter_messages():
             assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
             types[channel.topic] = schema.name
-            if "_" in schema.name.rsplit("/", 1)[-1]:
+            if schema.name == "onejoc_interfaces/action/ExecuteFeed_Result":   # rclpy's (rosidl's C) decoder
+                decoded = deserialize_message(message.data, ExecuteFeed.Result)
+            elif "_" in schema.name.rsplit("/", 1)[-1]:
                 decoded = store.deserialize_cdr(message.data, schema.name)
             else:
                 if schema.id not in decoders:
@@ -92,7 +112,8 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
             got.setdefault(channel.topic, []).append((message.log_time, decoded))
     assert types == {"/part/pose": "onejoc_interfaces/msg/PartPose", "/joint_states": "sensor_msgs/msg/JointState",
                      "/camera/image_raw": "sensor_msgs/msg/Image",
-                     "/execute_feed/_action/feedback": "onejoc_interfaces/action/ExecuteFeed_FeedbackMessage"}
+                     "/execute_feed/_action/feedback": "onejoc_interfaces/action/ExecuteFeed_FeedbackMessage",
+                     "/executor/feed_result": "onejoc_interfaces/action/ExecuteFeed_Result"}
     assert {t: len(v) for t, v in got.items()} == counts
     decoded_poses = [(m.x, m.y, m.theta) for _, m in got["/part/pose"]]
     assert decoded_poses == poses            # exactly the values sent, in order
@@ -100,6 +121,7 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
     assert [m.position[0] for _, m in got["/joint_states"]] == pytest.approx([0.1 * k for k in range(5)])
     assert [m.feedback.part_index for _, m in got["/execute_feed/_action/feedback"]] == list(range(5))
     assert bytes(got["/camera/image_raw"][0][1].data) == bytes(range(6))
+    assert got["/executor/feed_result"][0][1] == sent_result     # every field, the nested plan's too
     stamps = [t for _, v in got.items() for t, _ in v]
     assert all(s > 0 for s in stamps)
 

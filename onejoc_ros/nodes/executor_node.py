@@ -9,7 +9,8 @@ setpoints on ``fence/command`` (FenceCommand) stamped on the command grid, and a
 for a clock, the planner, cancels); the core's plan requests go to ``plan_feed`` / ``plan_sensorless`` through
 :class:`onejoc_ros.execution.plan_requests.PlanRequests` (each stage bounded by ``plan_timeout`` of wall time, the
 resends to a planner presumed gone) over the rclpy action clients, and their results come back as events; its
-feedback and result are the goal's; a cancel brakes the fence at the cell's acceleration limit and holds it.
+feedback and result are the goal's (each result also on ``executor/feed_result``, latched: bags record topics
+only); a cancel brakes the fence at the cell's acceleration limit and holds it.
 
 Recipes (docs/recipes.md): ``recipe_file`` (or a goal's ``recipe``) gives the part types; each part is fed as the
 type vision_node named, with that type's part in the plan request and its goal; an ``unknown`` part is let pass;
@@ -98,8 +99,11 @@ class ExecutorNode(Node):
         self.command_pub = self.create_publisher(
             FenceCommand, "fence/command", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE))
         # every plan the executor runs (first plan and replans), latched for late joiners (viz_node, bags)
-        self.plan_pub = self.create_publisher(PlanMsg, "executor/plan", QoSProfile(
-            depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+        latched = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                             durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+        self.plan_pub = self.create_publisher(PlanMsg, "executor/plan", latched)
+        # each goal's result as a topic too: rosbag2 records topics only (Jazzy has no action introspection)
+        self.result_pub = self.create_publisher(ExecuteFeed.Result, "executor/feed_result", latched)
         if self.get_parameter("use_sim_time").value:
             # a sim-time timer costs a second executor wake-up after each /clock message; a jump callback runs
             # inside the message's handling, the clock set (_on_timer sends what the command grid has due)
@@ -232,8 +236,10 @@ class ExecutorNode(Node):
         except ValueError as exc:            # RecipeError too
             self._goal_handle, self._done, self._busy = None, None, False
             goal_handle.abort()
-            return ExecuteFeed.Result(success=False, outcome="aborted", code=Reason.BAD_GOAL.value,
-                                      reason=f"recipe: {exc}" if isinstance(exc, RecipeError) else str(exc))
+            msg = ExecuteFeed.Result(success=False, outcome="aborted", code=Reason.BAD_GOAL.value,
+                                     reason=f"recipe: {exc}" if isinstance(exc, RecipeError) else str(exc))
+            self.result_pub.publish(msg)
+            return msg
         try:
             self.core.start(feed_goal, self.now(), time.monotonic())
             self._tick()
@@ -246,6 +252,7 @@ class ExecutorNode(Node):
                 msg.last_plan = plan_to_msg(result.last_plan, self.core.part)
             {"succeeded": goal_handle.succeed, "canceled": goal_handle.canceled}.get(result.outcome,
                                                                                     goal_handle.abort)()
+            self.result_pub.publish(msg)
             return msg
         finally:
             self._goal_handle, self._done = None, None

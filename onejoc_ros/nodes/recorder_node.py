@@ -3,9 +3,10 @@
 What ``ros2 bag record`` does, on the PyPI wheels that have no rosbag2: every 0.5 s (steady clock) it looks at
 the graph and subscribes, with raw (serialized CDR) subscriptions, to each wanted topic as soon as it has a
 publisher, with the publishers' reliability and durability (best effort if any publisher is best effort, so it
-matches every one). Messages are stamped with the node's clock: the simulated time under ``use_sim_time``
-(messages before the first /clock are not recorded). The bag is finished (MCAP summary, ``metadata.yaml``)
-when the node is destroyed (SIGINT from the stack runner).
+matches every one); the publishers' offered QoS go into ``metadata.yaml`` (what ``ros2 bag play`` offers
+again, e.g. transient local for the latched topics). Messages are stamped with the node's clock: the simulated
+time under ``use_sim_time`` (messages before the first /clock are not recorded). The bag is finished (MCAP
+summary, ``metadata.yaml``) when the node is destroyed (SIGINT from the stack runner).
 
 Parameters: ``output`` (bag folder, must not exist), ``topics`` (names; default :data:`DEFAULT_TOPICS`),
 ``all_topics`` (record every topic with a known type instead), ``image_period`` (s: at most one
@@ -26,20 +27,23 @@ from onejoc_ros.nodes.parameters import declare, run_node
 DEFAULT_TOPICS: tuple[str, ...] = (
     "/camera/image_raw", "/camera/camera_info", "/part/pose", "/part/present", "/part/settled", "/part/arrival",
     "/fence/command", "/joint_states", "/sim/ground_truth", "/sim/fence/state", "/viz/markers", "/executor/plan",
+    "/executor/feed_result", "/fence/status",
     "/execute_feed/_action/feedback", "/execute_feed/_action/status", "/plan_feed/_action/feedback",
     "/plan_feed/_action/status", "/plan_sensorless/_action/status", "/diagnostics", "/clock",
 )
 
 
 def message_class(msgtype: str) -> Any:
-    """The rclpy message class of a type name ``pkg/msg/Name`` or ``pkg/action/Name_FeedbackMessage``."""
+    """The rclpy message class of a type name ``pkg/msg/Name`` or ``pkg/action/Name_{Goal,Result,Feedback,
+    FeedbackMessage}`` (an action's feedback topic; ``executor/feed_result``)."""
     pkg, kind, name = msgtype.split("/")
     module = importlib.import_module(f"{pkg}.{kind}")
     if kind == "action":
-        for suffix, attr in (("_FeedbackMessage", "FeedbackMessage"), ("_Goal", "Goal"), ("_Result", "Result"),
-                             ("_Feedback", "Feedback")):
+        if name.endswith("_FeedbackMessage"):
+            return getattr(module, name[: -len("_FeedbackMessage")]).Impl.FeedbackMessage
+        for suffix in ("_Goal", "_Result", "_Feedback"):
             if name.endswith(suffix):
-                return getattr(getattr(module, name[: -len(suffix)]).Impl, attr)
+                return getattr(getattr(module, name[: -len(suffix)]), suffix[1:])
         raise ValueError(f"unsupported action type {msgtype}")
     return getattr(module, name)
 
@@ -120,6 +124,14 @@ class TopicTap(Node):
         self.take(topic, msgtype, now, data)
 
 
+def qos_dict(qos: QoSProfile) -> dict:
+    """An offered QoS profile (``get_publishers_info_by_topic``) as ``recording.bag.offered_qos`` takes it."""
+    d = {k: getattr(qos, k).name for k in ("history", "reliability", "durability", "liveliness")}
+    d.update({k: getattr(qos, k).nanoseconds for k in ("deadline", "lifespan", "liveliness_lease_duration")})
+    d.update(depth=qos.depth, avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+    return d
+
+
 class RecorderNode(TopicTap):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("recorder", **kwargs)
@@ -133,7 +145,8 @@ class RecorderNode(TopicTap):
         return self.bag.known(msgtype)
 
     def added(self, topic: str, msgtype: str) -> None:
-        self.bag.add_topic(topic, msgtype)
+        offered = [qos_dict(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+        self.bag.add_topic(topic, msgtype, offered)
 
     def take(self, topic: str, msgtype: str, stamp_ns: int, data: bytes) -> None:
         self.bag.write(topic, stamp_ns, data)
@@ -154,4 +167,4 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["DEFAULT_TOPICS", "RecorderNode", "TopicTap", "main", "message_class", "rclpy"]
+__all__ = ["DEFAULT_TOPICS", "RecorderNode", "TopicTap", "main", "message_class", "qos_dict", "rclpy"]

@@ -26,13 +26,22 @@ def _sections(text: str) -> list[str]:
     return re.split(r"^---\s*$", text, flags=re.MULTILINE)
 
 
+def _qualified(text: str, names: set[str]) -> str:
+    """An action section's field types of the package's own messages written ``pkg/Name`` (rosbags resolves a
+    bare name in the section's own namespace, ``pkg/action/Name``, where no such type is)."""
+    return re.sub(r"^(\s*)([A-Z]\w*)(?=(\[[^\]]*\])?\s)",
+                  lambda m: m.group(1) + (f"{PACKAGE}/{m.group(2)}" if m.group(2) in names else m.group(2)),
+                  text, flags=re.MULTILINE)
+
+
 def interface_definitions(root: Path = INTERFACES) -> dict[str, str]:
     """``pkg/msg/Name`` -> .msg text for the package's messages and its actions' derived messages."""
     out: dict[str, str] = {}
     for f in sorted((root / "msg").glob("*.msg")):
         out[f"{PACKAGE}/msg/{f.stem}"] = f.read_text()
+    names = {f.stem for f in (root / "msg").glob("*.msg")}
     for f in sorted((root / "action").glob("*.action")):
-        parts = _sections(f.read_text())
+        parts = [_qualified(t, names) for t in _sections(f.read_text())]
         if len(parts) != 3:
             raise BagError(f"{f}: an action needs goal, result and feedback sections")
         base = f"{PACKAGE}/action/{f.stem}"
@@ -57,6 +66,32 @@ def project_typestore():
     return store
 
 
+QOS_TIMES = ("deadline", "lifespan", "liveliness_lease_duration")
+
+
+def offered_qos(profiles: Iterable[dict]) -> list:
+    """rosbags ``Qos`` of the publishers' offered profiles, each a dict of policy names (``history``,
+    ``reliability``, ``durability``, ``liveliness``: the rmw names, any case), ``depth``, the times in ns
+    (``deadline``, ``lifespan``, ``liveliness_lease_duration``) and ``avoid_ros_namespace_conventions``: what
+    rosbag2 stores per topic (format 9: a list of maps, policies by name) and ``ros2 bag play`` offers again."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    def policy(enum, value: str):
+        try:
+            return enum[str(value).upper()]
+        except KeyError:
+            raise BagError(f"unknown QoS policy {value!r} ({enum.__name__})") from None
+    out = []
+    for p in profiles:
+        times = {k: QosTime(int(p[k]) // 10**9, int(p[k]) % 10**9) for k in QOS_TIMES}
+        out.append(Qos(history=policy(QosHistory, p["history"]), depth=int(p["depth"]),
+                       reliability=policy(QosReliability, p["reliability"]),
+                       durability=policy(QosDurability, p["durability"]),
+                       liveliness=policy(QosLiveliness, p["liveliness"]),
+                       avoid_ros_namespace_conventions=bool(p["avoid_ros_namespace_conventions"]), **times))
+    return out
+
+
 class BagWriter:
     """A rosbag2 bag (MCAP storage) being written: ``add_topic`` then ``write`` serialized messages."""
 
@@ -79,12 +114,14 @@ class BagWriter:
     def known(self, msgtype: str) -> bool:
         return msgtype in self.typestore.fielddefs
 
-    def add_topic(self, topic: str, msgtype: str) -> None:
+    def add_topic(self, topic: str, msgtype: str, qos: Iterable[dict] = ()) -> None:
+        """A topic of type ``msgtype``; ``qos``: its publishers' offered profiles (:func:`offered_qos`)."""
         if topic in self._connections:
             return
         if not self.known(msgtype):
             raise BagError(f"no message definition for {msgtype} (topic {topic})")
-        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.typestore,
+                                                               offered_qos_profiles=offered_qos(qos))
         self.counts[topic] = 0
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
@@ -109,4 +146,4 @@ class BagWriter:
         self.close()
 
 
-__all__ = ["BagError", "BagWriter", "interface_definitions", "project_typestore"]
+__all__ = ["BagError", "BagWriter", "interface_definitions", "offered_qos", "project_typestore"]
