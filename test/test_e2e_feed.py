@@ -41,9 +41,14 @@ CASES = [
 
 @pytest.mark.parametrize("mode, part, count, seed", CASES, ids=[f"{m}-{p.split('/')[-1][:-5]}" for m, p, _, _ in CASES])
 def test_every_part_ends_at_the_goal(tmp_path, mode, part, count, seed):
+    # the sensor-based feed is recorded too (onejoc-feed --record: recorder_node and viz_node join the stack)
+    record = str(tmp_path / "bag") if mode == "sensor_based" else None
     job = FeedJob(mode=mode, parts=count, seed=seed, part_file=part, out=tmp_path, rtf=3.0, timeout=150.0,
-                  echo=False, startup_timeout=90.0)
+                  echo=False, startup_timeout=90.0, record=record)
     summary = job.run()
+    if record is not None:
+        check_feed_bag(tmp_path / "bag", json.loads((tmp_path / "summary.json").read_text()),
+                       json.loads((tmp_path / "trace_1.json").read_text()))
     data = json.loads((tmp_path / "summary.json").read_text())
     assert data["summary"]["parts"] == count
     assert (tmp_path / "feed_1.png").stat().st_size > 0
@@ -90,3 +95,97 @@ def test_a_sensor_based_feed_falls_back_when_vision_is_lost(tmp_path):
     assert "vision lost" in log and part["plan"]["mode"] == "combined"
     assert abs(part["contact_radius"] - part["goal_radius"]) <= RADIUS_TOL and abs(part["contact_gap"]) <= CONTACT_TOL
     assert summary["succeeded"] == 1
+
+
+# what a recorded feed's bag holds (README "Bags"): topic -> type
+BAG_TOPICS = {
+    "/camera/image_raw": "sensor_msgs/msg/Image", "/part/pose": "onejoc_interfaces/msg/PartPose",
+    "/fence/command": "onejoc_interfaces/msg/FenceCommand", "/joint_states": "sensor_msgs/msg/JointState",
+    "/sim/ground_truth": "onejoc_interfaces/msg/PartPose", "/viz/markers": "visualization_msgs/msg/MarkerArray",
+    "/executor/plan": "onejoc_interfaces/msg/Plan", "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/execute_feed/_action/feedback": "onejoc_interfaces/action/ExecuteFeed_FeedbackMessage",
+    "/execute_feed/_action/status": "action_msgs/msg/GoalStatusArray",
+    "/executor/feed_result": "onejoc_interfaces/action/ExecuteFeed_Result", "/clock": "rosgraph_msgs/msg/Clock",
+}
+
+
+def check_feed_bag(bag, data, trace):
+    """The bag of a one-part feed, read by other readers than its writer (rosbags): the mcap library for the
+    file, mcap_ros2's decoder from the schemas stored in it, rclpy's (rosidl's C type support) for the action
+    types; metadata.yaml as rosbag2 (format 9) writes it. The plant's ground truth poses are the ones the feed's
+    own subscriber got (trace_1.json), bit for bit; the result on executor/feed_result is the goal's."""
+    import importlib
+
+    import yaml
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import deserialize_message
+
+    from ros_helpers import wait_for
+    wait_for(lambda: (bag / "metadata.yaml").is_file(), 10.0, "metadata.yaml")
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert_rosbag2_v9_metadata(info)
+    meta_counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    offered = {t["topic_metadata"]["name"]: {(q["reliability"], q["durability"]) for q in
+                                             t["topic_metadata"]["offered_qos_profiles"]}
+               for t in info["topics_with_message_count"]}
+    # what ros2 bag play offers again: the latched topics latched, the camera best effort
+    assert offered["/executor/plan"] == offered["/executor/feed_result"] == {("reliable", "transient_local")}
+    assert offered["/camera/image_raw"] == {("best_effort", "volatile")}
+    types, counts, truth, results = {}, {}, [], []
+    factory, decoders = DecoderFactory(), {}
+    with open(bag / info["relative_file_paths"][0], "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == "ros2"
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
+            types[channel.topic] = schema.name
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/sim/ground_truth":
+                if schema.id not in decoders:
+                    decoders[schema.id] = factory.decoder_for("cdr", schema)
+                m = decoders[schema.id](message.data)
+                truth.append((m.x, m.y, m.theta))
+            elif channel.topic == "/executor/feed_result":
+                pkg, _, name = schema.name.split("/")
+                action = getattr(importlib.import_module(f"{pkg}.action"), name.rsplit("_", 1)[0])
+                results.append(deserialize_message(message.data, action.Result))
+    assert counts == {t: n for t, n in meta_counts.items() if n} and sum(counts.values()) == info["message_count"]
+    assert {t: types.get(t) for t in BAG_TOPICS} == BAG_TOPICS
+    assert all(counts[t] >= 1 for t in BAG_TOPICS)
+    assert counts["/clock"] >= 100 and counts["/fence/command"] >= 100 and counts["/joint_states"] >= 100
+    # the ground truth as the feed's client received it: every pose of its trace is in the bag, exactly
+    sent = list(zip(trace["x"], trace["y"], trace["theta"]))
+    assert len(sent) >= 100 and set(sent) <= set(truth), (len(sent), len(set(sent) - set(truth)))
+    # the goal's result (action results travel as a service, which rosbag2 does not record in Jazzy)
+    part = data["parts"][0]
+    assert len(results) == 1
+    r = results[0]
+    assert (r.success, r.outcome, r.parts_fed, r.code) == (True, part["outcome"], 1, "fed")
+    assert tuple(p.type for p in r.last_plan.primitives) == tuple(part["plan_types"])
+
+
+def assert_rosbag2_v9_metadata(info):
+    """The keys and value shapes rosbag2's Jazzy YAML writer gives format 9 (rosbag2_storage/yaml.hpp: BagMetadata,
+    TopicInformation, TopicMetadata, FileInformation; qos.cpp: a QoS as a map, policies by name)."""
+    assert set(info) == {"version", "storage_identifier", "duration", "starting_time", "message_count",
+                         "topics_with_message_count", "compression_format", "compression_mode",
+                         "relative_file_paths", "files", "custom_data", "ros_distro"}
+    # ros_distro: the writer's name (rosbags writes "rosbags"; ros2 bag record writes $ROS_DISTRO): only shown
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap" and isinstance(info["ros_distro"], str)
+    assert set(info["duration"]) == {"nanoseconds"} and set(info["starting_time"]) == {"nanoseconds_since_epoch"}
+    assert info["compression_format"] == "" and info["compression_mode"] == ""
+    assert [f["path"] for f in info["files"]] == info["relative_file_paths"]
+    for f in info["files"]:
+        assert set(f) == {"path", "starting_time", "duration", "message_count"}
+    qos_keys = {"history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
+                "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
+    for t in info["topics_with_message_count"]:
+        assert set(t) == {"topic_metadata", "message_count"}
+        meta = t["topic_metadata"]
+        assert set(meta) == {"name", "type", "serialization_format", "offered_qos_profiles", "type_description_hash"}
+        assert meta["serialization_format"] == "cdr" and isinstance(meta["offered_qos_profiles"], list)
+        for q in meta["offered_qos_profiles"]:
+            assert set(q) == qos_keys and q["reliability"] in ("reliable", "best_effort")
+            assert q["durability"] in ("volatile", "transient_local")
+            assert set(q["deadline"]) == {"sec", "nsec"}
