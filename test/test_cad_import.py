@@ -1,4 +1,4 @@
-"""onejoc-part import: drawings written with the writer libraries (ezdxf; SVG text) and read back.
+"""onejoc-part import: drawings written with the writer libraries (ezdxf, svgwrite) and read back.
 
 Properties for seeded random drawings: outlines round-trip exactly, curves are within the chord tolerance of
 the true curve (Hausdorff distance to an exact or 1000x finer reference), units convert, the largest of
@@ -26,6 +26,16 @@ def _dxf(units: int = 4):
     doc = ezdxf.new("R2010")
     doc.header["$INSUNITS"] = units
     return doc, doc.modelspace()
+
+
+def _svg(path: Path, *shapes, size=("100%", "100%"), **attributes) -> Path:
+    """An SVG document written by svgwrite: ``shapes`` are functions of the drawing giving its elements."""
+    import svgwrite
+    dwg = svgwrite.Drawing(str(path), size=size, **attributes)
+    for shape in shapes:
+        dwg.add(shape(dwg))
+    dwg.save()
+    return path
 
 
 def _hausdorff(a: np.ndarray, b: np.ndarray) -> float:
@@ -121,9 +131,8 @@ def test_random_outlines_round_trip_through_dxf_and_svg(tmp_path):
         assert imp.part.center_of_mass == pytest.approx(want.center_of_mass, abs=1e-12)
         # SVG in millimetres (y down in the file)
         path = "M " + " L ".join(f"{float(x) * 1000!r},{float(-y) * 1000!r}" for x, y in v) + " Z"
-        s = tmp_path / f"p{i}.svg"
-        s.write_text(f'<svg xmlns="http://www.w3.org/2000/svg" width="500mm" height="500mm" '
-                     f'viewBox="0 0 500 500"><path d="{path}" fill="black"/></svg>')
+        s = _svg(tmp_path / f"p{i}.svg", lambda dwg: dwg.path(d=path, fill="black"), size=("500mm", "500mm"),
+                 viewBox="0 0 500 500")
         imp = import_drawing(s, origin="drawing")
         assert imp.part.vertices == pytest.approx(v, abs=1e-9)
 
@@ -228,9 +237,11 @@ def test_svg_arcs_beziers_transforms_and_units(tmp_path):
     # translated; the document is 100 mm wide with a viewBox in tenths of a millimetre
     d = ("M 0,0 L 550,0 A 50,50 0 0 1 600,50 L 600,400 L 100,400 C 60,400 0,300 0,200 Z "
          "M 400,200 a 30,30 0 1 0 60,0 a 30,30 0 1 0 -60,0 Z")
-    s = tmp_path / "plate.svg"
-    s.write_text('<svg xmlns="http://www.w3.org/2000/svg" width="100mm" height="60mm" viewBox="0 0 1000 600">'
-                 f'<g transform="translate(100,50)"><path d="{d}" fill-rule="evenodd"/></g></svg>')
+    def group(dwg):
+        g = dwg.g(transform="translate(100,50)")
+        g.add(dwg.path(d=d, fill_rule="evenodd"))
+        return g
+    s = _svg(tmp_path / "plate.svg", group, size=("100mm", "60mm"), viewBox="0 0 1000 600")
     tol = 1e-5
     imp = import_drawing(s, tolerance=tol, origin="drawing")
     v = imp.part.vertices
@@ -250,13 +261,39 @@ def test_svg_arcs_beziers_transforms_and_units(tmp_path):
 
 
 def test_svg_without_absolute_size_uses_units(tmp_path):
-    s = tmp_path / "tri.svg"
-    s.write_text('<svg xmlns="http://www.w3.org/2000/svg"><polygon points="0,0 60,0 0,40"/></svg>')
+    s = _svg(tmp_path / "tri.svg", lambda dwg: dwg.polygon(points=[(0, 0), (60, 0), (0, 40)]))   # width 100 %
     imp = import_drawing(s, units="mm", origin="drawing")
     assert sorted(map(tuple, np.round(imp.part.vertices * 1e3, 9))) == [(0, -40), (0, 0), (60, 0)]
     imp = import_drawing(s, origin="drawing")
     assert imp.part.vertices.max() == pytest.approx(60 * 0.0254 / 96)
     assert any("1/96 in" in n for n in imp.notes)
+
+
+def test_svg_shapes_several_contours_and_a_hole(tmp_path):
+    """A rect with a circle hole and a smaller ellipse beside it (svgwrite shapes, millimetres): the largest
+    contour is the outline, the ellipse is ignored with a note, the hole's area is out of the centre of mass."""
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        w, h = rng.uniform(40, 80), rng.uniform(30, 50)
+        r = rng.uniform(2, 0.2 * min(w, h))
+        cx, cy = rng.uniform(r + 1, w - r - 1), rng.uniform(r + 1, h - r - 1)
+        tol = 1e-5
+        s = _svg(tmp_path / "plate.svg", lambda dwg: dwg.rect(insert=(0, 0), size=(w, h)),
+                 lambda dwg: dwg.circle(center=(cx, cy), r=r),
+                 lambda dwg: dwg.ellipse(center=(w + 30, 10), r=(12, 6)),
+                 size=(f"{w + 50!r}mm", "60mm"), viewBox=f"0 0 {w + 50!r} 60")
+        imp = import_drawing(s, tolerance=tol, origin="drawing")
+        notes = " ".join(imp.notes)
+        assert "3 closed contours" in notes and "1 other contour(s) outside" in notes and "1 hole(s)" in notes
+        v = imp.part.vertices * 1e3
+        assert v.min(axis=0) == pytest.approx([0, -h], abs=1e-6) and v.max(axis=0) == pytest.approx([w, 0], abs=1e-6)
+        # centre of mass of the plate less the hole (y flipped: svg y down), within the chords' error: the hole's
+        # chords cut less than perimeter x tolerance of its area, which moves the centre by that over the area
+        # times the hole's distance (about 25 r times less than the hole itself moves it)
+        a_rect, a_hole = w * h, math.pi * r * r
+        want = (np.array([w / 2, -h / 2]) * a_rect - np.array([cx, -cy]) * a_hole) / (a_rect - a_hole)
+        bound = 2 * math.pi * r * tol * 1e3 * math.dist(want, (cx, -cy)) / (a_rect - a_hole)
+        assert np.asarray(imp.part.center_of_mass) * 1e3 == pytest.approx(want, abs=bound)   # mm
 
 
 def test_layer_selection_and_several_contours(tmp_path):
