@@ -172,3 +172,47 @@ def test_render_bag_draws_markers_image_and_plots(tmp_path):
     assert render_main([str(bag), "-o", str(out)]) == 0
     assert mpimg.imread(out).shape[1] > 800
     assert render_main([str(tmp_path / "missing_bag"), "-o", str(out)]) == 2
+
+
+def test_foxglove_layout_panels_read_recorded_topics_and_fields():
+    """config/foxglove/onejoc_feed_layout.json: an image, the markers in frame belt, fence angle and pose plots,
+    each on a topic the recorder records by default and (plots) on a field its message type has."""
+    import json
+    import re
+
+    from rosbags.interfaces import Nodetype
+
+    from onejoc_ros.nodes.recorder_node import DEFAULT_TOPICS
+    from onejoc_ros.recording.bag import project_typestore
+    layout = json.loads((REPO_ROOT / "config" / "foxglove" / "onejoc_feed_layout.json").read_text())
+    panels = layout["configById"]
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(layout["layout"])) == sorted(panels)      # every panel placed, none missing
+    kinds = {k.split("!")[0] for k in panels}
+    assert {"Image", "3D", "Plot"} <= kinds
+    types = {"/joint_states": "sensor_msgs/msg/JointState", "/fence/command": "onejoc_interfaces/msg/FenceCommand",
+             "/part/pose": "onejoc_interfaces/msg/PartPose", "/sim/ground_truth": "onejoc_interfaces/msg/PartPose",
+             "/execute_feed/_action/feedback": "onejoc_interfaces/action/ExecuteFeed_FeedbackMessage"}
+    store = project_typestore()
+
+    def field_of(path: str) -> None:
+        topic, _, fields = path.partition(".")
+        assert topic in DEFAULT_TOPICS, path
+        msgtype = types[topic]
+        for name in fields.split("."):
+            name = re.sub(r"\[\d+\]$", "", name)
+            by_name = {f[0]: f[1] for f in store.fielddefs[msgtype][1]}
+            assert name in by_name, (path, name)
+            kind, detail = by_name[name]           # a nested message (NAME): walk on into its fields
+            msgtype = detail if kind == Nodetype.NAME else ""
+    image = [v["imageMode"]["imageTopic"] for k, v in panels.items() if k.startswith("Image")]
+    assert image == ["/camera/image_raw"] and image[0] in DEFAULT_TOPICS
+    scene = [v for k, v in panels.items() if k.startswith("3D")]
+    assert scene[0]["followTf"] == "belt" and scene[0]["topics"]["/viz/markers"]["visible"]
+    plotted = [p["value"] for k, v in panels.items() if k.startswith("Plot") for p in v["paths"]]
+    assert "/joint_states.position[0]" in plotted and {"/part/pose.x", "/part/pose.y", "/part/pose.theta"} <= set(
+        plotted)
+    for path in plotted + [v["topicPath"] for k, v in panels.items() if k.startswith("RawMessages")]:
+        field_of(path)
