@@ -45,16 +45,42 @@ def test_every_initial_orientation_converges_stage_by_stage_to_the_final_ones():
     assert checked >= 2 * len(KINDS)
 
 
-def test_design_verdict_only_missing_when_the_module_is_absent(tmp_path):
-    verdict = design_verdict(PARTS / "rectangle.yaml")
-    assert (verdict == "design verdict: not available") == (importlib.util.find_spec(DESIGN_MODULE) is None)
+def test_design_verdict_is_the_design_modules_for_the_cell(tmp_path):
+    """The report's verdict is onejoc-plan design's: for the default sensorless cell (the same text as
+    planning.design gives), and for a --cell in its mode (a fence too short: the change that feeds the part)."""
+    from dataclasses import replace
+
+    import yaml
+
+    from onejoc_ros.cell import default_cell
+    from onejoc_ros.mechanics import load_part
+    from onejoc_ros.planning import design as D
+    assert importlib.util.find_spec(DESIGN_MODULE) is not None      # it exists now: the report must use it
+    part = load_part(PARTS / "right_triangle.yaml")
+    want = D.verdict_text(D.design(part, default_cell(sensorless=True), "sensorless"))
+    assert design_verdict(PARTS / "right_triangle.yaml") == f"design verdict (onejoc-plan design, exit 0):\n{want}"
+    assert "feeds the part as it is" in want
+    cell = default_cell(sensorless=True)
+    short = replace(cell, name="short", fence=replace(cell.fence, length=0.07))
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(short.to_dict()))
+    out = tmp_path / "short.png"
+    rep = write_report(PARTS / "right_triangle.yaml", out, cell_path=path, html_page=True)
+    head, _, want = rep.design.partition("\n")
+    assert head == "design verdict (onejoc-plan design, exit 0):"    # a change was found
+    assert "cell 'short' does not feed the part (sensorless)" in want and "fence.length 70.0 mm ->" in want
+    assert "fence too short" in want                                 # the refusal of this cell, not the default's
+    assert set(want.splitlines()[:4]) <= set(rep.summary)      # drawn on the PNG's summary
+    page = out.with_suffix(".html").read_text()
+    assert "Design verdict" in page and "fence.length 70.0 mm -&gt;" in page
 
 
 def test_report_of_a_part_png_and_html(tmp_path, capsys):
     out = tmp_path / "r" / "report.png"
     assert part_cli.main(["show", str(PARTS / "right_triangle.yaml"), "-o", str(out), "--html"]) == 0
     text = capsys.readouterr().out
-    assert "sensorless plan" in text and "sensor-based plan" in text and "design verdict" in text
+    assert "sensorless plan" in text and "sensor-based plan" in text
+    assert "design verdict (onejoc-plan design, exit 0):" in text and "feeds the part as it is" in text
     import matplotlib.image as mpimg
     img = mpimg.imread(out)
     assert img.shape[0] > 800 and img.shape[1] > 800

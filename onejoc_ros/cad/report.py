@@ -6,7 +6,9 @@ function; the sensorless plan drawn as Goldberg (and the 1JOC paper's Figure 7) 
 orientation (a dense sample of contact directions over one turn) followed stage by stage, after the
 initial catch and after each push, until all end on the final orientation(s); the sensor-based plan's
 primitives (fence angle over time, and the part where each primitive leaves it); and the verdict of
-``onejoc-plan design`` when that command exists ("design verdict: not available" otherwise).
+``onejoc-plan design`` (can this cell feed the part, else the smallest cell change that would): for the
+``--cell`` given, in its mode, else for the default sensorless cell ("design verdict: not available" when
+the design module is absent). The HTML page has the whole verdict; the PNG its first lines.
 
 A planner that refuses the part in the cell is part of the report (its reason is printed in the panel),
 not an error of the command; a bad part or cell file is (exit 2).
@@ -47,16 +49,22 @@ class Report:
     sensor_based_start: tuple = ()     # (start edge index, start pose)
 
 
-def design_verdict(part_path: str | Path) -> str:
-    """The output of ``onejoc-plan design PART.yaml``, or 'design verdict: not available' when the design
-    module does not exist."""
+def design_verdict(part_path: str | Path, cell_path: str | Path | None = None) -> str:
+    """The output of ``onejoc-plan design PART.yaml [--mode M --cell CELL.yaml]`` (the cell's own mode:
+    sensorless for a centre-pivot fence), or 'design verdict: not available' when the design module does not
+    exist."""
     if importlib.util.find_spec(DESIGN_MODULE) is None:
         return "design verdict: not available"
     from onejoc_ros.cli import main as plan_main
+    argv = ["design", str(part_path)]
+    if cell_path is not None:
+        from onejoc_ros.cell import load_cell
+        mode = "sensorless" if load_cell(cell_path).sensorless else "sensor_based"
+        argv += ["--mode", mode, "--cell", str(cell_path)]
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            rc = plan_main(["design", str(part_path)])
+            rc = plan_main(argv)
         except SystemExit as exc:  # argparse: no such subcommand or bad arguments
             rc = exc.code
     text = (out.getvalue().strip() or err.getvalue().strip())
@@ -123,7 +131,7 @@ def build_report(part_path: str | Path, cell_path: str | Path | None = None) -> 
         rep.sensor_based_start = (start_edge, start)
     except ValueError as exc:
         rep.sensor_based_error = " ".join(str(exc).split())
-    rep.design = design_verdict(part_path)
+    rep.design = design_verdict(part_path, cell_path)
     deg = math.degrees
     rep.summary.append(f"part {part.name}: {len(part.vertices)} vertices, outline area {part.area * 1e6:.5g} mm^2, "
                        f"{len(edges)} stable edge(s), push-function period {deg(pf.period):.1f} deg")
@@ -342,7 +350,8 @@ def _html(rep: Report, part, edges, pf, png: Path) -> str:
              "<h2>Stable edges</h2><table><tr><th>index</th><th>normal (deg)</th><th>distance (mm)</th>"
              f"<th>length (mm)</th></tr>{rows}</table>",
              "<h2>Push function</h2><table><tr><th>lo (deg)</th><th>hi (deg)</th><th>orientation (deg)</th></tr>"
-             f"{steps}</table>"]
+             f"{steps}</table>",
+             "<h2>Design verdict</h2><pre>" + html.escape(rep.design) + "</pre>"]
     if rep.sensorless is not None:
         st = "".join(f"<tr><td>{k}</td><td>{deg(s.tilt):.2f}</td><td>{deg(s.push_angle):.2f}</td>"
                      f"<td>{s.stop_side:+d}</td><td>{s.push_speed:.3f}</td></tr>"
