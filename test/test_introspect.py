@@ -63,6 +63,9 @@ def test_topics_nodes_and_echo(target, capsys):
     rc, out, _ = run(capsys, "topic", "echo", "/cli_chatter", "-n", "2")
     docs = [d for d in yaml.safe_load_all(out) if d]
     assert rc == 0 and len(docs) == 2 and all(d["data"].startswith("hello ") for d in docs)
+    rc, out, _ = run(capsys, "topic", "echo", "/cli_chatter", "std_msgs/msg/String", "--once")   # ros2's TYPE form
+    docs = [d for d in yaml.safe_load_all(out) if d]
+    assert rc == 0 and len(docs) == 1 and docs[0]["data"].startswith("hello ")
     rc, out, err = run(capsys, "topic", "hz", "cli_chatter", "--duration", "2")
     assert rc == 0, err
     rate = float(out.split("average rate:")[1].split()[0])
