@@ -137,6 +137,8 @@ def check_feed_bag(bag, data, trace):
     with open(bag / info["relative_file_paths"][0], "rb") as f:
         reader = make_reader(f)
         assert reader.get_header().profile == "ros2"
+        # rosbag2's MCAP plugin keeps the bag's metadata in the file too (a record named rosbag2)
+        assert [m.name for m in reader.iter_metadata()] == ["rosbag2"]
         for schema, channel, message in reader.iter_messages():
             assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
             types[channel.topic] = schema.name

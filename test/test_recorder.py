@@ -67,6 +67,7 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
             "/joint_states", 0) == 5 and rec.bag.counts.get("/execute_feed/_action/feedback", 0) == 5
             and rec.bag.counts.get("/camera/image_raw", 0) >= 1 and rec.bag.counts.get("/executor/feed_result", 0)
             == 1, TIMEOUT, "every message recorded")
+        hashes = {t: {str(i.topic_type_hash) for i in pub.get_publishers_info_by_topic(t)} for t in wanted}
     finally:
         executor.shutdown()
         rec.destroy_node()
@@ -84,6 +85,10 @@ def test_bag_topics_types_counts_and_decoded_values(tmp_path, ros_context, make_
         ("reliable", "transient_local")]
     assert [(q["reliability"], q["durability"]) for q in qos["/part/pose"]] == [("best_effort", "volatile")]
     assert [(q["reliability"], q["durability"]) for q in qos["/joint_states"]] == [("reliable", "volatile")]
+    # each type's RIHS01 hash as rosidl computes it (the one its publishers advertise), as ros2 bag record writes it
+    assert {t["topic_metadata"]["name"]: {t["topic_metadata"]["type_description_hash"]}
+            for t in meta["topics_with_message_count"]} == hashes
+    assert all(h.startswith("RIHS01_") for v in hashes.values() for h in v)
 
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

@@ -14,6 +14,7 @@ from typing import Any
 
 from onejoc_ros.nodes.parameters import declare, run_node
 from onejoc_ros.nodes.recorder_node import TopicTap
+from onejoc_ros.recording.bag import message_definition
 
 
 class FoxgloveBridgeNode(TopicTap):
@@ -40,7 +41,7 @@ class FoxgloveBridgeNode(TopicTap):
         return msgtype in self.typestore.fielddefs
 
     def added(self, topic: str, msgtype: str) -> None:
-        text = self.typestore.generate_msgdef(msgtype, ros_version=2)[0]
+        text = message_definition(self.typestore, msgtype)[0]
         schema = self._foxglove.Schema(name=msgtype, encoding="ros2msg", data=text.encode())
         self.channels[topic] = self._foxglove.Channel(topic, message_encoding="cdr", schema=schema,
                                                       context=self.fox_context)

@@ -1,8 +1,9 @@
 """rosbag2 bags in MCAP storage (rosbags), with the project's own message definitions. No ROS import.
 
-:class:`BagWriter` writes serialized (CDR) messages as received from rclpy into ``<dir>/<dir>_0.mcap`` with
-``<dir>/metadata.yaml`` (rosbag2 format version 9), the form ``ros2 bag info`` / ``ros2 bag play`` and
-Foxglove read. Message definitions: the ROS 2 Jazzy store of rosbags (std, geometry, sensor, visualization,
+:class:`BagWriter` writes serialized (CDR) messages as received from rclpy into ``<dir>/<dir>.mcap`` with
+``<dir>/metadata.yaml`` (rosbag2 format version 9: its keys and shapes as rosbag2 Jazzy's yaml.hpp and qos.cpp
+write them, each topic's offered QoS and rosidl's RIHS01 type hash), the form ``ros2 bag info`` /
+``ros2 bag play`` and Foxglove read. Message definitions: the ROS 2 Jazzy store of rosbags (std, geometry, sensor, visualization,
 diagnostic, action, rosgraph messages) plus every ``onejoc_interfaces`` message and action of this
 repository (:func:`project_typestore`: the ``.msg`` files as they are; each ``.action`` as its
 ``_Goal``, ``_Result``, ``_Feedback`` and ``_FeedbackMessage`` (goal id + feedback), the types of an
@@ -47,21 +48,40 @@ def interface_definitions(root: Path = INTERFACES) -> dict[str, str]:
         base = f"{PACKAGE}/action/{f.stem}"
         for suffix, text in zip(("_Goal", "_Result", "_Feedback"), parts):
             out[base + suffix] = text
-        # the feedback message's field type is named as a msg (rosbags' definition writer wants "/msg/" in a
-        # field's type); the schema text decodes the same, its top-level name stays the action's
+        # the feedback message (goal id + feedback; the type of the action's feedback topic) is registered by
+        # project_typestore with its true field type, pkg/action/Name_Feedback, which gives rosidl's type hash;
+        # rosbags' definition writer wants "/msg/" in a field's type, so its schema text is written from this
+        # alias (the same fields, the same CDR): :func:`message_definition`
         out[f"{PACKAGE}/msg/{f.stem}_Feedback"] = parts[2]
-        out[base + "_FeedbackMessage"] = f"unique_identifier_msgs/UUID goal_id\n{PACKAGE}/{f.stem}_Feedback feedback\n"
+        out[f"{PACKAGE}/msg/{f.stem}_FeedbackMessage"] = (f"unique_identifier_msgs/UUID goal_id\n"
+                                                         f"{PACKAGE}/{f.stem}_Feedback feedback\n")
     return out
+
+
+def _alias(msgtype: str) -> str:
+    """The msg-namespace alias whose definition text stands for an action's ``_FeedbackMessage``."""
+    pkg, kind, name = msgtype.split("/")
+    return f"{pkg}/msg/{name}" if kind == "action" and name.endswith("_FeedbackMessage") else msgtype
+
+
+def message_definition(store, msgtype: str) -> tuple[str, str]:
+    """(ros2msg schema text, RIHS01 type hash) of ``msgtype``, as ``ros2 bag record`` stores them."""
+    return store.generate_msgdef(_alias(msgtype), ros_version=2)[0], store.hash_rihs01(msgtype)
 
 
 def project_typestore():
     """The rosbags typestore of ROS 2 Jazzy with the project's interfaces registered."""
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.interfaces import Nodetype
     store = get_typestore(Stores.ROS2_JAZZY)
     types: dict = {}
     for name, text in interface_definitions().items():
         # a field type of the same package without "msg/" (e.g. "Primitive[]"): rosbags resolves it in pkg/msg
         types.update(get_types_from_msg(text, name))
+    for f in sorted((INTERFACES / "action").glob("*.action")):
+        types[f"{PACKAGE}/action/{f.stem}_FeedbackMessage"] = ([], [
+            ("goal_id", (Nodetype.NAME, "unique_identifier_msgs/msg/UUID")),
+            ("feedback", (Nodetype.NAME, f"{PACKAGE}/action/{f.stem}_Feedback"))])
     store.register(types)
     return store
 
@@ -120,7 +140,8 @@ class BagWriter:
             return
         if not self.known(msgtype):
             raise BagError(f"no message definition for {msgtype} (topic {topic})")
-        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.typestore,
+        msgdef, rihs01 = message_definition(self.typestore, msgtype)
+        self._connections[topic] = self._writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
                                                                offered_qos_profiles=offered_qos(qos))
         self.counts[topic] = 0
 
@@ -146,4 +167,5 @@ class BagWriter:
         self.close()
 
 
-__all__ = ["BagError", "BagWriter", "interface_definitions", "offered_qos", "project_typestore"]
+__all__ = ["BagError", "BagWriter", "interface_definitions", "message_definition", "offered_qos",
+           "project_typestore"]
