@@ -68,3 +68,37 @@ def test_bridge_advertises_and_forwards_cdr(ros_context, make_node):
         ex.shutdown()
         th.join(timeout=5)
         bridge.destroy_node()
+
+
+def test_stack_runner_adds_the_live_view_and_the_recorder(tmp_path, monkeypatch, capsys):
+    """`onejoc-stack STACK --foxglove PORT --record DIR`: viz_node (the executor's cell and part), the bridge on
+    PORT and the recorder into DIR join the stack, in its simulated time; --viz alone adds viz_node only."""
+    from onejoc_ros.stack import runner
+
+    seen = []
+
+    class Stub:
+        def __init__(self, stack, **_kw):
+            seen.append(stack)
+
+        def commands(self):
+            return []
+
+        def stop(self):
+            pass
+    monkeypatch.setattr(runner, "StackRunner", Stub)
+    bag = tmp_path / "bag"
+    assert runner.main(["config/stack_sim.yaml", "--foxglove", "8799", "--record", str(bag), "--dry-run"]) == 0
+    nodes = {n.name: n for n in seen[-1].nodes}
+    ex = nodes["executor_node"].parameters
+    assert nodes["foxglove_bridge"].executable == "foxglove_bridge_node" and not nodes["foxglove_bridge"].required
+    assert nodes["foxglove_bridge"].parameters == {"port": 8799, "use_sim_time": ex["use_sim_time"]}
+    assert {k: nodes["viz_node"].parameters[k] for k in ("cell_file", "part_file")} == {
+        k: ex[k] for k in ("cell_file", "part_file")}
+    assert nodes["recorder"].parameters["output"] == str(bag.resolve()) and ex["use_sim_time"] is True
+    assert runner.main(["config/stack_sim.yaml", "--viz", "--dry-run"]) == 0
+    names = {n.name for n in seen[-1].nodes}
+    assert "viz_node" in names and not names & {"foxglove_bridge", "recorder"}
+    bag.mkdir()
+    assert runner.main(["config/stack_sim.yaml", "--record", str(bag), "--dry-run"]) == 2
+    assert "exists already" in capsys.readouterr().err
