@@ -38,6 +38,24 @@ def test_fence_and_sweep_shapes_follow_the_cell_for_any_angle():
     assert M.sweep_shape(default_cell(), [0.2, 0.2]) is None
 
 
+def test_belt_edges_and_stops_are_the_cells():
+    """The belt's two edges at x_min and x_max; a sensorless fence's stops at both ends, stop_height long, out of
+    its upstream face (the side the parts drift in from: +y at q = 0)."""
+    rng = np.random.default_rng(5)
+    for sensorless in (False, True):
+        cell = default_cell(sensorless=sensorless)
+        belt = M.belt_shape(cell)
+        assert belt.kind == "line_list" and sorted(set(belt.points[:, 0])) == [cell.belt.x_min, cell.belt.x_max]
+        assert all(a[0] == b[0] for a, b in zip(belt.points[::2], belt.points[1::2]))    # each edge along y
+    cell = default_cell(sensorless=True)
+    for q in rng.uniform(cell.fence.angle_min, cell.fence.angle_max, 10):
+        seg = M.fence_segment(cell, q)
+        stops = next(s for s in M.fence_shapes(cell, q) if s.ns == "stops").points
+        normal = np.array([-math.sin(q), math.cos(q)])
+        for end, (a, b) in zip(seg, (stops[0:2], stops[2:4])):
+            assert np.allclose(a, end) and np.allclose(b - a, normal * cell.fence.stop_height)
+
+
 def test_part_outline_is_the_part_at_its_pose_closed():
     rng = np.random.default_rng(4)
     for _ in range(20):
