@@ -232,6 +232,35 @@ def test_splines_within_tolerance_of_the_curve(tmp_path):
     assert max(ring.distance(Point(x * 1e-3, y * 1e-3)) for x, y, _ in fit) <= tol
 
 
+def test_heavy_polyline_in_a_rotated_block_and_an_ellipse(tmp_path):
+    """A 2D POLYLINE (a 40 x 20 mm slot end: one bulge of 1, a half circle) drawn in a block inserted rotated
+    and moved; an ELLIPSE alone. Areas within the chords' bound, the block's placement applied."""
+    tol = 1e-5
+    doc, msp = _dxf(4)
+    block = doc.blocks.new("SLOT")
+    block.add_polyline2d([(0, 0, 0), (40, 0, 1), (40, 20, 0), (0, 20, 0)], format="xyb", close=True)
+    angle = 30.0
+    msp.add_blockref("SLOT", (100, 50), dxfattribs={"rotation": angle})
+    doc.saveas(tmp_path / "slot.dxf")
+    imp = import_drawing(tmp_path / "slot.dxf", tolerance=tol, origin="drawing")
+    r = 10.0
+    area = 40 * 20 + math.pi * r * r / 2                             # mm^2
+    assert area - math.pi * r * tol * 1e3 * 2 <= imp.part.area * 1e6 <= area
+    # the half circle's far point: (40 + r, 10) in the block, rotated by 30 deg about the insert point
+    a = math.radians(angle)
+    far = np.array([100 + 50 * math.cos(a) - 10 * math.sin(a), 50 + 50 * math.sin(a) + 10 * math.cos(a)]) * 1e-3
+    assert min(np.hypot(*(imp.part.vertices - far).T)) <= 1e-9 + tol
+    assert not any("INSERT" in n or "POLYLINE" in n for n in imp.notes if "ignored" in n)
+    doc, msp = _dxf(4)
+    msp.add_ellipse((5, 5), major_axis=(30, 0), ratio=0.5)
+    doc.saveas(tmp_path / "ellipse.dxf")
+    imp = import_drawing(tmp_path / "ellipse.dxf", tolerance=tol, origin="drawing")
+    area = math.pi * 30 * 15
+    perimeter = 2 * math.pi * math.sqrt((30 ** 2 + 15 ** 2) / 2)
+    assert area - perimeter * tol * 1e3 <= imp.part.area * 1e6 <= area
+    assert imp.part.center_of_mass == pytest.approx([5e-3, 5e-3], abs=1e-9)
+
+
 def test_svg_arcs_beziers_transforms_and_units(tmp_path):
     # a 60 x 40 mm plate with two rounded corners (arcs), a cubic edge and a hole, drawn in a group that is
     # translated; the document is 100 mm wide with a viewBox in tenths of a millimetre
