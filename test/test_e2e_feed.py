@@ -106,6 +106,7 @@ BAG_TOPICS = {
     "/execute_feed/_action/feedback": "onejoc_interfaces/action/ExecuteFeed_FeedbackMessage",
     "/execute_feed/_action/status": "action_msgs/msg/GoalStatusArray",
     "/executor/feed_result": "onejoc_interfaces/action/ExecuteFeed_Result", "/clock": "rosgraph_msgs/msg/Clock",
+    "/part/arrival": "std_msgs/msg/Header", "/fence/status": "diagnostic_msgs/msg/DiagnosticStatus",
 }
 
 
