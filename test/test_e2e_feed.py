@@ -114,7 +114,8 @@ def check_feed_bag(bag, data, trace):
     """The bag of a one-part feed, read by other readers than its writer (rosbags): the mcap library for the
     file, mcap_ros2's decoder from the schemas stored in it, rclpy's (rosidl's C type support) for the action
     types; metadata.yaml as rosbag2 (format 9) writes it. The plant's ground truth poses are the ones the feed's
-    own subscriber got (trace_1.json), bit for bit; the result on executor/feed_result is the goal's."""
+    own subscriber got (trace_1.json), bit for bit (at least half of them: the recorder may join late); the
+    result on executor/feed_result is the goal's."""
     import importlib
 
     import yaml
@@ -157,9 +158,12 @@ def check_feed_bag(bag, data, trace):
     assert {t: types.get(t) for t in BAG_TOPICS} == BAG_TOPICS
     assert all(counts[t] >= 1 for t in BAG_TOPICS)
     assert counts["/clock"] >= 100 and counts["/fence/command"] >= 100 and counts["/joint_states"] >= 100
-    # the ground truth as the feed's client received it: every pose of its trace is in the bag, exactly
+    # the ground truth as the feed's client received it is in the bag, bit for bit (a decoding slip would match
+    # none). Not every pose: the recorder (not a required node) may subscribe after the feed started, and on a
+    # loaded machine a reliable keep-last reader can lose samples.
     sent = list(zip(trace["x"], trace["y"], trace["theta"]))
-    assert len(sent) >= 100 and set(sent) <= set(truth), (len(sent), len(set(sent) - set(truth)))
+    matched = len(set(sent) & set(truth))
+    assert len(sent) >= 100 and matched >= 0.5 * len(sent), (len(sent), matched)
     # the goal's result (action results travel as a service, which rosbag2 does not record in Jazzy)
     part = data["parts"][0]
     assert len(results) == 1
