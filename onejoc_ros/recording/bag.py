@@ -3,8 +3,8 @@
 :class:`BagWriter` writes serialized (CDR) messages as received from rclpy into ``<dir>/<dir>.mcap`` with
 ``<dir>/metadata.yaml`` (rosbag2 format version 9: its keys and shapes as rosbag2 Jazzy's yaml.hpp and qos.cpp
 write them, each topic's offered QoS and rosidl's RIHS01 type hash), the form ``ros2 bag info`` /
-``ros2 bag play`` and Foxglove read. Message definitions: the ROS 2 Jazzy store of rosbags (std, geometry, sensor, visualization,
-diagnostic, action, rosgraph messages) plus every ``onejoc_interfaces`` message and action of this
+``ros2 bag play`` and Foxglove read. Message definitions: the ROS 2 Jazzy store of rosbags (std, geometry,
+sensor, visualization, diagnostic, action, rosgraph messages) plus every ``onejoc_interfaces`` message and action of this
 repository (:func:`project_typestore`: the ``.msg`` files as they are; each ``.action`` as its
 ``_Goal``, ``_Result``, ``_Feedback`` and ``_FeedbackMessage`` (goal id + feedback), the types of an
 action's feedback topic).
