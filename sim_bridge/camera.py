@@ -123,11 +123,12 @@ class CameraModel:
         self._noisy = c.noise_sigma > 0
         self._blur_ksize = 2 * max(1, int(round(3 * c.blur_sigma))) + 1 if c.blur_sigma > 0 else 0
         self._view: np.ndarray | None = None
-        # the camera blur is folded into the parts' edge ramp: a linear ramp of width w has the variance of a
-        # unit pixel box convolved with the Gaussian when w^2 / 12 = 1 / 12 + sigma^2
-        self._ramp = math.sqrt(1.0 + 12.0 * c.blur_sigma ** 2)
+        # parts are drawn sharp (a unit ramp: a pixel box's coverage) over the sharp background, and that
+        # neighbourhood blurred like the whole scene: optics blur the scene, not each layer on its own
+        self._ramp = 1.0
         self._background_key: bytes | None = None
         self._background: np.ndarray | None = None
+        self._sharp_background: np.ndarray | None = None
         self._d = tuple(float(v) for v in getattr(c, "distortion", (0.0,) * 5))
         self.distorted = any(v != 0.0 for v in self._d)
         self._ideal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -219,10 +220,10 @@ class CameraModel:
         """Blend a polygon into img with its per-pixel area coverage (in place).
 
         Coverage of a pixel (a unit square about its integer centre) is approximated by a linear ramp of the
-        signed distance d of its centre to the polygon outline, clip(0.5 - d / w, 0, 1), w = 1 without blur:
-        exact in the mean for straight edges (the ramp is symmetric), so areas and centroids carry no bias.
-        With blur, w = sqrt(1 + 12 sigma^2) gives the edge the variance of the blurred pixel box. OpenCV's
-        own anti-aliased fill is not used for parts because it widens polygons by about a pixel.
+        signed distance d of its centre to the polygon outline, clip(0.5 - d, 0, 1): exact in the mean for
+        straight edges (the ramp is symmetric), so areas and centroids carry no bias. The blur is applied
+        afterwards to the scene around the parts (:meth:`render`). OpenCV's own anti-aliased fill is not used
+        for parts because it widens polygons by about a pixel.
         """
         h, w = img.shape
         box = self.image_outline(polygon)
@@ -280,7 +281,8 @@ class CameraModel:
 
     def _render_background(self, fence: list[np.ndarray], belt_x: tuple[float, float] | None,
                            view: np.ndarray) -> np.ndarray:
-        """Belt (and what lies beyond its edges) and the fence, blurred; cached while the fence stands still."""
+        """Belt (and what lies beyond its edges) and the fence, blurred (the sharp one is kept in
+        ``_sharp_background``); cached while the fence stands still."""
         c = self.config
         uniform = belt_x is None or (view[:, 0].min() >= belt_x[0] and view[:, 0].max() <= belt_x[1])
         if uniform:
@@ -292,8 +294,39 @@ class CameraModel:
                        c.belt_level)
         for poly in fence:
             self._fill(img, poly, c.fence_level)
+        self._sharp_background = img
         if self._blur_ksize:
             img = self._blur(img, fence if uniform else None)
+        return img
+
+    def _draw_parts(self, img: np.ndarray, parts: list[np.ndarray]) -> np.ndarray:
+        """The parts over the blurred background ``img``: drawn sharp over the sharp background and the box about
+        them blurred, so that a part edge beside the fence is the blur of the edge between the two (blurring the
+        background alone and laying each part's blurred ramp over it would blend the part's edge with the
+        blurred fence edge beneath it: an edge pulled into the part by a share of the blur)."""
+        if not parts:
+            return img
+        if not self._blur_ksize:
+            for poly in parts:
+                self._composite(img, poly, self.config.part_level)
+            return img
+        c = self.config
+        half = self._blur_ksize // 2
+        q = np.vstack([self.image_outline(p) for p in parts])
+        lo = np.floor(q.min(axis=0)).astype(int) - 2 - half          # every pixel the blurred parts reach
+        hi = np.ceil(q.max(axis=0)).astype(int) + 3 + half
+        u0, v0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+        u1, v1 = min(int(hi[0]), c.width), min(int(hi[1]), c.height)
+        if u0 >= u1 or v0 >= v1:
+            return img
+        su0, sv0 = max(u0 - half - 1, 0), max(v0 - half - 1, 0)    # and the sharp scene the blur reads there
+        su1, sv1 = min(u1 + half + 1, c.width), min(v1 + half + 1, c.height)
+        sharp = self._sharp_background.copy()
+        for poly in parts:
+            self._composite(sharp, poly, c.part_level)
+        blurred = cv2.GaussianBlur(sharp[sv0:sv1, su0:su1], (self._blur_ksize, self._blur_ksize), c.blur_sigma,
+                                   borderType=cv2.BORDER_REPLICATE)
+        img[v0:v1, u0:u1] = blurred[v0 - sv0:v1 - sv0, u0 - su0:u1 - su0]
         return img
 
     def render(self, parts: Iterable[np.ndarray], fence: Sequence[np.ndarray] = (),
@@ -307,9 +340,7 @@ class CameraModel:
         if key != self._background_key or self._background is None:
             self._background = self._render_background(fence, belt_x, view)
             self._background_key = key
-        img = self._background.copy()
-        for poly in parts:
-            self._composite(img, poly, c.part_level)
+        img = self._draw_parts(self._background.copy(), [np.asarray(p, dtype=float) for p in parts])
         if self._noisy:
             if self._noise_bank is None:
                 # a bank of noise larger than the image; each frame takes a random window (fast, seeded). Drawn

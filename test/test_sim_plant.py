@@ -313,6 +313,35 @@ def test_rendered_part_sits_where_the_convention_puts_it():
     assert img.max() == 220 and img.min() == 30
 
 
+@pytest.mark.parametrize("blur", [0.7, 2.1])
+def test_a_part_against_the_fence_is_blurred_with_the_scene(blur):
+    """Optics blur the whole scene: a part edge pressed against the fence face is the blurred step from the part
+    to the fence, crossing their mid level at the true edge; its free edge crosses the part/belt mid level at its
+    true edge. (Blurring the background alone and laying the part's own ramp over it pulled the contact edge
+    into the part by a share of the blur: the vision then measured a part resting on the fence up to 1.4 % small.)"""
+    cfg = CameraConfig(noise_sigma=0.0, blur_sigma=blur)
+    cam = CameraModel(cfg)
+    y_face = 0.05                                               # the fence face; the fence band below it
+    fence = np.array([[0.02, y_face - 0.008], [0.30, y_face - 0.008], [0.30, y_face], [0.02, y_face]])
+    for x0, height in ((0.10, 0.02), (0.173, 0.0137)):         # on and off the pixel grid
+        part = np.array([[x0, y_face], [x0 + 0.04, y_face], [x0 + 0.04, y_face + height], [x0, y_face + height]])
+        img = cam.render([part], fence=[fence]).astype(float)
+        u = int(round(cam.project(np.array([[x0 + 0.02, 0.0]]))[0, 0]))
+        column = img[:, u]
+
+        def crossing(y_edge: float, level: float) -> float:
+            """Sub-pixel row where the column crosses ``level`` next to the edge at belt ``y_edge``."""
+            v_edge = float(cam.project(np.array([[x0 + 0.02, y_edge]]))[0, 1])
+            v = np.arange(int(v_edge) - 4, int(v_edge) + 5)
+            k = np.flatnonzero(np.diff(np.sign(column[v] - level)) != 0)
+            assert len(k) == 1, column[v]
+            a, b = column[v[k[0]]], column[v[k[0]] + 1]
+            return float(v[k[0]] + (level - a) / (b - a)) - v_edge
+
+        assert abs(crossing(y_face, 0.5 * (cfg.part_level + cfg.fence_level))) < 0.08        # part | fence
+        assert abs(crossing(y_face + height, 0.5 * (cfg.part_level + cfg.belt_level))) < 0.08   # part | belt
+
+
 def test_camera_levels_blur_noise_and_seed():
     w = World(SENSOR, SQUARE, SimConfig(seed=3))
     w.reset_fence(0.3)
