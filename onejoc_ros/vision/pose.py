@@ -55,6 +55,7 @@ class RejectReason(str, Enum):
     AT_BORDER = "at_border"             # the blob touches the image border: the part is partly outside
     SHAPE_MISMATCH = "shape_mismatch"   # the blob's area does not fit the part (two parts touching, debris)
     NO_FIT = "no_fit"                   # the outline could not be matched to the blob's edges
+    SCALE_MISMATCH = "scale_mismatch"   # the edges fit the outline only scaled beyond the part's tolerance
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,7 @@ class PoseEstimate:
     edge_points: int          # edge points used in the final fit
     area_error_px: float      # (model - silhouette area) / perimeter, less the measured threshold bias, px
     centroid: tuple[float, float]  # area centroid of the part in the belt frame, m (independent of symmetry)
+    scale: float = 1.0        # the outline's measured size against its model (about its area centroid; 1: as drawn)
 
 
 @dataclass(frozen=True)
@@ -151,6 +153,9 @@ class PoseConfig:
     max_iterations: int = 6
     converged_px: float = 0.02        # stop when an update moves the outline less than this
     coarse_candidates: int = 8        # distinct chamfer minima screened (near-symmetric parts have several)
+    scale_tolerance: float = 0.03     # the part's size tolerance, relative: the outline's scale about its centroid
+                                      # is fitted too, and a part measured beyond 1 +- this is a scale mismatch;
+                                      # 0: the outline is fitted at its model size (no scale estimated)
 
     def __post_init__(self) -> None:
         if not self.part_level < self.fence_level:
@@ -166,6 +171,9 @@ class PoseConfig:
                 raise VisionError(f"{name} must be positive, got {getattr(self, name)}")
         if self.border_margin_px < 0:
             raise VisionError(f"border_margin_px must be >= 0, got {self.border_margin_px}")
+        if not 0.0 <= self.scale_tolerance < 0.5:
+            raise VisionError(f"scale_tolerance must be in [0, 0.5) (a share of the part's size, 0: no scale fitted), "
+                              f"got {self.scale_tolerance}")
 
     @property
     def level(self) -> float:
@@ -230,6 +238,7 @@ class _Fit:
     inlier_fraction: float
     score: float
     threshold_bias_px: float
+    scale: float = 1.0
 
 
 @dataclass
@@ -391,11 +400,19 @@ class PoseEstimator:
         if len(starts) > 1:
             best = self._screen(gray_f, starts)
             starts = [] if best is None else [best]
-        fit = self._refine(gray_f, starts[0][0], starts[0][1], cfg.max_iterations) if starts else None
+        # the scale starts from the silhouette's area (a fraction of a pixel small: the threshold bias)
+        scale0 = min(max(math.sqrt(area / self._area_px), 0.5), 2.0) if cfg.scale_tolerance > 0 else 1.0
+        fit = self._refine(gray_f, starts[0][0], starts[0][1], cfg.max_iterations, scale0=scale0) if starts \
+            else None
         if fit is None:
             return VisionResult(rejection=Rejection(RejectReason.NO_FIT, "too few edge points matched the "
                                                     f"outline of {self.outline.name!r}", 1))
-        return VisionResult(pose=self._report(fit, offset))
+        tol = cfg.scale_tolerance
+        if tol > 0 and abs(fit.scale - 1.0) > tol:
+            return VisionResult(rejection=Rejection(
+                RejectReason.SCALE_MISMATCH, f"the edges fit the outline of {self.outline.name!r} scaled by "
+                f"{fit.scale:.4f} ({100 * (fit.scale - 1):+.1f} %), beyond its size tolerance +-{100 * tol:g} %", 1))
+        return VisionResult(pose=self._report(fit, area))
 
     # -- coarse rotation: chamfer matching ------------------------------------------------------------
     def _coarse(self, blob: np.ndarray, origin: tuple[int, int], centroid_px: np.ndarray) -> list[float]:
@@ -442,15 +459,23 @@ class PoseEstimator:
 
     # -- sub-pixel refinement -------------------------------------------------------------------------
     def _measure(self, gray: np.ndarray, t: np.ndarray, theta: float, samples: _EdgeSamples,
-                 check_symmetry: bool = True, with_bias: bool = False
+                 check_symmetry: bool = True, with_bias: bool = False, scale: float = 1.0
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """Edge points (belt frame) found along the image normals of the model samples at the pose.
+        """Edge points (belt frame) found along the image normals of the model samples at the pose, the outline
+        scaled by ``scale`` about its area centroid.
 
         Returns (model points belt, belt normals, measured points belt, valid mask, threshold bias px): the
         bias is how far outside the threshold-level crossing the edge is (what the silhouette loses)."""
         rot = _rot(theta)
-        return self._measure_belt(gray, samples.points @ rot.T + t, samples.normals @ rot.T,
+        return self._measure_belt(gray, self._scaled(samples.points, scale) @ rot.T + t, samples.normals @ rot.T,
                                   samples.tangents @ rot.T, check_symmetry, with_bias)
+
+    def _scaled(self, points: np.ndarray, scale: float) -> np.ndarray:
+        """Part-frame points of the outline scaled by ``scale`` about its area centroid."""
+        if scale == 1.0:
+            return points
+        c = self.outline.centroid
+        return c + scale * (points - c)
 
     def _measure_belt(self, gray: np.ndarray, p: np.ndarray, nb: np.ndarray, tb: np.ndarray,
                       check_symmetry: bool, with_bias: bool
@@ -516,9 +541,14 @@ class PoseEstimator:
         return p, nb, measured, valid, bias
 
     def _gauss_newton_step(self, t: np.ndarray, theta: float, normals: np.ndarray, nb: np.ndarray,
-                           meas: np.ndarray, valid: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+                           meas: np.ndarray, valid: np.ndarray, r: np.ndarray, points: np.ndarray | None = None,
+                           scale: float = 1.0) -> np.ndarray | None:
         """The Huber-weighted Gauss-Newton update (dx, dy, dtheta) of the pose from the residuals
-        r = n_b . (m - p) of the measured points m; None when the valid points do not fix the pose."""
+        r = n_b . (m - p) of the measured points m; None when the valid points do not fix the pose.
+
+        With the model ``points`` (part frame) and the current ``scale``, the update is (dx, dy, dtheta, dscale):
+        the outline scaled about its area centroid c_m is fitted too, dr/dscale = -n . (q - c_m), with the part's
+        size tolerance as a Gaussian prior on the scale (docs/vision.md, "Size tolerance")."""
         cfg = self.config
         huber = cfg.huber_px / self._px_per_m
         inlier = cfg.inlier_px / self._px_per_m
@@ -527,13 +557,26 @@ class PoseEstimator:
         if (w > 0).sum() < 6:
             return None
         jn = normals @ (_rot(theta) @ np.array([[0.0, -1.0], [1.0, 0.0]])).T     # (R J n)
-        jac = np.c_[-nb, np.einsum("ij,ij->i", jn, meas - t)]
+        columns = [-nb, np.einsum("ij,ij->i", jn, meas - t)]
+        units = [1.0, 1.0, 1.0 / self.outline.radius]           # theta (and the scale) in units of the part's radius
+        fit_scale = points is not None and cfg.scale_tolerance > 0
+        if fit_scale:
+            columns.append(-np.einsum("ij,ij->i", normals, points - self.outline.centroid))
+            units.append(1.0 / self.outline.radius)
+        jac = np.column_stack(columns)
         jw = jac * w[:, None]
         ntn = jw.T @ jac
-        scale = np.array([1.0, 1.0, 1.0 / self.outline.radius])   # theta in units of the part's radius
-        if np.linalg.eigvalsh(ntn * np.outer(scale, scale)).min() <= 1e-6 * w.sum():
+        rhs = jw.T @ r
+        if fit_scale:
+            # the prior scale ~ N(1, tol^2) against edge residuals of about the Huber scale: a negligible pull
+            # where the edges fix the scale (its information is ~1e3 x the prior's), a well-posed step where not
+            prior = (huber / cfg.scale_tolerance) ** 2
+            ntn[3, 3] += prior
+            rhs[3] += prior * (scale - 1.0)
+        u = np.asarray(units)
+        if np.linalg.eigvalsh(ntn * np.outer(u, u)).min() <= 1e-6 * w.sum():
             return None
-        return -np.linalg.solve(ntn, jw.T @ r)
+        return -np.linalg.solve(ntn, rhs)
 
     def _score(self, r: np.ndarray, valid: np.ndarray) -> float:
         """Mean truncated squared residual (px^2) over all samples: a missing edge costs the most."""
@@ -569,7 +612,7 @@ class PoseEstimator:
         return None
 
     def _refine(self, gray: np.ndarray, t0: np.ndarray, theta0: float, iterations: int,
-                samples: _EdgeSamples | None = None) -> _Fit | None:
+                samples: _EdgeSamples | None = None, scale0: float = 1.0) -> _Fit | None:
         """Up to ``iterations`` Gauss-Newton steps on the edge distances from (t0, theta0); None if the edge
         points do not determine the pose. The first step, from the coarse pose, skips the profile symmetry
         test (the windows are not centred yet)."""
@@ -583,20 +626,29 @@ class PoseEstimator:
         t, theta = np.array(t0, dtype=float), float(theta0)
         radius = self.outline.radius
         converged = False
+        fit_scale = cfg.scale_tolerance > 0
+        scale = float(scale0) if fit_scale else 1.0
         for it in range(iterations + 1):
             last = converged or it == iterations
             p, nb, meas, valid, bias = self._measure(gray, t, theta, samples, check_symmetry=it > 0,
-                                                     with_bias=last)
+                                                     with_bias=last, scale=scale)
             r = np.einsum("ij,ij->i", nb, meas - p)
             if last:
                 break                    # the residuals at the final pose
-            delta = self._gauss_newton_step(t, theta, samples.normals, nb, meas, valid, r)
+            # the origin t belongs to the outline scaled about its centroid: p = t + R (c_m + s (q - c_m))
+            delta = self._gauss_newton_step(t, theta, samples.normals, nb, meas, valid, r,
+                                            samples.points if fit_scale else None, scale)
             if delta is None:
                 return None                                      # the edge points do not fix the pose
             t = t + delta[:2]
             theta = theta + float(delta[2])
+            d_scale = float(delta[3]) if fit_scale else 0.0
+            scale += d_scale
+            if not 0.5 < scale < 2.0:          # no part of this model: the edges are something else
+                return None
             converged = math.hypot(delta[0], delta[1]) * px_per_m < cfg.converged_px and \
-                abs(delta[2]) * radius * px_per_m < cfg.converged_px
+                abs(delta[2]) * radius * px_per_m < cfg.converged_px and abs(d_scale) * radius * px_per_m < \
+                cfg.converged_px
         good = valid & (np.abs(r) <= inlier)
         if good.sum() < 6:
             return None
@@ -605,16 +657,19 @@ class PoseEstimator:
         return _Fit(t=t, theta=theta, converged=converged, edge_points=int(good.sum()),
                     rms_px=float(np.sqrt(np.mean(r_px[good] ** 2))), inlier_fraction=float(good.sum()) / total,
                     score=score, threshold_bias_px=float(np.nanmedian(np.where(good, bias, np.nan))) if
-                    np.isfinite(bias[good]).any() else 0.0)
+                    np.isfinite(bias[good]).any() else 0.0, scale=scale)
 
     # -- reporting ------------------------------------------------------------------------------------
-    def _report(self, fit: _Fit, offset: float) -> PoseEstimate:
+    def _report(self, fit: _Fit, area_px: float) -> PoseEstimate:
         sym = self.outline.symmetry
+        # the scaled outline keeps its area centroid at c_m in the part frame: the centroid and the origin are
+        # those of the model placed on the part's centroid at its orientation
         centroid = fit.t + _rot(fit.theta) @ self.outline.centroid
         theta_c = fit.theta - sym * math.floor((fit.theta + 0.5 * sym) / sym)     # [-sym/2, sym/2)
         origin = centroid - _rot(theta_c) @ self.outline.centroid
-        # the silhouette is smaller than the part by the threshold bias; what is left is disagreement
-        area_error_px = offset - fit.threshold_bias_px
+        # the silhouette is smaller than the (scaled) outline by the threshold bias; what is left is disagreement
+        s = fit.scale
+        area_error_px = (s * s * self._area_px - area_px) / (s * self._perimeter_px) - fit.threshold_bias_px
         c_fit = math.exp(-0.5 * (fit.rms_px / 0.5) ** 2)
         c_support = min(1.0, fit.inlier_fraction / 0.8)
         c_area = math.exp(-0.5 * (area_error_px / 1.0) ** 2)
@@ -622,7 +677,7 @@ class PoseEstimator:
                             confidence=float(c_fit * c_support * c_area), residual_px=fit.rms_px,
                             inlier_fraction=fit.inlier_fraction, edge_points=fit.edge_points,
                             area_error_px=float(area_error_px),
-                            centroid=(float(centroid[0]), float(centroid[1])))
+                            centroid=(float(centroid[0]), float(centroid[1])), scale=float(s))
 
 
 def part_in_region(image: np.ndarray, camera: CameraModel, region: tuple[float, float, float, float],
