@@ -130,6 +130,9 @@ class VisionNode(Node):
                            float_range=(1.0, 20.0))
         max_area_offset = d("max_area_offset", 5.0, "silhouette/model area mismatch (per perimeter) beyond which a "
                             "blob is not the part, px", float_range=(0.1, 100.0))
+        scale_tolerance = d("scale_tolerance", 0.03, "the part's size tolerance, relative: the outline's scale about "
+                            "its centroid is measured, a part beyond 1 +- this is a scale_mismatch (0: fitted at its "
+                            "model size)", float_range=(0.0, 0.49))
         self.min_confidence = d("min_confidence", 0.3, "poses below this confidence are not published",
                                 float_range=(0.0, 1.0))
         settle_frames = d("settle_frames", 3, "poses that must agree for part/settled", int_range=(1, 100))
@@ -156,7 +159,8 @@ class VisionNode(Node):
             self.pose_config = PoseConfig(part_level=part_level, fence_level=fence_level,
                                           threshold=None if threshold < 0 else threshold,
                                           min_blob_area_px=min_blob_area, border_margin_px=border_margin,
-                                          edge_halfwidth_px=edge_halfwidth, max_area_offset_px=max_area_offset)
+                                          edge_halfwidth_px=edge_halfwidth, max_area_offset_px=max_area_offset,
+                                          scale_tolerance=scale_tolerance)
         except VisionError as exc:
             raise ValueError(f"vision_node: {exc}") from exc
         self.settle = SettleDetector(settle_frames, settle_tol, settle_ang)
@@ -308,7 +312,7 @@ class VisionNode(Node):
         self.settled_pub.publish(Bool(data=bool(settled)))
         self.belt_monitor.update(stamp, pose.centroid[0], pose.centroid[1])
         self._state("pose", f"x {pose.x:.4f} m, y {pose.y:.4f} m, theta {math.degrees(pose.theta):.2f} deg, "
-                            f"confidence {pose.confidence:.2f}")
+                            f"confidence {pose.confidence:.2f}, scale {pose.scale:.4f}")
 
     def _ignore(self, reason: str, detail: str, header: Header) -> None:
         """A frame without a pose: count it, say why (log throttled, diagnostics), reset settling."""

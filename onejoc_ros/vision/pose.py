@@ -22,10 +22,13 @@ Steps (docs/vision.md derives and measures them):
    edge, whether the outside is belt or fence, and the fit centres it. Profiles that are not a clean step
    (not point-symmetric about their edge: the fence beside a corner, a neighbour) are dropped.
    Gauss-Newton on the signed distances of these edge points to the model edges (Huber weights) gives
-   (x, y, theta); the profiles are re-read at each new pose.
+   (x, y, theta) and the outline's scale about its area centroid (a part within its size tolerance is a
+   scaled outline, not a bad fit; beyond ``scale_tolerance``: *scale mismatch*); the profiles are re-read at
+   each new pose.
 4. **Report.** theta modulo the symmetry angle, in [-symmetry/2, symmetry/2), with the origin of the part
-   frame consistent with that choice; a confidence in [0, 1] from the edge residual, the share of edge
-   points that agree, and the silhouette area against the model area.
+   frame consistent with that choice (the model's frame on the part's centroid: a scaled part's pose), the
+   scale; a confidence in [0, 1] from the edge residual after the scale, the share of edge points that agree,
+   and the silhouette area against the scaled model area.
 """
 from __future__ import annotations
 
