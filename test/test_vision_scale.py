@@ -109,8 +109,8 @@ def test_parts_within_the_size_tolerance_get_a_confident_correct_pose(parts):
 
 def test_the_rigid_model_is_less_sure_and_less_right_about_the_same_parts(parts):
     """What the scale fit is for: the same frames of parts 2 % small with the outline at its model size
-    (scale_tolerance 0, the estimator before the size tolerance) leave a larger edge residual, a lower
-    confidence and, for parts whose frame origin is off their centroid, a pose off by (1 - s) of that offset."""
+    (scale_tolerance 0, the estimator before the size tolerance) leave a larger edge residual and a lower
+    confidence."""
     rng = np.random.default_rng(6)
     rigid_conf, fitted_conf = [], []
     for outline in parts[:8]:
