@@ -168,7 +168,7 @@ def lens_campaign(args) -> int:
                                "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                                            "load_average_1min_at_end": os.getloadavg()[0]},
                                "rows": rows}, indent=2) + "\n")
-    print(f"written {out.relative_to(ROOT)}")
+    print(f"written {out}")
     return 0
 
 
@@ -245,7 +245,7 @@ def main(argv=None) -> int:
         "seed": args.seed, "machine": {"python": platform.python_version(), "processor": platform.machine(),
                                        "cpus": os.cpu_count(), "load_average_1min_at_end": os.getloadavg()[0]},
         "parts": rows, "total": total, "targets": targets, "targets_met": bool(met)}, indent=2) + "\n")
-    print(f"written {args.out.relative_to(ROOT)}")
+    print(f"written {args.out}")
     return 0
 
 
