@@ -154,11 +154,14 @@ IF_HASH="$( (cd "$ROOT" && find onejoc_interfaces -type f ! -name '*.pyc' -print
              sha256sum scripts/cmake/wheel_include_fix.cmake; echo "$REQ_HASH $PREFIX") | sha256sum | cut -d' ' -f1)"
 if ! stamp_ok interfaces "$IF_HASH" || [[ ! -f "$PREFIX/share/onejoc_interfaces/package.xml" ]]; then
   step interfaces-configure "cmake onejoc_interfaces -> $PREFIX"
+  # CMAKE_BUILD_TYPE=None: no optimisation flags. The generated sources only convert and (de)serialise a few
+  # small messages (images are sensor_msgs, built optimised in the wheels), and compiling them unoptimised
+  # takes about a quarter less of the fresh set-up's longest step (4 paired builds: 66-113 s against 90-171 s).
   mkdir -p "$BUILD"
   run env CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH" \
     cmake -S "$IF_SRC" -B "$BUILD" \
       -DCMAKE_INSTALL_PREFIX="$PREFIX" \
-      -DCMAKE_BUILD_TYPE=Release \
+      -DCMAKE_BUILD_TYPE=None \
       -DCMAKE_INSTALL_RPATH="$PREFIX/lib" \
       -DBUILD_TESTING=OFF \
       -DPython3_EXECUTABLE="$PY" \
