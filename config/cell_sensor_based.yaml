@@ -21,6 +21,7 @@
         pivot_circle_diameter: 0.0
       friction:
         fence: 0.3
+        fence_range: 0.5       # the plans' catches hold for fence friction 0.15-0.45 (docs/sensor_based.md)
         support: 0.5
       timing:
         settle_time: 0.5       # s

@@ -52,6 +52,9 @@ class Fence:
 class Friction:
     fence: float = 0.3                   # Coulomb coefficient part-fence (0 in the sensorless cell)
     support: float = 0.5                 # Coulomb coefficient part-belt
+    fence_range: float = 0.0             # relative uncertainty of ``fence``: the sensor-based plans' catches
+                                         # hold for every fence friction in fence x [1 - r, 1 + r]
+                                         # (docs/sensor_based.md, "Fence friction margin"); 0: nominal only
 
 
 @dataclass(frozen=True)
@@ -113,6 +116,8 @@ def _validate(cell: Cell) -> None:
     for name, value in nonnegative.items():
         if not value >= 0:
             raise CellError(f"cell {name} must be >= 0, got {value}")
+    if not 0.0 <= fr.fence_range < 1.0:
+        raise CellError(f"cell friction.fence_range must be in [0, 1) (a relative uncertainty), got {fr.fence_range}")
     if not b.x_max > b.x_min:
         raise CellError(f"cell belt.x_max ({b.x_max}) must be greater than belt.x_min ({b.x_min})")
     if fe.pivot not in ("end", "center"):

@@ -144,6 +144,12 @@ class FeedContext:
         self.acc = cell.fence.max_acceleration
         self.mu = cell.friction.fence
         self.friction_angle = math.atan(self.mu)
+        # the fence friction the catches must hold for (docs "Fence friction margin"): the nominal one and both
+        # ends of mu x [1 - range, 1 + range]; the catch's shift sigma = clamp(q, +-atan mu) is monotone in mu,
+        # so every friction in between gives a shift between the ends'
+        rng = cell.friction.fence_range
+        self.friction_angles: tuple[float, ...] = (self.friction_angle,) if rng == 0 else (
+            self.friction_angle, math.atan(self.mu * (1.0 - rng)), math.atan(self.mu * (1.0 + rng)))
         self.settle = cell.timing.settle_time
         self.clearance = cell.timing.clearance
         self.catch_margin = catch_margin
@@ -375,17 +381,26 @@ class FeedContext:
             psi = psi + TWO_PI
         return min(max(bisect.bisect_right(his, psi), 0), len(his) - 1)
 
+    def shifts(self, q: float) -> tuple[float, ...]:
+        """The catch shifts sigma = clamp(q, -atan mu, atan mu) for the nominal fence friction and both ends of
+        its range (``friction.fence_range``; only the nominal one when the range is 0)."""
+        return tuple(min(max(q, -a), a) for a in self.friction_angles)
+
     def balance_margin(self, edge: int, q: float) -> float:
         """How far (m) the balance point lies inside the edge when the part rests on a fence at angle q.
 
         Sticking (|q| <= atan mu): the belt drag acts along -y through the centre of mass, so the balance
         point is the vertical projection of the centre of mass, at u* = -d tan q from the foot. Sliding
         (|q| > atan mu): the fence force lies on the edge of its friction cone, u* = -d tan(+-atan mu).
-        Both: u* = -d tan(sigma), sigma = clamp(q, -atan mu, atan mu)."""
+        Both: u* = -d tan(sigma), sigma = clamp(q, -atan mu, atan mu); the least over the fence friction range
+        (u* is monotone in sigma, so its ends bound every friction in it)."""
         e = self.edges[edge]
-        sigma = min(max(q, -self.friction_angle), self.friction_angle)
-        u = -e.distance * math.tan(sigma)
-        return min(u + e.foot_margins[0], e.foot_margins[1] - u)
+        m0, m1 = e.foot_margins
+        worst = math.inf
+        for sigma in self.shifts(q):
+            u = -e.distance * math.tan(sigma)
+            worst = min(worst, u + m0, m1 - u)
+        return worst
 
     def slide_speed(self, q: float) -> float:
         """Signed speed (m/s, + away from the pivot) of a part sliding on a stationary fence at angle q."""
@@ -578,9 +593,9 @@ def catch_surely_infeasible(ctx: FeedContext, state: RestState, q2: float, expec
         seg, tau_lift, tau, delta, phi_c, sigma, (new_edge, _, lo, hi) = _catch_rule(ctx, state, q2, "catch")
     except PrimitiveInfeasible:
         return True
-    psi = phi_c - sigma
+    psis = [phi_c - s for s in ctx.shifts(q2)]
     return not (q2 - ctx.q_min >= 0 and ctx.q_max - q2 >= 0 and seg.peak_speed / ctx.acc - tau_lift >= 0
-                and min(psi - lo, hi - psi) - 0.5 * delta - ctx.catch_margin >= 0
+                and min(min(psis) - lo, hi - max(psis)) - 0.5 * delta - ctx.catch_margin >= 0
                 and (expected_edge is None or new_edge == expected_edge))
 
 
@@ -650,9 +665,12 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     # fence abscissa of the first contact after the vertical drop
     s_land = float(s_stop) - max(gap_stop, 0.0) * math.tan(q2)
     margins[f"{label}: first contact on the fence"] = min(s_land, ctx.L - s_land) - FENCE_END_MARGIN
-    # catch outcome
+    # catch outcome; the basin must hold the catch direction for every fence friction in the cell's range
+    # (docs "Fence friction margin"): psi = phi_c - sigma at both ends of it and at the nominal friction
     psi = phi_c - sigma
-    margins[f"{label}: catch away from a basin boundary"] = min(psi - lo, hi - psi) - 0.5 * delta \
+    psis = [phi_c - s for s in ctx.shifts(q2)]
+    psi_lo, psi_hi = min(psis), max(psis)
+    margins[f"{label}: catch away from a basin boundary"] = min(psi_lo - lo, hi - psi_hi) - 0.5 * delta \
         - ctx.catch_margin
     if expected_edge is not None and new_edge != expected_edge:
         # a smooth measure of how far the catch is from the expected basin
@@ -671,7 +689,7 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     beta += TWO_PI * round((psi - beta) / TWO_PI)
     sense = 1.0 if new_normal > phi_c else -1.0
     margins[f"{label}: first-contact vertex turns the part toward the caught edge"] = \
-        sense * (psi - beta) - 0.5 * delta - ctx.catch_margin
+        min(sense * (psi_lo - beta), sense * (psi_hi - beta)) - 0.5 * delta - ctx.catch_margin
     radius_landed, roll_time = _landing_radius(ctx, j, s_land, phi_c, new_edge, new_normal, q2)
     # intermediate hull edges landed during the rotation must not hold the part (a convergent turn's part may
     # pause on one while the fence is steep: the push back to 0 must release it, so there it is checked at 0)
@@ -886,14 +904,14 @@ def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: 
         a = a + TWO_PI * math.ceil((lo - a) / TWO_PI)
         if not (lo < a < hi) or abs(a - new_normal) < 1e-9:
             continue
-        sigma = min(max(q, -ctx.friction_angle), ctx.friction_angle)
-        u = -rs.distances[i] * math.tan(sigma)
-        # the balance point must lie outside [s0, s1] on the side the rotation continues to
-        if new_normal > phi_c:
-            out = u - rs.s1[i]      # tips over endpoint 1 (contact direction keeps increasing)
-        else:
-            out = rs.s0[i] - u
-        worst = min(worst, out - BALANCE_MARGIN)
+        for sigma in ctx.shifts(q):      # every fence friction of the cell's range (its ends bound it)
+            u = -rs.distances[i] * math.tan(sigma)
+            # the balance point must lie outside [s0, s1] on the side the rotation continues to
+            if new_normal > phi_c:
+                out = u - rs.s1[i]      # tips over endpoint 1 (contact direction keeps increasing)
+            else:
+                out = rs.s0[i] - u
+            worst = min(worst, out - BALANCE_MARGIN)
     return {f"{label}: no intermediate edge holds the part": worst} if math.isfinite(worst) else {}
 
 
@@ -1030,7 +1048,9 @@ def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta
     back = converging_push(ctx, catch.after, 0.0, caught=info,
                            hold=catch.duration - info.drop_time - info.landing_time)
     _, normal, lo, hi = ctx.catch_outcome(info.contact_direction, 0.0)
-    _, normal_s, lo_s, hi_s = ctx.catch_outcome(info.contact_direction, info.shift)
+    # the steepest shift of the fence friction range: the converging push's directions span 0 .. that shift
+    steepest = min(ctx.shifts(theta_minus))
+    _, normal_s, lo_s, hi_s = ctx.catch_outcome(info.contact_direction, steepest)
     same = abs(normal - normal_s) < 1e-9
     phi = info.contact_direction
     conv = min(phi - lo, hi - phi) - 0.5 * info.liftoff_rotation - ctx.catch_margin if same else \

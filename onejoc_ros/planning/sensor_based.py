@@ -745,12 +745,15 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step, dense: bool = False
     minus = [0.0, -0.5 * mu, -mu] + [-mu - math.radians(d) for d in (8.0, 16.0, 28.0, 42.0)]
     if dense:
         minus = [0.0, -0.25 * mu, -0.5 * mu, -0.75 * mu, -mu] + [-mu - math.radians(d) for d in DENSE_MINUS_BEYOND]
+    # the rotation a catch steeper than the friction angle adds is least at the highest fence friction of the
+    # cell's range (docs "Fence friction margin"): seeds whose least rotation is ``rot``
+    mu_hi = max(ctx.friction_angles)
     for extra in (DENSE_SEED_ROTATIONS if dense else SEED_ROTATIONS):
         rot = need + extra * width
         for tm in minus:
             if tm < ctx.q_min:
                 continue
-            tp = rot - max(0.0, -tm - mu)
+            tp = rot - max(0.0, -tm - mu_hi)
             if 0 < tp <= ctx.q_max:
                 out.append(np.array([tp, tm]))
     # the smallest rotation that reaches the basin, caught within the friction angle: when the push up is near
