@@ -68,8 +68,10 @@ def plant_part(name: str) -> PartShape:
 
 
 def sensor_cell(mu_fence: float | None = None) -> Cell:
-    """The default sensor-based cell, optionally with another part-fence friction coefficient."""
+    """The default sensor-based cell, optionally with another part-fence friction coefficient; the model at that
+    friction only (no ``fence_range``: the cross-checks compare the nominal model with the plant)."""
     cell = default_cell()
+    cell = replace(cell, friction=replace(cell.friction, fence_range=0.0))
     if mu_fence is None:
         return cell
     return replace(cell, friction=replace(cell.friction, fence=mu_fence))

@@ -4,13 +4,14 @@ import math
 import numpy as np
 import pytest
 
-from onejoc_ros.cell import default_cell
+from onejoc_ros.cell import default_cell, replace
 from onejoc_ros.mechanics import load_part, part_from_vertices
 from onejoc_ros.mechanics.friction import catch as frictionless_catch
 from onejoc_ros.planning import primitives as P
 from onejoc_ros.planning.trajectory import move_time
 
-CELL = default_cell()
+# the nominal model (no fence-friction range): the hand-worked numbers below are at the cell's friction 0.3
+CELL = replace(default_cell(), friction=replace(default_cell().friction, fence_range=0.0))
 V, ACC, W_PUSH, W_MAX = 0.05, 10.0, 0.5, 1.0
 MU_ANGLE = math.atan(0.3)
 

@@ -12,7 +12,8 @@ samples it on a fine time grid and follows the part through it with its own kine
   at all (both extremes); it then translates with the belt and at every sample until the fence stops it must
   be above the fence (gap >= 0), and at least the cell's clearance above it when the fence stops; it must land
   on the fence (not on its ends) during the following hold, and the catch must end on the predicted edge for
-  every contact direction within the lift-off uncertainty and ``angle_tol`` (frictional catch rule);
+  every contact direction within the lift-off uncertainty and ``angle_tol`` (frictional catch rule), at the
+  nominal fence friction and at both ends of the cell's ``friction.fence_range``;
 - holds: the part at rest on the fence after its catch: on the belt, on the fence, in balance;
 - converging pushes (a convergent turn's counter-clockwise move after its steep catch, not carrying the part):
   the fence turns counter-clockwise at most at the push speed; the part ends on the fence and the belt (its
@@ -326,10 +327,14 @@ def _check_drop(P: _Part, cell: Cell, edge: int, r: float, seg, hold, new_edge: 
         # frictional catch rule at the contact direction of this extreme, +- angle_tol
         theta = q_part - math.pi / 2 - e.normal
         phi_c = (q2 - math.pi / 2 - theta)
-        sigma = min(max(q2, -mu_angle), mu_angle)
-        for d in (-angle_tol, 0.0, angle_tol):
-            outcomes.append(P.pf.edge_index(float(phi_c - sigma + d)))
-            contacts.append(float(phi_c + d))
+        # at the nominal fence friction and both ends of the cell's fence_range (docs "Fence friction margin")
+        rng = cell.friction.fence_range
+        for a in ((mu_angle,) if rng == 0 else (mu_angle, math.atan(math.tan(mu_angle) * (1 - rng)),
+                                               math.atan(math.tan(mu_angle) * (1 + rng)))):
+            sigma = min(max(q2, -a), a)
+            for d in (-angle_tol, 0.0, angle_tol):
+                outcomes.append(P.pf.edge_index(float(phi_c - sigma + d)))
+        contacts.extend(float(phi_c + d) for d in (-angle_tol, 0.0, angle_tol))
     if outcomes and any(o != new_edge for o in outcomes):
         viol.append(f"catch at {seg.t1:.2f} s: the part may end on edges {sorted(set(outcomes))}, "
                     f"the plan says {new_edge}")
