@@ -75,7 +75,9 @@ def main() -> int:
                 try:
                     plan = S.plan_feed(part, cell, pose, goal_edge=goal)
                     res = {"planned": True, "duration": plan.duration,
-                           "primitives": [p.type for p in plan.primitives]}
+                           "primitives": [p.type for p in plan.primitives],
+                           "nominal_fallback": any("no plan holds for every fence friction" in n
+                                                   for n in plan.notes)}
                 except S.PlanningError as exc:
                     plan = None
                     res = {"planned": False, "refusal": exc.refusal.category if exc.refusal else "?"}
@@ -99,6 +101,7 @@ def main() -> int:
         both = [(r["nominal"]["duration"], r["margin"]["duration"]) for r in rows
                 if r["nominal"]["planned"] and r["margin"]["planned"]]
         s = {"starts": len(rs), "planned": len(planned),
+             "planned_with_the_margin": sum(1 for r in planned if not r["nominal_fallback"]),
              "cpu_median": statistics.median(r["cpu"] for r in rs), "cpu_total": sum(r["cpu"] for r in rs),
              "duration_median_both_planned": statistics.median(d[tag == "margin"] for d in both) if both else None}
         if args.plant:
@@ -109,12 +112,12 @@ def main() -> int:
     both = [(r["nominal"]["duration"], r["margin"]["duration"]) for r in rows
             if r["nominal"]["planned"] and r["margin"]["planned"]]
     summary["duration_ratio_median"] = statistics.median(b / a for a, b in both) if both else None
-    print("\n| cell | planned | plan CPU median (s) | CPU total (s) | duration median (both planned) |"
+    print("\n| cell | planned (with the margin held) | plan CPU median (s) | CPU total (s) | duration median (both planned) |"
           + ("".join(f" plant edge right x{f:g} |" for f in factors) if args.plant else ""))
     print("|---|---|---|---|---|" + ("---|" * len(factors) if args.plant else ""))
     for tag in ("nominal", "margin"):
         s = summary[tag]
-        line = (f"| {tag} | {s['planned']}/{s['starts']} | {s['cpu_median']:.2f} | {s['cpu_total']:.1f} | "
+        line = (f"| {tag} | {s['planned']}/{s['starts']} ({s['planned_with_the_margin'] if tag == 'margin' else '-'}) | {s['cpu_median']:.2f} | {s['cpu_total']:.1f} | "
                 f"{s['duration_median_both_planned'] or float('nan'):.2f} |")
         if args.plant:
             line += "".join(f" {s[f'plant_edge_ok_x{f:g}']}/{s['planned']} |" for f in factors)

@@ -1311,7 +1311,35 @@ def plan_with_context(ctx: FeedContext, start: Sequence[float], goal_edge: int |
                       progress: Callable[..., None] | None = None, check: bool = True) -> Plan:
     """plan_feed with a prepared context. Without a goal radius the plan ends at the fixed default radius
     (default_goal_radius); only when no plan reaches it (the turns leave the part where no jog can move it)
-    does it end where its turns leave the part, and a note says so."""
+    does it end where its turns leave the part, and a note says so.
+
+    With a fence-friction range (``cell.friction.fence_range`` > 0) the catches hold over the range (docs
+    "Fence friction margin"); when no such plan exists from this start, the plan at the nominal friction only is
+    returned, to the same goal (edge and radius), with a note saying so; a refusal of the input is not retried."""
+    try:
+        return _plan_radius_fallback(ctx, start, goal_edge, goal_radius, start_fence_angle, progress, check)
+    except PlanningError as exc:
+        if ctx.cell.friction.fence_range == 0 or (exc.refusal is not None
+                                                  and exc.refusal.category in ("bad_start", "bad_goal")):
+            raise
+        from dataclasses import replace
+        nominal = feed_context(ctx.part, replace(ctx.cell, friction=replace(ctx.cell.friction, fence_range=0.0)))
+        try:
+            st = start_state(ctx, start, start_fence_angle)
+            goal = select_goal(ctx, st.edge, goal_edge)[0]
+            radius = default_goal_radius(ctx, goal) if goal_radius is None else goal_radius
+            plan = _plan_radius_fallback(nominal, start, goal, radius, start_fence_angle, progress, check)
+        except PlanningError:
+            raise exc from None
+        rng = ctx.cell.friction.fence_range
+        return replace(plan, notes=plan.notes + (
+            f"no plan holds for every fence friction in {ctx.mu * (1 - rng):.3g}-{ctx.mu * (1 + rng):.3g} "
+            f"({exc}); planned at the nominal {ctx.mu:.3g} only",))
+
+
+def _plan_radius_fallback(ctx: FeedContext, start: Sequence[float], goal_edge: int | None,
+                          goal_radius: float | None, start_fence_angle: float,
+                          progress: Callable[..., None] | None, check: bool) -> Plan:
     try:
         return _plan(ctx, start, goal_edge, goal_radius, start_fence_angle, progress, check, False)
     except PlanningError as exc:
