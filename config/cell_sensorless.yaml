@@ -25,3 +25,6 @@
       timing:
         settle_time: 0.5       # s
         clearance: 0.005       # m
+      tolerance:
+        com_offset: 0.1        # parts' centre of mass known to 10 % of their size: the stages converge for every one
+                               # within (or the most robust share of it; docs/sensorless.md, "Centre-of-mass margin")

@@ -64,12 +64,21 @@ class Timing:
 
 
 @dataclass(frozen=True)
+class Tolerance:
+    com_offset: float = 0.0              # how far the parts' true centre of mass may lie from the described one, as
+                                         # a fraction of the part's size (its largest vertex distance): sensorless
+                                         # stages converge for every centre of mass within it (docs/sensorless.md,
+                                         # "Centre-of-mass margin"); 0: the described one only
+
+
+@dataclass(frozen=True)
 class Cell:
     name: str = "default"
     belt: Belt = field(default_factory=Belt)
     fence: Fence = field(default_factory=Fence)
     friction: Friction = field(default_factory=Friction)
     timing: Timing = field(default_factory=Timing)
+    tolerance: Tolerance = field(default_factory=Tolerance)
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -84,13 +93,13 @@ class Cell:
     def to_parameters(self, prefix: str = "cell") -> dict[str, Any]:
         """Flat ROS parameters (``cell.belt.speed`` ...) of this cell."""
         flat: dict[str, Any] = {f"{prefix}.name": self.name}
-        for section in ("belt", "fence", "friction", "timing"):
+        for section in ("belt", "fence", "friction", "timing", "tolerance"):
             for key, value in asdict(getattr(self, section)).items():
                 flat[f"{prefix}.{section}.{key}"] = value
         return flat
 
 
-_SECTIONS = {"belt": Belt, "fence": Fence, "friction": Friction, "timing": Timing}
+_SECTIONS = {"belt": Belt, "fence": Fence, "friction": Friction, "timing": Timing, "tolerance": Tolerance}
 
 
 def _validate(cell: Cell) -> None:
@@ -116,6 +125,9 @@ def _validate(cell: Cell) -> None:
     for name, value in nonnegative.items():
         if not value >= 0:
             raise CellError(f"cell {name} must be >= 0, got {value}")
+    if not 0.0 <= cell.tolerance.com_offset < 0.5:
+        raise CellError(f"cell tolerance.com_offset must be in [0, 0.5) (a fraction of the part's size), "
+                        f"got {cell.tolerance.com_offset}")
     if not 0.0 <= fr.fence_range < 1.0:
         raise CellError(f"cell friction.fence_range must be in [0, 1) (a relative uncertainty), got {fr.fence_range}")
     if not b.x_max > b.x_min:
@@ -222,6 +234,6 @@ def default_cell(sensorless: bool = False) -> Cell:
 
 
 __all__ = [
-    "Belt", "Cell", "CellError", "Fence", "Friction", "Timing", "cell_from_dict", "cell_from_parameters",
+    "Belt", "Cell", "CellError", "Fence", "Friction", "Timing", "Tolerance", "cell_from_dict", "cell_from_parameters",
     "default_cell", "load_cell", "replace",
 ]

@@ -4,14 +4,16 @@ import math
 import numpy as np
 import pytest
 
-from onejoc_ros.cell import cell_from_dict, default_cell
+from onejoc_ros.cell import cell_from_dict, default_cell, replace
 from onejoc_ros.mechanics import load_part, part_from_vertices
 from onejoc_ros.planning import primitives as P
 from onejoc_ros.planning import sensor_based as S
 from onejoc_ros.planning.checker import check_plan
 from onejoc_ros.planning.plan import plan_trajectory
 
-CELL = default_cell()
+# the nominal model (no fence-friction range): the hand-worked cases below are at the cell's friction 0.3;
+# the range's margins: test_friction_margin.py
+CELL = replace(default_cell(), friction=replace(default_cell().friction, fence_range=0.0))
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,9 @@ from onejoc_ros.planning.sensorless import PlanningError, StageMotion, evaluate_
 
 import sensorless_support as S
 
-CELL = default_cell(sensorless=True)
+# the planner for the described centre of mass (no tolerance.com_offset): the optimality and hand-worked cases below;
+# the centre-of-mass margin: test_com_margin.py
+CELL = replace(default_cell(sensorless=True), tolerance=replace(default_cell(sensorless=True).tolerance, com_offset=0.0))
 CONFIG_PARTS = ("right_triangle", "trapezoid", "l_bracket", "rectangle")
 
 

@@ -21,7 +21,9 @@ from onejoc_ros.planning.sensorless import PlanningError, StageMotion, evaluate_
 
 from test_planning_sensorless import verify
 
-CELL = default_cell(sensorless=True)
+# the planner for the described centre of mass (no tolerance.com_offset): the optimality and hand-worked cases below;
+# the centre-of-mass margin: test_com_margin.py
+CELL = replace(default_cell(sensorless=True), tolerance=replace(default_cell(sensorless=True).tolerance, com_offset=0.0))
 
 
 def small_parts(seed: int, count: int, max_edges: int):

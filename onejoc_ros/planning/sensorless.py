@@ -69,6 +69,7 @@ GRAVITY = 9.81                   # m/s^2 (the support's normal load)
 TILT_POSITIONS = 3               # part positions along the fence checked during a tilt
 RELEASE_TOLERANCE = 2e-4        # m: overlap of fence and released part ignored (the stop wall still brushing the
 #                                 part while the fence brakes: a frictionless push of a few microns)
+COM_TOLERANCE_STEPS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)   # fractions of the cell's tolerance.com_offset tried in turn
 MAX_CANDIDATES = 14              # push angles tried per stage before refusing it
 REGIMES = ("outboard", "inboard")
 
@@ -97,6 +98,7 @@ class PlanningError(ValueError):
 # (key found in a stage's reason, category) in the order they are tried: the tilt's and the push's own reasons
 # before the wrappers that quote them
 REASON_CATEGORIES: tuple[tuple[str, str], ...] = (
+    ("centre-of-mass margin", "centre-of-mass margin"),
     ("fence angle range", "fence angle range"),
     ("sweeps into the part", "inboard: the returning fence sweeps into the part"),
     ("stop too low", "stop too low (tilt limit)"),
@@ -370,6 +372,7 @@ class SensorlessPlan:
     final_tilt_speed: float = math.nan
     final_tilt_acceleration: float = math.nan
     unrestricted_length: int = -1     # Goldberg's optimum without the cell's limits (<= len(stages))
+    com_offset: float = 0.0           # m: the stages converge for every centre of mass this far from the described one
 
     @property
     def duration(self) -> float:
@@ -397,6 +400,7 @@ class SensorlessPlan:
             "period": self.period,
             "unique": self.unique,
             "unrestricted_stages": self.unrestricted_length,
+            "com_offset": self.com_offset,
             "duration": self.duration,
             "notes": list(self.plan.notes),
             "timeline": self.timeline(),
@@ -788,8 +792,9 @@ class _Search:
     """The shortest executable plan (docs/sensorless.md §2a): iterative deepening over sets of possible stable
     edges, each action an executable stage, with Goldberg's backchain level of a set as the lower bound."""
 
-    def __init__(self, P: _Planner, reach: float):
+    def __init__(self, P: _Planner, reach: float, com_offset: float = 0.0):
         self.P, self.pf, self.reach = P, P.pf, reach
+        self.com_offset = com_offset       # m: every stage must converge for every centre of mass this far off
         self.per = _one_period(P.pf)
         self.o = np.asarray(P.pf.stable_orientations, dtype=float)
         self.bounds = np.array([st.lo for st in P.pf.steps])
@@ -852,6 +857,13 @@ class _Search:
             found = []
             for regime in REGIMES:
                 m = self.P.stage(X, alpha, piece, regime)
+                if not isinstance(m, str) and self.com_offset > 0:
+                    # the arc of the part's turn: its actual rotation range and the push angle (the backchain's)
+                    arc = (min(m.rotation[0], alpha), max(m.rotation[1], alpha))
+                    cm = com_margin(self.P.part, self.pf, X, arc, self.com_offset, starts=X == self.start)
+                    if cm < 0:
+                        m = (f"centre-of-mass margin: with the centre of mass up to {1e3 * self.com_offset:.1f} mm "
+                             f"off a basin boundary may cross the part's turn ({math.degrees(cm):.1f} deg)")
                 if isinstance(m, str):
                     if regime == "outboard":
                         self.checks += 1
@@ -944,6 +956,67 @@ class _Search:
             unrestricted_length=self.unrestricted)
 
 
+def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float, starts: bool = False) -> float:
+    """How far (rad; >= 0: robust) a stage that turns the part by ``rotation`` = (lo, hi) from the stable edges
+    ``edges`` stays inside the target basins for every centre of mass within ``rho`` (m) of the described one
+    (docs/sensorless.md, "Centre-of-mass margin"). The push function's basin boundaries are the directions of the
+    hull vertices v from the centre of mass c; moving c by at most rho turns the direction of v - c by at most
+    asin(rho / |v - c|), and the stable orientations (edge normals) do not move; an edge stays stable while its
+    foot stays on it, i.e. while both foot margins exceed rho, and a hull edge whose foot lies less than rho
+    beyond its end may become stable: a new orientation inside a basin, which splits it somewhere between its
+    normal and the basin's orientation o, so there only the side of o away from it is kept. So the turned arc
+    [x - hi, x - lo] of every possible edge x (``starts``: also of every hull edge that may become stable, the
+    part may rest on it at the start) must lie inside its basin so shrunk, on an edge with foot margins > rho."""
+    c = part.center_of_mass
+    hull = np.asarray(part.hull, dtype=float)
+    hv = hull - c
+    beta = np.arctan2(hv[:, 1], hv[:, 0])
+    dist = np.hypot(hv[:, 0], hv[:, 1])
+    # hull edges that may become stable: the foot of c beyond the edge's end by less than rho
+    appearing = []
+    for k in range(len(hull)):
+        a, b = hull[k], hull[(k + 1) % len(hull)]
+        d = b - a
+        length = float(np.hypot(*d))
+        t = float(np.dot(c - a, d)) / (length * length)
+        over = max(-t, t - 1.0) * length
+        if 0.0 <= over < rho:
+            appearing.append(math.atan2(-d[0], d[1]))       # outward normal of a CCW hull edge: (dy, -dx)
+
+    def shift(b: float) -> float:
+        k = int(np.argmin(np.abs(np.mod(beta - b + math.pi, TWO_PI) - math.pi)))
+        return math.asin(min(1.0, rho / float(dist[k])))
+
+    edges_all = stable_edges(part)
+    o = np.asarray(pf.stable_orientations, dtype=float)
+    xs = [float(o[i]) for i in edges] + (appearing if starts else [])
+    worst = math.inf
+    for x in xs:
+        a_lo, a_hi = x - rotation[1], x - rotation[0]
+        mid = 0.5 * (a_lo + a_hi)
+        st = pf.steps[int(pf.step_index(mid))]
+        off = math.floor((mid - st.lo) / TWO_PI) * TWO_PI
+        lo, hi = st.lo + off - 0.0, st.hi + off
+        lo_eff, hi_eff = lo + shift(st.lo), hi - shift(st.hi)
+        orient = st.orientation + off
+        for n in appearing:
+            n = n + TWO_PI * round((orient - n) / TWO_PI)
+            if lo < n < orient:
+                lo_eff = max(lo_eff, orient)
+            elif orient < n < hi:
+                hi_eff = min(hi_eff, orient)
+        worst = min(worst, a_lo - lo_eff, hi_eff - a_hi)
+        if min(edges_all[st.edge_index].foot_margins) - rho < 0:
+            worst = min(worst, -1e-3)
+    return worst
+
+
+def part_extent(part: Part) -> float:
+    """The part's size for the centre-of-mass tolerance: its largest vertex-to-vertex distance (m)."""
+    v = np.asarray(part.hull, dtype=float)
+    return float(np.max(np.hypot(*(v[:, None, :] - v[None, :, :]).transpose(2, 0, 1))))
+
+
 def evaluate_stage(part: Part, cell: Cell, edge_indices, alpha: float, regime: str = "outboard",
                    pressure: str = "uniform", interval: tuple[float, float] | None = None):
     """One stage's motion (tilt, push at alpha, return) for the possible edges in a regime: a ``StageMotion``
@@ -978,13 +1051,31 @@ def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "unifo
     for i in range(len(P.edges)):       # every edge must fit on the fence at both stops
         P.pof(i, -1), P.pof(i, 1)
     reach = min(fe.angle_max, -fe.angle_min, math.pi - 1e-9)
-    search = _Search(P, reach)
-    path = search.run()
+    # the stages converge for every centre of mass within the cell's tolerance (docs "Centre-of-mass margin");
+    # where no plan does, the plan for the described centre of mass only, with a note
+    # where none does, the most robust of COM_TOLERANCE_STEPS of it, down to the described one, with a note
+    tol = cell.tolerance.com_offset
+    note = ""
+    for k, f in enumerate(COM_TOLERANCE_STEPS if tol > 0 else (0.0,)):
+        rho = f * tol * part_extent(part)
+        search = _Search(P, reach, rho)
+        path = search.run()
+        if path is not None:
+            if k:
+                note = (f"no plan converges for every centre of mass within {100 * tol:.0f} % of the part's size; "
+                        + (f"this one does within {100 * f * tol:.0f} % ({1e3 * rho:.1f} mm)" if f > 0 else
+                           "planned for the described centre of mass only"))
+            break
     if path is None:
         raise search.refusal(cell.name)
     bc = _backchain_plan(search, path)
     log = {(k + 1, tuple(X)): m for k, (X, _, m, _, _) in enumerate(path)}
-    return _assemble(P, bc, log, search.unrestricted, final_stop)
+    sp = _assemble(P, bc, log, search.unrestricted, final_stop)
+    from dataclasses import replace
+    sp = replace(sp, com_offset=search.com_offset)
+    if note:
+        sp = replace(sp, plan=replace(sp.plan, notes=sp.plan.notes + (note,)))
+    return sp
 
 
 def _backchain_plan(search: "_Search", path) -> BackchainPlan:

@@ -1,0 +1,95 @@
+"""The sensorless centre-of-mass margin (cell ``tolerance.com_offset``; docs/sensorless.md, "Centre-of-mass
+margin"): the stages converge for every centre of mass within the plan's ``com_offset`` of the described one.
+
+- model property (the right triangle and seeded random parts): the plan's push angles run on the push function of
+  the part with its centre of mass moved by the plan's tolerance in 16 directions end in the plan's final
+  orientations; the plan for the described centre of mass only does not, for the triangle;
+- plant (sim_bridge World): the triangle with the centre of mass of feed 56 of the 200-feed perturbed campaign
+  (6.1 % of its size off, which ended on another edge there) is fed by the robust plan from every arrival
+  orientation tried, and not by the plan for the described centre of mass;
+- the cell refuses a tolerance outside [0, 0.5).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from onejoc_ros.cell import CellError, cell_from_dict, default_cell, replace
+from onejoc_ros.mechanics import load_part, part_from_vertices
+from onejoc_ros.mechanics.push import push_function
+from onejoc_ros.mechanics.random_parts import random_parts
+from onejoc_ros.mechanics.part import part_from_dict
+from onejoc_ros.planning.backchain import run_plan
+from onejoc_ros.planning.sensorless import PlanningError, part_extent, plan_sensorless
+
+CELL = default_cell(sensorless=True)
+NOMINAL = replace(CELL, tolerance=replace(CELL.tolerance, com_offset=0.0))
+TRIANGLE = "config/parts/right_triangle.yaml"
+PHI = np.linspace(0.0, 2 * math.pi, 720, endpoint=False)
+
+
+def _finals(part, sp, offset) -> set[float]:
+    moved = part_from_vertices(part.vertices, part.center_of_mass + np.asarray(offset), name="moved")
+    out = run_plan(push_function(moved), [s.push_angle for s in sp.stages], PHI)
+    return {round(float(x) % sp.period, 3) for x in out}
+
+
+def _robust(part, sp, rho: float, directions: int = 16) -> bool:
+    want = {round(float(x) % sp.period, 3) for x in sp.final_orientations}
+    return all(_finals(part, sp, (rho * math.cos(a), rho * math.sin(a))) <= want
+               for a in np.linspace(0, 2 * math.pi, directions, endpoint=False))
+
+
+def test_the_cell_refuses_a_tolerance_outside_0_half():
+    for bad in (-0.01, 0.5, 3.0):
+        with pytest.raises(CellError, match="com_offset"):
+            cell_from_dict({"tolerance": {"com_offset": bad}})
+    assert CELL.tolerance.com_offset > 0            # the config cell plans with a margin
+
+
+def test_plans_converge_for_every_centre_of_mass_within_their_tolerance():
+    part = load_part(TRIANGLE)
+    sp = plan_sensorless(part, CELL)
+    assert 0 < sp.com_offset <= CELL.tolerance.com_offset * part_extent(part) + 1e-12
+    assert _robust(part, sp, sp.com_offset) and _robust(part, sp, 0.5 * sp.com_offset)
+    plain = plan_sensorless(part, NOMINAL)
+    assert plain.com_offset == 0 and not _robust(part, plain, sp.com_offset)    # what the margin removes
+    checked = 0
+    for desc in random_parts(5, 3, kinds=("convex", "trapezoid", "house")):
+        p = part_from_dict(desc)
+        try:
+            s = plan_sensorless(p, CELL)
+        except PlanningError:
+            continue
+        if s.com_offset > 0:
+            assert _robust(p, s, s.com_offset), desc["name"]
+            checked += 1
+    assert checked >= 1
+
+
+def test_the_robust_plan_feeds_the_campaigns_off_centre_triangle_in_the_plant():
+    from sim_bridge import part_from_dict as plant_part
+
+    import yaml
+    from pathlib import Path
+    from onejoc_ros.execution.perturb import Perturbation, perturbed_shape
+    from onejoc_ros.plant_runs import run_sensorless_plan
+
+    desc = yaml.safe_load((Path(__file__).resolve().parent.parent / TRIANGLE).read_text())
+    part = load_part(TRIANGLE)
+    frac, direction = 0.061, math.radians(-60)          # feed 56 of reliability_200.json (sensorless, all)
+    rho = frac * part_extent(part)
+    shape, applied = perturbed_shape(plant_part(desc), Perturbation(
+        com_offset=(rho * math.cos(direction), rho * math.sin(direction)), com_offset_fraction=frac))
+    assert applied.com_offset_fraction == frac
+    robust, plain = plan_sensorless(part, CELL), plan_sensorless(part, NOMINAL)
+    assert robust.com_offset >= rho
+    goal = set(robust.final_edge_indices)
+    thetas = np.linspace(0, 2 * math.pi, 6, endpoint=False)
+    plain_ends = [run_sensorless_plan(part, shape, plain, NOMINAL, float(t)).edge for t in thetas]
+    assert any(e not in set(plain.final_edge_indices) for e in plain_ends), plain_ends
+    for t in thetas:
+        run = run_sensorless_plan(part, shape, robust, CELL, float(t))
+        assert run.edge in goal, (t, run)
