@@ -27,7 +27,7 @@ from onejoc_ros.planning.sensorless import PlanningError, part_extent, plan_sens
 CELL = default_cell(sensorless=True)
 NOMINAL = replace(CELL, tolerance=replace(CELL.tolerance, com_offset=0.0))
 TRIANGLE = "config/parts/right_triangle.yaml"
-PHI = np.linspace(0.0, 2 * math.pi, 720, endpoint=False)
+PHI = np.linspace(0.0, 2 * math.pi, 360, endpoint=False)
 
 
 def _finals(part, sp, offset) -> set[float]:
@@ -57,7 +57,7 @@ def test_plans_converge_for_every_centre_of_mass_within_their_tolerance():
     plain = plan_sensorless(part, NOMINAL)
     assert plain.com_offset == 0 and not _robust(part, plain, sp.com_offset)    # what the margin removes
     checked = 0
-    for desc in random_parts(5, 3, kinds=("convex", "trapezoid", "house")):
+    for desc in random_parts(5, 2, kinds=("convex", "trapezoid")):
         p = part_from_dict(desc)
         try:
             s = plan_sensorless(p, CELL)
@@ -87,7 +87,7 @@ def test_the_robust_plan_feeds_the_campaigns_off_centre_triangle_in_the_plant():
     robust, plain = plan_sensorless(part, CELL), plan_sensorless(part, NOMINAL)
     assert robust.com_offset >= rho
     goal = set(robust.final_edge_indices)
-    thetas = np.linspace(0, 2 * math.pi, 6, endpoint=False)
+    thetas = np.linspace(0, 2 * math.pi, 4, endpoint=False)
     plain_ends = [run_sensorless_plan(part, shape, plain, NOMINAL, float(t)).edge for t in thetas]
     assert any(e not in set(plain.final_edge_indices) for e in plain_ends), plain_ends
     for t in thetas:

@@ -69,7 +69,8 @@ GRAVITY = 9.81                   # m/s^2 (the support's normal load)
 TILT_POSITIONS = 3               # part positions along the fence checked during a tilt
 RELEASE_TOLERANCE = 2e-4        # m: overlap of fence and released part ignored (the stop wall still brushing the
 #                                 part while the fence brakes: a frictionless push of a few microns)
-COM_TOLERANCE_STEPS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)   # fractions of the cell's tolerance.com_offset tried in turn
+COM_TOLERANCE_STEPS = (1.0, 0.8, 0.6, 0.4, 0.2)   # fractions of the cell's tolerance.com_offset tried in turn
+COM_EXTRA_STAGES = 1             # a plan robust to the centre-of-mass tolerance may have this many more stages
 MAX_CANDIDATES = 14              # push angles tried per stage before refusing it
 REGIMES = ("outboard", "inboard")
 
@@ -1051,23 +1052,29 @@ def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "unifo
     for i in range(len(P.edges)):       # every edge must fit on the fence at both stops
         P.pof(i, -1), P.pof(i, 1)
     reach = min(fe.angle_max, -fe.angle_min, math.pi - 1e-9)
-    # the stages converge for every centre of mass within the cell's tolerance (docs "Centre-of-mass margin");
-    # where no plan does, the plan for the described centre of mass only, with a note
-    # where none does, the most robust of COM_TOLERANCE_STEPS of it, down to the described one, with a note
-    tol = cell.tolerance.com_offset
-    note = ""
-    for k, f in enumerate(COM_TOLERANCE_STEPS if tol > 0 else (0.0,)):
-        rho = f * tol * part_extent(part)
-        search = _Search(P, reach, rho)
-        path = search.run()
-        if path is not None:
-            if k:
-                note = (f"no plan converges for every centre of mass within {100 * tol:.0f} % of the part's size; "
-                        + (f"this one does within {100 * f * tol:.0f} % ({1e3 * rho:.1f} mm)" if f > 0 else
-                           "planned for the described centre of mass only"))
-            break
+    # the stages converge for every centre of mass within the cell's tolerance (docs "Centre-of-mass margin"); where
+    # none does with at most COM_EXTRA_STAGES more stages than the plan for the described centre of mass, the most
+    # robust of COM_TOLERANCE_STEPS of the tolerance, down to the described centre of mass only, with a note
+    search = _Search(P, reach)
+    path = search.run()
     if path is None:
         raise search.refusal(cell.name)
+    tol = cell.tolerance.com_offset
+    note = ""
+    if tol > 0:
+        note = (f"no plan of at most {len(path) + COM_EXTRA_STAGES} stages converges for every centre of mass within "
+                f"{100 * tol:.0f} % of the part's size; planned for the described centre of mass only")
+        for k, f in enumerate(COM_TOLERANCE_STEPS):
+            robust = _Search(P, reach, f * tol * part_extent(part))
+            robust.bound = min(robust.bound, len(path) + COM_EXTRA_STAGES)
+            found = robust.run()
+            if found is not None:
+                search, path = robust, found
+                note = "" if k == 0 else (
+                    f"no plan of at most {robust.bound} stages converges for every centre of mass within "
+                    f"{100 * tol:.0f} % of the part's size; this one does within {100 * f * tol:.0f} % "
+                    f"({1e3 * robust.com_offset:.1f} mm)")
+                break
     bc = _backchain_plan(search, path)
     log = {(k + 1, tuple(X)): m for k, (X, _, m, _, _) in enumerate(path)}
     sp = _assemble(P, bc, log, search.unrestricted, final_stop)
