@@ -225,10 +225,11 @@ def test_bad_input_is_named():
         CoreConfig(arrival_interval=-1.0)
 
 
-@pytest.mark.parametrize("interval, taken", [(60.0, True)])
+@pytest.mark.parametrize("interval, taken", [(80.0, True)])
 def test_a_short_pipelined_sensorless_campaign_never_touches_an_incoming_part(interval, taken):
-    """Periodic arrivals every `interval` s: at 60 s the sensorless plan (about 52 s) ends before the next part
-    comes, so every part is taken (at 40 s it cannot, so every part is let pass: the option's test below). No part
+    """Periodic arrivals every `interval` s: at 80 s the sensorless plan (about 70 s with the config cell's
+    centre-of-mass margin, docs/sensorless.md 2b; 52 s without) ends before the next part comes, so every part is
+    taken (at 40 s it cannot, so every part is let pass: the option's test below). No part
     is touched before its turn and the counts add up."""
     from onejoc_ros.execution.campaign import Setup
     from onejoc_ros.execution.pipeline_campaign import run_pipelined
