@@ -93,3 +93,35 @@ def test_the_robust_plan_feeds_the_campaigns_off_centre_triangle_in_the_plant():
     for t in thetas:
         run = run_sensorless_plan(part, shape, robust, CELL, float(t))
         assert run.edge in goal, (t, run)
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_the_push_angle_pre_test_is_sound(seed):
+    """The search skips a push angle whose centre-of-mass margin at the angle alone is negative, without working
+    out the stage's motion: sound because every arc of the part's turn contains the push angle, and an arc that
+    contains the point fails whenever the point does (the same basin: its margin is at most the point's; another
+    basin: it crosses a boundary). Checked on seeded random parts, random edge sets,
+    push angles and arcs around them."""
+    from onejoc_ros.mechanics import stable_edges
+    from onejoc_ros.planning.sensorless import com_margin
+
+    rng = np.random.default_rng(seed)
+    negative = 0
+    for d in random_parts(seed, 8):
+        part = part_from_dict(d)
+        n = len(stable_edges(part))
+        if n < 2:
+            continue
+        pf = push_function(part)
+        rho = 0.1 * part_extent(part)
+        for _ in range(40):
+            X = tuple(sorted(rng.choice(n, size=int(rng.integers(1, n + 1)), replace=False).tolist()))
+            alpha = float(rng.uniform(-math.pi, math.pi))
+            lo, hi = alpha - float(rng.uniform(0, 0.6)), alpha + float(rng.uniform(0, 0.6))
+            starts = bool(rng.integers(2))
+            point = com_margin(part, pf, X, (alpha, alpha), rho, starts=starts)
+            arc = com_margin(part, pf, X, (lo, hi), rho, starts=starts)
+            if point < 0:                                   # then every arc through alpha fails too
+                negative += 1
+                assert arc < 0, (d["name"], X, alpha, lo, hi, point, arc)
+    assert negative > 20                                    # the pre-test has cases to skip

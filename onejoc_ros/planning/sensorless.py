@@ -856,6 +856,8 @@ class _Search:
             if abs(alpha) < 1e-6:
                 continue
             found = []
+            if self.com_offset > 0 and self._com_short_of(X, alpha):
+                continue
             for regime in REGIMES:
                 m = self.P.stage(X, alpha, piece, regime)
                 if not isinstance(m, str) and self.com_offset > 0:
@@ -879,6 +881,23 @@ class _Search:
                 break
         self._trans[key] = res
         return res
+
+    def _com_short_of(self, X: tuple[int, ...], alpha: float) -> bool:
+        """Whether the centre-of-mass check below fails for push angle ``alpha`` whatever the stage's motion: a
+        pre-test that spares the stage's (costly) motion checks. The part's turn, the arc checked below, always
+        contains ``alpha``, and an arc through a point whose margin is negative has a negative margin too (in the
+        point's basin its ends only lie further out; in another basin it crosses that basin's boundary), so every
+        regime's stage would fail the check. Counted as the outboard regime's failure (test_com_margin)."""
+        cm = com_margin(self.P.part, self.pf, X, (alpha, alpha), self.com_offset, starts=X == self.start)
+        if cm >= 0:
+            return False
+        self.checks += 1
+        m = (f"centre-of-mass margin: with the centre of mass up to {1e3 * self.com_offset:.1f} mm off a basin "
+             f"boundary may cross the part's turn ({math.degrees(cm):.1f} deg)")
+        cat = reason_category(m)
+        self.reasons[cat] = self.reasons.get(cat, 0) + 1
+        self.examples.setdefault(cat, f"from edges {list(X)} at alpha {math.degrees(alpha):.1f} deg: {m}")
+        return True
 
     def is_goal(self, X: tuple[int, ...]) -> bool:
         """One orbit of the push function's period and a final tilt to a stop that keeps every edge of it."""
