@@ -957,22 +957,27 @@ class _Search:
             unrestricted_length=self.unrestricted)
 
 
-def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float, starts: bool = False) -> float:
-    """How far (rad; >= 0: robust) a stage that turns the part by ``rotation`` = (lo, hi) from the stable edges
-    ``edges`` stays inside the target basins for every centre of mass within ``rho`` (m) of the described one
-    (docs/sensorless.md, "Centre-of-mass margin"). The push function's basin boundaries are the directions of the
-    hull vertices v from the centre of mass c; moving c by at most rho turns the direction of v - c by at most
-    asin(rho / |v - c|), and the stable orientations (edge normals) do not move; an edge stays stable while its
-    foot stays on it, i.e. while both foot margins exceed rho, and a hull edge whose foot lies less than rho
-    beyond its end may become stable: a new orientation inside a basin, which splits it somewhere between its
-    normal and the basin's orientation o, so there only the side of o away from it is kept. So the turned arc
-    [x - hi, x - lo] of every possible edge x (``starts``: also of every hull edge that may become stable, the
-    part may rest on it at the start) must lie inside its basin so shrunk, on an edge with foot margins > rho."""
+def vertex_direction_shifts(part: Part, rho: float) -> np.ndarray:
+    """The most the direction of each hull vertex v from the centre of mass c turns when c moves by at most
+    ``rho`` (m): asin(rho / |v - c|) (rad, pi/2 where |v - c| <= rho), in hull order (docs/sensorless.md,
+    "Centre-of-mass margin"). The push function's basin boundaries are these directions."""
+    hv = np.asarray(part.hull, dtype=float) - part.center_of_mass
+    dist = np.hypot(hv[:, 0], hv[:, 1])
+    return np.arcsin(np.minimum(1.0, rho / dist))
+
+
+def com_basins(part: Part, pf, rho: float) -> tuple[tuple[tuple[float, float, bool], ...], tuple[float, ...]]:
+    """Every step of ``pf`` as it holds for every centre of mass within ``rho`` (m) of the described one (docs/
+    sensorless.md, "Centre-of-mass margin"): per step (lo_eff, hi_eff, feet_ok), its basin in the step's own
+    unwrapping with each boundary moved inward by its vertex's ``vertex_direction_shifts`` and, where a hull edge
+    may become stable inside it, only the side of the step's orientation away from that edge kept; feet_ok: the
+    step's edge keeps both foot margins > rho (it stays stable). Also the outward normals of the hull edges that
+    may become stable (their foot of c beyond the edge's end by less than rho)."""
     c = part.center_of_mass
     hull = np.asarray(part.hull, dtype=float)
     hv = hull - c
     beta = np.arctan2(hv[:, 1], hv[:, 0])
-    dist = np.hypot(hv[:, 0], hv[:, 1])
+    turn = vertex_direction_shifts(part, rho)
     # hull edges that may become stable: the foot of c beyond the edge's end by less than rho
     appearing = []
     for k in range(len(hull)):
@@ -985,29 +990,48 @@ def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float,
             appearing.append(math.atan2(-d[0], d[1]))       # outward normal of a CCW hull edge: (dy, -dx)
 
     def shift(b: float) -> float:
-        k = int(np.argmin(np.abs(np.mod(beta - b + math.pi, TWO_PI) - math.pi)))
-        return math.asin(min(1.0, rho / float(dist[k])))
+        return float(turn[int(np.argmin(np.abs(np.mod(beta - b + math.pi, TWO_PI) - math.pi)))])
 
     edges_all = stable_edges(part)
-    o = np.asarray(pf.stable_orientations, dtype=float)
-    xs = [float(o[i]) for i in edges] + (appearing if starts else [])
-    worst = math.inf
-    for x in xs:
-        a_lo, a_hi = x - rotation[1], x - rotation[0]
-        mid = 0.5 * (a_lo + a_hi)
-        st = pf.steps[int(pf.step_index(mid))]
-        off = math.floor((mid - st.lo) / TWO_PI) * TWO_PI
-        lo, hi = st.lo + off - 0.0, st.hi + off
-        lo_eff, hi_eff = lo + shift(st.lo), hi - shift(st.hi)
-        orient = st.orientation + off
+    out = []
+    for st in pf.steps:
+        lo, hi, orient = float(st.lo), float(st.hi), float(st.orientation)
+        lo_eff, hi_eff = lo + shift(lo), hi - shift(hi)
         for n in appearing:
             n = n + TWO_PI * round((orient - n) / TWO_PI)
             if lo < n < orient:
                 lo_eff = max(lo_eff, orient)
             elif orient < n < hi:
                 hi_eff = min(hi_eff, orient)
-        worst = min(worst, a_lo - lo_eff, hi_eff - a_hi)
-        if min(edges_all[st.edge_index].foot_margins) - rho < 0:
+        out.append((lo_eff, hi_eff, bool(min(edges_all[st.edge_index].foot_margins) - rho >= 0)))
+    return tuple(out), tuple(appearing)
+
+
+def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float, starts: bool = False) -> float:
+    """How far (rad; >= 0: robust) a stage that turns the part by ``rotation`` = (lo, hi) from the stable edges
+    ``edges`` stays inside the target basins for every centre of mass within ``rho`` (m) of the described one
+    (docs/sensorless.md, "Centre-of-mass margin"). The push function's basin boundaries are the directions of the
+    hull vertices v from the centre of mass c; moving c by at most rho turns the direction of v - c by at most
+    asin(rho / |v - c|), and the stable orientations (edge normals) do not move; an edge stays stable while its
+    foot stays on it, i.e. while both foot margins exceed rho, and a hull edge whose foot lies less than rho
+    beyond its end may become stable: a new orientation inside a basin, which splits it somewhere between its
+    normal and the basin's orientation o, so there only the side of o away from it is kept (``com_basins``). So
+    the turned arc [x - hi, x - lo] of every possible edge x (``starts``: also of every hull edge that may become
+    stable, the part may rest on it at the start) must lie inside its basin so shrunk, on an edge with foot
+    margins > rho."""
+    basins, appearing = com_basins(part, pf, rho)
+    o = np.asarray(pf.stable_orientations, dtype=float)
+    xs = [float(o[i]) for i in edges] + (list(appearing) if starts else [])
+    worst = math.inf
+    for x in xs:
+        a_lo, a_hi = x - rotation[1], x - rotation[0]
+        mid = 0.5 * (a_lo + a_hi)
+        k = int(pf.step_index(mid))
+        st = pf.steps[k]
+        off = math.floor((mid - st.lo) / TWO_PI) * TWO_PI
+        lo_eff, hi_eff, feet_ok = basins[k]
+        worst = min(worst, a_lo - (lo_eff + off), (hi_eff + off) - a_hi)
+        if not feet_ok:
             worst = min(worst, -1e-3)
     return worst
 
