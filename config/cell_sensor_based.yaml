@@ -26,3 +26,6 @@
       timing:
         settle_time: 0.5       # s
         clearance: 0.005       # m
+      tolerance:
+        com_offset: 0.1        # parts' centre of mass known to 10 % of their size: the catches hold for every one
+                               # within (docs/sensor_based.md, "Centre-of-mass margin")

@@ -67,8 +67,9 @@ class Timing:
 class Tolerance:
     com_offset: float = 0.0              # how far the parts' true centre of mass may lie from the described one, as
                                          # a fraction of the part's size (its largest vertex distance): sensorless
-                                         # stages converge for every centre of mass within it (docs/sensorless.md,
-                                         # "Centre-of-mass margin"); 0: the described one only
+                                         # stages converge and sensor-based catches hold for every centre of mass
+                                         # within it (docs/sensorless.md and docs/sensor_based.md, "Centre-of-mass
+                                         # margin"); 0: the described one only
 
 
 @dataclass(frozen=True)

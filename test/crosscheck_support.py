@@ -69,9 +69,11 @@ def plant_part(name: str) -> PartShape:
 
 def sensor_cell(mu_fence: float | None = None) -> Cell:
     """The default sensor-based cell, optionally with another part-fence friction coefficient; the model at that
-    friction only (no ``fence_range``: the cross-checks compare the nominal model with the plant)."""
+    friction only (no ``fence_range``) and the described centre of mass (no ``com_offset``): the cross-checks
+    compare the nominal model with the plant)."""
     cell = default_cell()
-    cell = replace(cell, friction=replace(cell.friction, fence_range=0.0))
+    cell = replace(cell, friction=replace(cell.friction, fence_range=0.0),
+                   tolerance=replace(cell.tolerance, com_offset=0.0))
     if mu_fence is None:
         return cell
     return replace(cell, friction=replace(cell.friction, fence=mu_fence))

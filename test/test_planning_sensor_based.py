@@ -11,9 +11,11 @@ from onejoc_ros.planning import sensor_based as S
 from onejoc_ros.planning.checker import check_plan
 from onejoc_ros.planning.plan import plan_trajectory
 
-# the nominal model (no fence-friction range): the hand-worked cases below are at the cell's friction 0.3;
-# the range's margins: test_friction_margin.py
-CELL = replace(default_cell(), friction=replace(default_cell().friction, fence_range=0.0))
+# the nominal model (no fence-friction range, the described centre of mass): the hand-worked cases below are at
+# the cell's friction 0.3;
+# the margins: test_friction_margin.py, test_com_margin_sensor_based.py
+CELL = replace(default_cell(), friction=replace(default_cell().friction, fence_range=0.0),
+               tolerance=replace(default_cell().tolerance, com_offset=0.0))
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,10 @@ from onejoc_ros.mechanics.friction import catch as frictionless_catch
 from onejoc_ros.planning import primitives as P
 from onejoc_ros.planning.trajectory import move_time
 
-# the nominal model (no fence-friction range): the hand-worked numbers below are at the cell's friction 0.3
-CELL = replace(default_cell(), friction=replace(default_cell().friction, fence_range=0.0))
+# the nominal model (no fence-friction range, the described centre of mass): the hand-worked numbers below are at
+# the cell's friction 0.3
+CELL = replace(default_cell(), friction=replace(default_cell().friction, fence_range=0.0),
+               tolerance=replace(default_cell().tolerance, com_offset=0.0))
 V, ACC, W_PUSH, W_MAX = 0.05, 10.0, 0.5, 1.0
 MU_ANGLE = math.atan(0.3)
 

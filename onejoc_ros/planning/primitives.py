@@ -153,6 +153,17 @@ class FeedContext:
         self.settle = cell.timing.settle_time
         self.clearance = cell.timing.clearance
         self.catch_margin = catch_margin
+        # the centre of mass the catches must hold for (docs "Centre-of-mass margin"): every one within rho =
+        # tolerance.com_offset x the part's size of the described one; the sensorless bound (sensorless.com_basins):
+        # each basin boundary, the direction of hull vertex v from c, moves by at most asin(rho / |v - c|)
+        self.com_offset = 0.0               # rho, m
+        self._com_basins: tuple[tuple[float, float, bool], ...] | None = None
+        self.vertex_turn = np.zeros(len(part.hull))
+        if cell.tolerance.com_offset > 0:
+            from onejoc_ros.planning.sensorless import com_basins, part_extent, vertex_direction_shifts
+            self.com_offset = cell.tolerance.com_offset * part_extent(part)
+            self._com_basins = com_basins(part, self.pf, self.com_offset)[0]
+            self.vertex_turn = vertex_direction_shifts(part, self.com_offset)
         c = part.center_of_mass
         hull = part.hull
         self.hull = hull
@@ -356,13 +367,32 @@ class FeedContext:
         return float(need)
 
     def catch_outcome(self, phi_c: float, shift: float) -> tuple[int, float, float, float]:
-        """Frictional catch rule: (edge index, its normal unwrapped next to phi_c - shift, basin lo, hi)."""
+        """Frictional catch rule: (edge index, its normal unwrapped next to phi_c - shift, basin lo, hi). With a
+        centre-of-mass tolerance (``tolerance.com_offset``) lo and hi are the basin that holds for every centre of
+        mass within it (``sensorless.com_basins``: each boundary moved inward by its vertex's asin(rho / |v - c|),
+        the side of an edge that may become stable cut off; an edge whose foot may leave it has none: hi < lo)."""
         psi = phi_c - shift
         idx = self._step_index(psi)
         step = self.pf.steps[idx]
         k = math.floor((psi - self.pf.steps[0].lo) / TWO_PI)
         off = k * TWO_PI
-        return step.edge_index, step.orientation + off, step.lo + off, step.hi + off
+        if self._com_basins is None:
+            return step.edge_index, step.orientation + off, step.lo + off, step.hi + off
+        lo, hi, feet_ok = self._com_basins[idx]
+        if not feet_ok:
+            lo, hi = step.hi, step.lo
+        return step.edge_index, step.orientation + off, lo + off, hi + off
+
+    def catch_basin(self, edge_index: int) -> tuple[float, float]:
+        """``pf.basin(edge_index)``, as it holds for every centre of mass within the cell's tolerance (the lo, hi
+        of ``catch_outcome``; the nominal basin without a tolerance)."""
+        for k, st in enumerate(self.pf.steps):
+            if st.edge_index == edge_index:
+                if self._com_basins is None:
+                    return (st.lo, st.hi)
+                lo, hi, feet_ok = self._com_basins[k]
+                return (lo, hi) if feet_ok else (st.hi, st.lo)
+        raise IndexError(f"no stable edge {edge_index}")
 
     def _step_index(self, phi: float) -> int:
         """``self.pf.step_index(phi)`` for one float, without arrays (the same arithmetic: floor, the same
@@ -393,13 +423,15 @@ class FeedContext:
         point is the vertical projection of the centre of mass, at u* = -d tan q from the foot. Sliding
         (|q| > atan mu): the fence force lies on the edge of its friction cone, u* = -d tan(+-atan mu).
         Both: u* = -d tan(sigma), sigma = clamp(q, -atan mu, atan mu); the least over the fence friction range
-        (u* is monotone in sigma, so its ends bound every friction in it)."""
+        (u* is monotone in sigma, so its ends bound every friction in it). A centre of mass moved by (dt, dn)
+        (along the edge, along its normal) moves u* by dt - dn tan(sigma), at most rho / cos(sigma) for a move of
+        at most rho (``tolerance.com_offset``, docs "Centre-of-mass margin")."""
         e = self.edges[edge]
         m0, m1 = e.foot_margins
         worst = math.inf
         for sigma in self.shifts(q):
             u = -e.distance * math.tan(sigma)
-            worst = min(worst, u + m0, m1 - u)
+            worst = min(worst, u + m0 - self.com_offset / math.cos(sigma), m1 - u - self.com_offset / math.cos(sigma))
         return worst
 
     def slide_speed(self, q: float) -> float:
@@ -688,8 +720,10 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     beta = math.atan2(h[j, 1], h[j, 0])
     beta += TWO_PI * round((psi - beta) / TWO_PI)
     sense = 1.0 if new_normal > phi_c else -1.0
+    # beta moves by at most asin(rho / |v_j - c|) with the centre of mass (docs "Centre-of-mass margin")
     margins[f"{label}: first-contact vertex turns the part toward the caught edge"] = \
-        min(sense * (psi_lo - beta), sense * (psi_hi - beta)) - 0.5 * delta - ctx.catch_margin
+        min(sense * (psi_lo - beta), sense * (psi_hi - beta)) - 0.5 * delta - ctx.catch_margin \
+        - float(ctx.vertex_turn[j])
     radius_landed, roll_time = _landing_radius(ctx, j, s_land, phi_c, new_edge, new_normal, q2)
     # intermediate hull edges landed during the rotation must not hold the part (a convergent turn's part may
     # pause on one while the fence is steep: the push back to 0 must release it, so there it is checked at 0)
@@ -911,7 +945,8 @@ def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: 
                 out = u - rs.s1[i]      # tips over endpoint 1 (contact direction keeps increasing)
             else:
                 out = rs.s0[i] - u
-            worst = min(worst, out - BALANCE_MARGIN)
+            # a centre of mass within rho moves u by at most rho / cos(sigma) (docs "Centre-of-mass margin")
+            worst = min(worst, out - ctx.com_offset / math.cos(sigma) - BALANCE_MARGIN)
     return {f"{label}: no intermediate edge holds the part": worst} if math.isfinite(worst) else {}
 
 

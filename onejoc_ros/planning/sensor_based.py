@@ -170,8 +170,9 @@ def _rotation(ctx: FeedContext, a: int, b: int) -> float:
 
 
 def _needed_rotation(ctx: FeedContext, a: int, b: int) -> float:
-    """Smallest effective catch rotation that brings edge a's part into the basin of b (margin included)."""
-    lo, hi = ctx.pf.basin(b)
+    """Smallest effective catch rotation that brings edge a's part into the basin of b (margin included; the
+    basin for every centre of mass within the cell's tolerance)."""
+    lo, hi = ctx.catch_basin(b)
     phi_a = ctx.edges[a].normal
     # unwrap hi just below phi_a
     hi = hi - TWO_PI * math.ceil((hi - phi_a) / TWO_PI)
@@ -728,7 +729,7 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step, dense: bool = False
     out = []
     a, b = st.edges
     need = _needed_rotation(ctx, a, b)
-    lo, hi = ctx.pf.basin(b)
+    lo, hi = ctx.catch_basin(b)
     width = max(hi - lo - 2 * ctx.catch_margin, 0.0)
     if st.kind == "convergent_turn":
         # its rotations (nearly 180 deg between parallel edges) are only just reachable: seeds just past the
@@ -1314,27 +1315,41 @@ def plan_with_context(ctx: FeedContext, start: Sequence[float], goal_edge: int |
     does it end where its turns leave the part, and a note says so.
 
     With a fence-friction range (``cell.friction.fence_range`` > 0) the catches hold over the range (docs
-    "Fence friction margin"); when no such plan exists from this start, the plan at the nominal friction only is
-    returned, to the same goal (edge and radius), with a note saying so; a refusal of the input is not retried."""
+    "Fence friction margin"), with a centre-of-mass tolerance (``cell.tolerance.com_offset`` > 0) for every centre
+    of mass within it (docs "Centre-of-mass margin"); when no such plan exists from this start, the plan with the
+    friction range only (when there are both) and then the plan for the nominal model is returned, to the same
+    goal (edge and radius), with a note saying so; a refusal of the input is not retried."""
     try:
         return _plan_radius_fallback(ctx, start, goal_edge, goal_radius, start_fence_angle, progress, check)
     except PlanningError as exc:
-        if ctx.cell.friction.fence_range == 0 or (exc.refusal is not None
-                                                  and exc.refusal.category in ("bad_start", "bad_goal")):
+        rng, tol = ctx.cell.friction.fence_range, ctx.cell.tolerance.com_offset
+        if (rng == 0 and tol == 0) or (exc.refusal is not None
+                                       and exc.refusal.category in ("bad_start", "bad_goal")):
             raise
         from dataclasses import replace
-        nominal = feed_context(ctx.part, replace(ctx.cell, friction=replace(ctx.cell.friction, fence_range=0.0)))
+        friction_only = replace(ctx.cell, tolerance=replace(ctx.cell.tolerance, com_offset=0.0))
+        nominal = replace(friction_only, friction=replace(ctx.cell.friction, fence_range=0.0))
+        held = (f"every fence friction in {ctx.mu * (1 - rng):.3g}-{ctx.mu * (1 + rng):.3g}" if rng > 0 else "") + (
+            " and " if rng > 0 and tol > 0 else "") + (
+            f"every centre of mass within {100 * tol:.0f} % of the part's size ({1e3 * ctx.com_offset:.1f} mm)"
+            if tol > 0 else "")
         try:
             st = start_state(ctx, start, start_fence_angle)
             goal = select_goal(ctx, st.edge, goal_edge)[0]
             radius = default_goal_radius(ctx, goal) if goal_radius is None else goal_radius
-            plan = _plan_radius_fallback(nominal, start, goal, radius, start_fence_angle, progress, check)
         except PlanningError:
             raise exc from None
-        rng = ctx.cell.friction.fence_range
-        return replace(plan, notes=plan.notes + (
-            f"no plan holds for every fence friction in {ctx.mu * (1 - rng):.3g}-{ctx.mu * (1 + rng):.3g} "
-            f"({exc}); planned at the nominal {ctx.mu:.3g} only",))
+        for cell, what in (((friction_only, f"planned for the described centre of mass with the fence friction "
+                                             f"range only"),) if rng > 0 and tol > 0 else ()) + (
+                (nominal, f"planned at the nominal fence friction {ctx.mu:.3g} and the described centre of mass "
+                          f"only"),):
+            try:
+                plan = _plan_radius_fallback(feed_context(ctx.part, cell), start, goal, radius, start_fence_angle,
+                                             progress, check)
+            except PlanningError:
+                continue
+            return replace(plan, notes=plan.notes + (f"no plan holds for {held} ({exc}); {what}",))
+        raise exc from None
 
 
 def _plan_radius_fallback(ctx: FeedContext, start: Sequence[float], goal_edge: int | None,
