@@ -169,10 +169,10 @@ def _rotation(ctx: FeedContext, a: int, b: int) -> float:
     return d if d > 1e-12 else TWO_PI
 
 
-def _needed_rotation(ctx: FeedContext, a: int, b: int) -> float:
+def _needed_rotation(ctx: FeedContext, a: int, b: int, nominal: bool = False) -> float:
     """Smallest effective catch rotation that brings edge a's part into the basin of b (margin included; the
-    basin for every centre of mass within the cell's tolerance)."""
-    lo, hi = ctx.catch_basin(b)
+    basin for every centre of mass within the cell's tolerance, ``nominal``: for the described one)."""
+    lo, hi = ctx.pf.basin(b) if nominal else ctx.catch_basin(b)
     phi_a = ctx.edges[a].normal
     # unwrap hi just below phi_a
     hi = hi - TWO_PI * math.ceil((hi - phi_a) / TWO_PI)
@@ -290,12 +290,13 @@ def default_goal_edge(ctx: FeedContext) -> int:
     """The goal edge when none is given and no edge is blocking: a fixed function of part and cell (the
     feeder brings every part to the same pose). The edge whose worst start (over all stable edges) has the
     smallest lower bound on the time of the turns that reach it (one turn per neighbouring pair); ties go
-    to the lowest index."""
+    to the lowest index. The basins of the described centre of mass: the goal pose does not move with the
+    cell's centre-of-mass tolerance."""
     def chain_lb(s: int, g: int) -> float:
         t, cur = 0.0, s
         while cur != g:
             nxt = (cur - 1) % ctx.k
-            t += _turn_lb(ctx, _needed_rotation(ctx, cur, nxt))
+            t += _turn_lb(ctx, _needed_rotation(ctx, cur, nxt, nominal=True))
             cur = nxt
         return t
     return min(range(ctx.k), key=lambda g: (max(chain_lb(s, g) for s in range(ctx.k)), g))
