@@ -25,7 +25,9 @@ from onejoc_ros.planning import primitives as P
 from onejoc_ros.planning import sensor_based as S
 
 CELL = default_cell()
-NOMINAL = replace(CELL, friction=replace(CELL.friction, fence_range=0.0))
+# the nominal model: no friction range and the described centre of mass (its margin: test_com_margin_sensor_based)
+NOMINAL = replace(CELL, friction=replace(CELL.friction, fence_range=0.0),
+                  tolerance=replace(CELL.tolerance, com_offset=0.0))
 TRIANGLE = "config/parts/right_triangle.yaml"
 
 
