@@ -6,6 +6,10 @@ config cell's range: the share planned, the plan CPU time and the plan duration.
 open loop in the plant (sim_bridge World, no ROS, no re-sensing) with the plant's fence friction at the range's
 ends and at nominal, and the part's final edge is compared with the goal edge (3 deg). Prints a table and writes
 bench/results/friction_margin.json.
+
+The config cell also has a centre-of-mass tolerance (docs "Centre-of-mass margin"): the "nominal" cell has neither
+margin; ``--baseline friction`` compares the config cell with the cell of the friction range only (what the
+centre-of-mass margin costs; bench/results/com_margin_sensor_based.json).
 """
 from __future__ import annotations
 
@@ -52,11 +56,16 @@ def main() -> int:
     ap.add_argument("--starts", type=int, default=2, help="lane starts per part")
     ap.add_argument("--config-part", action="store_true", help="also the right triangle (config/parts)")
     ap.add_argument("--plant", action="store_true", help="run every plan in the plant at the range's ends")
+    ap.add_argument("--baseline", choices=("nominal", "friction"), default="nominal",
+                    help="the cell compared with the config cell: neither margin, or the friction range only")
     ap.add_argument("--out", default=str(RESULTS))
     args = ap.parse_args()
     cell_m = default_cell()
     rng_rel = cell_m.friction.fence_range
-    cell_0 = replace(cell_m, friction=replace(cell_m.friction, fence_range=0.0))
+    cell_n = replace(cell_m, friction=replace(cell_m.friction, fence_range=0.0),
+                     tolerance=replace(cell_m.tolerance, com_offset=0.0))      # the nominal model (the plant's)
+    cell_0 = cell_n if args.baseline == "nominal" else replace(cell_m, tolerance=replace(cell_m.tolerance,
+                                                                                           com_offset=0.0))
     descs = list(random_parts(args.seed, args.parts))
     if args.config_part:
         import yaml
@@ -76,8 +85,7 @@ def main() -> int:
                     plan = S.plan_feed(part, cell, pose, goal_edge=goal)
                     res = {"planned": True, "duration": plan.duration,
                            "primitives": [p.type for p in plan.primitives],
-                           "nominal_fallback": any("no plan holds for every fence friction" in n
-                                                   for n in plan.notes)}
+                           "nominal_fallback": any("no plan holds for" in n for n in plan.notes)}
                 except S.PlanningError as exc:
                     plan = None
                     res = {"planned": False, "refusal": exc.refusal.category if exc.refusal else "?"}
@@ -85,7 +93,7 @@ def main() -> int:
                 if plan is not None and args.plant:
                     res["plant"] = {}
                     for f in factors:
-                        pc = replace(cell_0, friction=replace(cell_0.friction, fence=cell_0.friction.fence * f))
+                        pc = replace(cell_n, friction=replace(cell_n.friction, fence=cell_n.friction.fence * f))
                         err, rerr = run_in_plant(desc, part, plan, pc, pose, goal)
                         res["plant"][f"{f:g}"] = {"edge_ok": bool(err < ANGLE_TOL), "edge_error": err,
                                                   "radius_error": rerr}
@@ -117,7 +125,7 @@ def main() -> int:
     print("|---|---|---|---|---|" + ("---|" * len(factors) if args.plant else ""))
     for tag in ("nominal", "margin"):
         s = summary[tag]
-        line = (f"| {tag} | {s['planned']}/{s['starts']} ({s['planned_with_the_margin'] if tag == 'margin' else '-'}) | {s['cpu_median']:.2f} | {s['cpu_total']:.1f} | "
+        line = (f"| {args.baseline if tag == 'nominal' else 'config cell'} | {s['planned']}/{s['starts']} ({s['planned_with_the_margin'] if tag == 'margin' else '-'}) | {s['cpu_median']:.2f} | {s['cpu_total']:.1f} | "
                 f"{s['duration_median_both_planned'] or float('nan'):.2f} |")
         if args.plant:
             line += "".join(f" {s[f'plant_edge_ok_x{f:g}']}/{s['planned']} |" for f in factors)
@@ -125,6 +133,7 @@ def main() -> int:
     print(f"duration ratio margin / nominal, median over plans of both: {summary['duration_ratio_median']}")
     out = Path(args.out)
     out.write_text(json.dumps({"bench": "friction_margin", "seed": args.seed, "fence_range": rng_rel,
+                               "com_offset": cell_m.tolerance.com_offset, "baseline": args.baseline,
                                "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                                            "load_average": os.getloadavg()},
                                "summary": summary, "rows": rows}, indent=1))
