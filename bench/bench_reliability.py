@@ -84,7 +84,7 @@ def _row(mode: str, part_file: str, case: str, summary: dict, parts: list[dict],
 
 
 def run_interleaved(modes: list[str], parts_files: list[str], wanted: list[str], parts: int, seed: int,
-                    work: Path, report) -> list[dict]:
+                    work: Path, report, goal: tuple[int, float] | None = None) -> list[dict]:
     """Every case's feed i before any case's feed i + 1, in this process; ``report(rows)`` after each round.
     The plant, vision and planner caches of each mode are kept apart (campaign._CACHE is per mode and part)."""
     from dataclasses import replace
@@ -106,6 +106,8 @@ def run_interleaved(modes: list[str], parts_files: list[str], wanted: list[str],
                 setup = cmod.Setup(c.mode, c.part_path, c.seed, c.timeout, perturb=c.perturb_names)
                 if c.recovery_attempts is not None:
                     setup.core_config = replace(setup.core_config, recovery_attempts=c.recovery_attempts)
+                if goal is not None and mode != "sensorless":
+                    setup.goal = goal
                 cmod._prepare(setup)
                 if mode == "sensorless":
                     cmod.plan_in_process(setup, PlanRequest(0, mode))
@@ -229,6 +231,8 @@ def main() -> int:
     ap.add_argument("--plot-only", action="store_true", help="only redraw the curves from --out")
     ap.add_argument("--interleave", action="store_true", help="feed i of every case before feed i + 1 of any, "
                     "--out written after every round (one process; --jobs is not used)")
+    ap.add_argument("--goal", default=None, help="EDGE,RADIUS (m): the sensor-based goal of every feed instead of "
+                    "the planner's choice for the first (to compare cells whose choice differs)")
     ap.add_argument("--work", default="out/reliability", help="with --interleave: each case's journal and summary")
     args = ap.parse_args()
     if args.plot_only:
@@ -257,7 +261,11 @@ def main() -> int:
                   flush=True)
 
         try:
-            rows = run_interleaved(modes, parts, wanted, args.parts, args.seed, Path(args.work), report)
+            goal = None
+            if args.goal:
+                e, r = args.goal.split(",")
+                goal = (int(e), float(r))
+            rows = run_interleaved(modes, parts, wanted, args.parts, args.seed, Path(args.work), report, goal)
         except KeyboardInterrupt:
             print("interrupted: --out has the rounds done", flush=True)
             rows = json.loads(out.read_text())["cases"] if out.exists() else []

@@ -302,6 +302,14 @@ def default_goal_edge(ctx: FeedContext) -> int:
     return min(range(ctx.k), key=lambda g: (max(chain_lb(s, g) for s in range(ctx.k)), g))
 
 
+def _described_com_context(ctx: FeedContext) -> FeedContext:
+    """``ctx`` without the cell's centre-of-mass tolerance (itself when it has none)."""
+    if ctx.cell.tolerance.com_offset == 0:
+        return ctx
+    from dataclasses import replace
+    return feed_context(ctx.part, replace(ctx.cell, tolerance=replace(ctx.cell.tolerance, com_offset=0.0)))
+
+
 def select_goal(ctx: FeedContext, start: int, goal_edge: int | None) -> tuple[int, list[str]]:
     notes: list[str] = []
     if goal_edge is not None:
@@ -314,7 +322,10 @@ def select_goal(ctx: FeedContext, start: int, goal_edge: int | None) -> tuple[in
             notes.append(f"goal edge {goal_edge} chosen by the user; edges {blocking} are blocking (no turn "
                          f"leaves them), only convergent turns can pass them")
         return goal_edge, notes
-    blocking = blocking_edges(ctx)
+    # the goal is chosen for the described centre of mass (its blocking edges and basins): the feeder's goal pose
+    # does not move with the cell's centre-of-mass tolerance (docs "Centre-of-mass margin"), which can make more
+    # edges blocking (the triangle's 0 and 2); the plans still leave those by convergent turns
+    blocking = blocking_edges(_described_com_context(ctx))
     if blocking:
         for i in range(ctx.k):
             e = (start - i) % ctx.k
