@@ -169,9 +169,10 @@ def _rotation(ctx: FeedContext, a: int, b: int) -> float:
     return d if d > 1e-12 else TWO_PI
 
 
-def _needed_rotation(ctx: FeedContext, a: int, b: int) -> float:
-    """Smallest effective catch rotation that brings edge a's part into the basin of b (margin included)."""
-    lo, hi = ctx.pf.basin(b)
+def _needed_rotation(ctx: FeedContext, a: int, b: int, nominal: bool = False) -> float:
+    """Smallest effective catch rotation that brings edge a's part into the basin of b (margin included; the
+    basin for every centre of mass within the cell's tolerance, ``nominal``: for the described one)."""
+    lo, hi = ctx.pf.basin(b) if nominal else ctx.catch_basin(b)
     phi_a = ctx.edges[a].normal
     # unwrap hi just below phi_a
     hi = hi - TWO_PI * math.ceil((hi - phi_a) / TWO_PI)
@@ -289,15 +290,24 @@ def default_goal_edge(ctx: FeedContext) -> int:
     """The goal edge when none is given and no edge is blocking: a fixed function of part and cell (the
     feeder brings every part to the same pose). The edge whose worst start (over all stable edges) has the
     smallest lower bound on the time of the turns that reach it (one turn per neighbouring pair); ties go
-    to the lowest index."""
+    to the lowest index. The basins of the described centre of mass: the goal pose does not move with the
+    cell's centre-of-mass tolerance."""
     def chain_lb(s: int, g: int) -> float:
         t, cur = 0.0, s
         while cur != g:
             nxt = (cur - 1) % ctx.k
-            t += _turn_lb(ctx, _needed_rotation(ctx, cur, nxt))
+            t += _turn_lb(ctx, _needed_rotation(ctx, cur, nxt, nominal=True))
             cur = nxt
         return t
     return min(range(ctx.k), key=lambda g: (max(chain_lb(s, g) for s in range(ctx.k)), g))
+
+
+def _described_com_context(ctx: FeedContext) -> FeedContext:
+    """``ctx`` without the cell's centre-of-mass tolerance (itself when it has none)."""
+    if ctx.cell.tolerance.com_offset == 0:
+        return ctx
+    from dataclasses import replace
+    return feed_context(ctx.part, replace(ctx.cell, tolerance=replace(ctx.cell.tolerance, com_offset=0.0)))
 
 
 def select_goal(ctx: FeedContext, start: int, goal_edge: int | None) -> tuple[int, list[str]]:
@@ -312,7 +322,10 @@ def select_goal(ctx: FeedContext, start: int, goal_edge: int | None) -> tuple[in
             notes.append(f"goal edge {goal_edge} chosen by the user; edges {blocking} are blocking (no turn "
                          f"leaves them), only convergent turns can pass them")
         return goal_edge, notes
-    blocking = blocking_edges(ctx)
+    # the goal is chosen for the described centre of mass (its blocking edges and basins): the feeder's goal pose
+    # does not move with the cell's centre-of-mass tolerance (docs "Centre-of-mass margin"), which can make more
+    # edges blocking (the triangle's 0 and 2); the plans still leave those by convergent turns
+    blocking = blocking_edges(_described_com_context(ctx))
     if blocking:
         for i in range(ctx.k):
             e = (start - i) % ctx.k
@@ -728,7 +741,7 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step, dense: bool = False
     out = []
     a, b = st.edges
     need = _needed_rotation(ctx, a, b)
-    lo, hi = ctx.pf.basin(b)
+    lo, hi = ctx.catch_basin(b)
     width = max(hi - lo - 2 * ctx.catch_margin, 0.0)
     if st.kind == "convergent_turn":
         # its rotations (nearly 180 deg between parallel edges) are only just reachable: seeds just past the
@@ -1314,27 +1327,41 @@ def plan_with_context(ctx: FeedContext, start: Sequence[float], goal_edge: int |
     does it end where its turns leave the part, and a note says so.
 
     With a fence-friction range (``cell.friction.fence_range`` > 0) the catches hold over the range (docs
-    "Fence friction margin"); when no such plan exists from this start, the plan at the nominal friction only is
-    returned, to the same goal (edge and radius), with a note saying so; a refusal of the input is not retried."""
+    "Fence friction margin"), with a centre-of-mass tolerance (``cell.tolerance.com_offset`` > 0) for every centre
+    of mass within it (docs "Centre-of-mass margin"); when no such plan exists from this start, the plan with the
+    friction range only (when there are both) and then the plan for the nominal model is returned, to the same
+    goal (edge and radius), with a note saying so; a refusal of the input is not retried."""
     try:
         return _plan_radius_fallback(ctx, start, goal_edge, goal_radius, start_fence_angle, progress, check)
     except PlanningError as exc:
-        if ctx.cell.friction.fence_range == 0 or (exc.refusal is not None
-                                                  and exc.refusal.category in ("bad_start", "bad_goal")):
+        rng, tol = ctx.cell.friction.fence_range, ctx.cell.tolerance.com_offset
+        if (rng == 0 and tol == 0) or (exc.refusal is not None
+                                       and exc.refusal.category in ("bad_start", "bad_goal")):
             raise
         from dataclasses import replace
-        nominal = feed_context(ctx.part, replace(ctx.cell, friction=replace(ctx.cell.friction, fence_range=0.0)))
+        friction_only = replace(ctx.cell, tolerance=replace(ctx.cell.tolerance, com_offset=0.0))
+        nominal = replace(friction_only, friction=replace(ctx.cell.friction, fence_range=0.0))
+        held = (f"every fence friction in {ctx.mu * (1 - rng):.3g}-{ctx.mu * (1 + rng):.3g}" if rng > 0 else "") + (
+            " and " if rng > 0 and tol > 0 else "") + (
+            f"every centre of mass within {100 * tol:.0f} % of the part's size ({1e3 * ctx.com_offset:.1f} mm)"
+            if tol > 0 else "")
         try:
             st = start_state(ctx, start, start_fence_angle)
             goal = select_goal(ctx, st.edge, goal_edge)[0]
             radius = default_goal_radius(ctx, goal) if goal_radius is None else goal_radius
-            plan = _plan_radius_fallback(nominal, start, goal, radius, start_fence_angle, progress, check)
         except PlanningError:
             raise exc from None
-        rng = ctx.cell.friction.fence_range
-        return replace(plan, notes=plan.notes + (
-            f"no plan holds for every fence friction in {ctx.mu * (1 - rng):.3g}-{ctx.mu * (1 + rng):.3g} "
-            f"({exc}); planned at the nominal {ctx.mu:.3g} only",))
+        for cell, what in (((friction_only, f"planned for the described centre of mass with the fence friction "
+                                             f"range only"),) if rng > 0 and tol > 0 else ()) + (
+                (nominal, f"planned at the nominal fence friction {ctx.mu:.3g} and the described centre of mass "
+                          f"only"),):
+            try:
+                plan = _plan_radius_fallback(feed_context(ctx.part, cell), start, goal, radius, start_fence_angle,
+                                             progress, check)
+            except PlanningError:
+                continue
+            return replace(plan, notes=plan.notes + (f"no plan holds for {held} ({exc}); {what}",))
+        raise exc from None
 
 
 def _plan_radius_fallback(ctx: FeedContext, start: Sequence[float], goal_edge: int | None,
