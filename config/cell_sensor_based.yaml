@@ -27,5 +27,8 @@
         settle_time: 0.5       # s
         clearance: 0.005       # m
       tolerance:
-        com_offset: 0.1        # parts' centre of mass known to 10 % of their size: the catches hold for every one
-                               # within (docs/sensor_based.md, "Centre-of-mass margin")
+        com_offset: 0.0        # 0: the catches for the described centre of mass. 0.1 makes them hold for every
+                               # centre of mass within 10 % of the part's size (docs/sensor_based.md, "Centre-of-mass
+                               # margin"; 197/200 perturbed feeds against 192/200), but is not the default yet: with it
+                               # the triangle's open-loop plan 0 -> 1 from 0.14 m ends 5.2 mm off its goal radius in
+                               # the plant (test_plant_runs; the tolerance is 5 mm)

@@ -26,8 +26,9 @@ from onejoc_ros.planning import primitives as P
 from onejoc_ros.planning import sensor_based as S
 from onejoc_ros.planning.sensorless import part_extent
 
-CELL = default_cell()
-FRICTION_ONLY = replace(CELL, tolerance=replace(CELL.tolerance, com_offset=0.0))
+# the config cell's margin is off (config/cell_sensor_based.yaml says why): these tests switch it on at 10 %
+FRICTION_ONLY = default_cell()
+CELL = replace(FRICTION_ONLY, tolerance=replace(FRICTION_ONLY.tolerance, com_offset=0.1))
 NOMINAL = replace(FRICTION_ONLY, friction=replace(CELL.friction, fence_range=0.0))
 TRIANGLE = "config/parts/right_triangle.yaml"
 FEED4_START = (0.2104, 0.0001, 1.5704)                 # feed 4's second replan (reliability, sensor_based, all)
@@ -90,9 +91,9 @@ def _robust(part, plan, cell_ctx, state, rho: float) -> bool:
     return True
 
 
-def test_the_config_cell_plans_with_a_centre_of_mass_margin_and_the_default_cell_does_not():
+def test_a_cell_with_a_centre_of_mass_tolerance_plans_with_the_margin_and_the_config_cell_does_not():
     from onejoc_ros.cell import Cell
-    assert CELL.tolerance.com_offset > 0 and Cell().tolerance.com_offset == 0
+    assert FRICTION_ONLY.tolerance.com_offset == 0 and Cell().tolerance.com_offset == 0
     part = load_part(TRIANGLE)
     assert S.feed_context(part, CELL).com_offset == CELL.tolerance.com_offset * part_extent(part)
     assert S.feed_context(part, FRICTION_ONLY).com_offset == 0
