@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import statistics
@@ -38,15 +37,6 @@ from onejoc_ros.mechanics.random_parts import random_parts  # noqa: E402
 from onejoc_ros.planning import sensor_based as S  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results" / "friction_margin.json"
-
-
-def pose_for(ctx, edge: int, x: float) -> tuple[float, float, float]:
-    """The part at rest on ``edge`` with its centre of mass at abscissa ``x`` (fence at 0)."""
-    e = ctx.edges[edge]
-    theta = -math.pi / 2 - e.normal
-    c = ctx.part.center_of_mass
-    ct, sn = math.cos(theta), math.sin(theta)
-    return (x - (ct * c[0] - sn * c[1]), e.distance - (sn * c[0] + ct * c[1]), theta)
 
 
 def main() -> int:
@@ -77,7 +67,7 @@ def main() -> int:
         part = part_from_dict(desc)
         ctx = S.feed_context(part, cell_0)
         for edge, x, goal in lane_starts(ctx, rng, args.starts):
-            pose = pose_for(ctx, edge, x)
+            pose = ctx.pose(edge, x, 0.0)
             row = {"part": desc.get("name", "?"), "start_edge": edge, "x": x, "goal_edge": goal}
             for tag, cell in (("nominal", cell_0), ("margin", cell_m)):
                 t0 = time.process_time()

@@ -35,14 +35,6 @@ FEED4_START = (0.2104, 0.0001, 1.5704)                 # feed 4's second replan 
 FEED4_COM, FEED4_FRICTION = (-6.50e-3, -0.52e-3), 1.462
 
 
-def _pose(ctx, edge: int, x: float) -> tuple[float, float, float]:
-    e = ctx.edges[edge]
-    theta = -math.pi / 2 - e.normal
-    c = ctx.part.center_of_mass
-    ct, sn = math.cos(theta), math.sin(theta)
-    return (x - (ct * c[0] - sn * c[1]), e.distance - (sn * c[0] + ct * c[1]), theta)
-
-
 def _moved_state(ctx, moved_ctx, state: P.RestState) -> P.RestState | None:
     """The same outline at the same place on the fence, as a state of the part with the moved centre of mass: its
     edge with the same normal and the foot radius of its own foot (None: that edge is not stable there)."""
@@ -116,7 +108,7 @@ def test_catches_planned_with_the_margin_land_on_their_edge_for_every_centre_of_
         r = CELL.tolerance.com_offset * part_extent(p)
         for _ in range(2):
             edge, x, goal = int(rng.integers(c.k)), float(rng.uniform(0.12, 0.2)), int(rng.integers(c.k))
-            pose = _pose(c, edge, x)
+            pose = c.pose(edge, x, 0.0)
             try:
                 plan = S.plan_feed(p, CELL, pose, goal_edge=goal)
             except S.PlanningError:

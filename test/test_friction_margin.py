@@ -11,7 +11,6 @@ margin"): a plan's catches land on their predicted edge for every fence friction
 """
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -34,14 +33,6 @@ TRIANGLE = "config/parts/right_triangle.yaml"
 def _at(factor: float):
     """The cell with fence friction ``factor`` x nominal and no range (what a plant of that friction is)."""
     return replace(NOMINAL, friction=replace(NOMINAL.friction, fence=NOMINAL.friction.fence * factor))
-
-
-def _pose(ctx, edge: int, x: float) -> tuple[float, float, float]:
-    e = ctx.edges[edge]
-    theta = -math.pi / 2 - e.normal
-    c = ctx.part.center_of_mass
-    ct, sn = math.cos(theta), math.sin(theta)
-    return (x - (ct * c[0] - sn * c[1]), e.distance - (sn * c[0] + ct * c[1]), theta)
 
 
 def _model(ctx, prim, state):
@@ -87,10 +78,10 @@ def test_catches_planned_with_the_margin_land_on_their_edge_at_both_ends_of_the_
             edge, x = int(rng.integers(ctx_m.k)), float(rng.uniform(0.12, 0.2))
             goal = int(rng.integers(ctx_m.k))
             try:
-                plan = S.plan_feed(part, CELL, _pose(ctx_m, edge, x), goal_edge=goal)
+                plan = S.plan_feed(part, CELL, ctx_m.pose(edge, x, 0.0), goal_edge=goal)
             except S.PlanningError:
                 continue
-            st = S.start_state(ctx_m, _pose(ctx_m, edge, x))
+            st = S.start_state(ctx_m, ctx_m.pose(edge, x, 0.0))
             planned = _catch_edges(ctx_m, plan, st.edge, st.radius)
             for ctx in ends:
                 try:
@@ -114,7 +105,7 @@ def test_the_triangle_fed_by_the_margin_plan_at_both_ends_of_the_range_in_the_pl
     part, shape = load_part(TRIANGLE), plant_part(desc)
     ctx = S.feed_context(part, NOMINAL)
     # a start on the 180 deg leg (edge 1) to the hypotenuse (edge 0): the campaign's off_goal feeds ended on edge 1
-    pose = _pose(ctx, 1, 0.2)
+    pose = ctx.pose(1, 0.2, 0.0)
     plain = S.plan_feed(part, NOMINAL, pose, goal_edge=0)
     margin = S.plan_feed(part, CELL, pose, goal_edge=0)
     hi = 1.0 + CELL.friction.fence_range
