@@ -206,7 +206,11 @@ def recipe_from_dict(d: Any, base: Path | None = None, where: str = "recipe") ->
 def load_recipe(path: str | Path) -> Recipe:
     """Load a recipe YAML file; every problem is a :class:`RecipeError` naming the file and the field."""
     p = Path(path)
-    d = read_yaml(p, RecipeError, "recipe")
+    return _recipe_of_file(read_yaml(p, RecipeError, "recipe"), p)
+
+
+def _recipe_of_file(d: Any, p: Path) -> Recipe:
+    """The recipe of the YAML document ``d`` read from ``p`` (part paths relative to its folder)."""
     r = recipe_from_dict(d, p.resolve().parent, f"recipe {p}")
     return Recipe(name=r.name, parts=r.parts, path=str(p))
 
@@ -222,7 +226,7 @@ def load_recipe_or_part(path: str | Path) -> Recipe:
         raise RecipeError(f"recipe {path!r}: {exc}") from exc
     d = read_yaml(p, RecipeError, "recipe")
     if isinstance(d, Mapping) and "parts" in d:
-        return load_recipe(p)
+        return _recipe_of_file(d, p)            # the document already read, not the file again
     try:
         return single_part_recipe(load_part(p))
     except PartError as exc:
