@@ -166,9 +166,14 @@ def test_spawned_part_drifts_with_the_belt_breaks_the_barrier_and_lands_on_the_f
     assert max(m.y for m in last) - min(m.y for m in last) < 1e-4
     reply = probe.call(probe.reset, Trigger.Request(), "sim/reset")
     assert reply.success and "removed 1 part" in reply.message
-    n = len(probe.data["truth"])
-    wait_for(lambda: probe.sim_time() > time_to_seconds(probe.data["truth"][-1].header.stamp) + 0.5, TIMEOUT, "time")
-    assert len(probe.data["truth"]) <= n + 1       # no more ground truth once the belt is empty
+    # no more ground truth once the belt is empty: the clock runs on and the newest truth stamp stays put. (Not a
+    # count of messages since the reply: under load, messages published before the reset still arrive after it.)
+    def newest_truth() -> float:
+        return max(time_to_seconds(m.header.stamp) for m in probe.data["truth"])
+    wait_for(lambda: probe.sim_time() > newest_truth() + 0.5, TIMEOUT, "the clock to run on past the ground truth")
+    stopped_at = newest_truth()
+    wait_for(lambda: probe.sim_time() > stopped_at + 1.5, TIMEOUT, "another second of sim time")
+    assert newest_truth() == stopped_at
 
 
 def test_fence_follows_the_sim_goal_channel(bridge):
