@@ -157,6 +157,7 @@ if ! stamp_ok interfaces "$IF_HASH" || [[ ! -f "$PREFIX/share/onejoc_interfaces/
   # CMAKE_BUILD_TYPE=None: no optimisation flags. The generated sources only convert and (de)serialise a few
   # small messages (images are sensor_msgs, built optimised in the wheels), and compiling them unoptimised
   # takes about a quarter less of the fresh set-up's longest step (4 paired builds: 66-113 s against 90-171 s).
+  # ONEJOC_PYTHON_ONLY=ON: no C++ message code or type supports (nothing here is C++): 0.52 of the CPU (3 pairs).
   mkdir -p "$BUILD"
   run env CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH" \
     cmake -S "$IF_SRC" -B "$BUILD" \
@@ -164,6 +165,7 @@ if ! stamp_ok interfaces "$IF_HASH" || [[ ! -f "$PREFIX/share/onejoc_interfaces/
       -DCMAKE_BUILD_TYPE=None \
       -DCMAKE_INSTALL_RPATH="$PREFIX/lib" \
       -DBUILD_TESTING=OFF \
+      -DONEJOC_PYTHON_ONLY=ON \
       -DPython3_EXECUTABLE="$PY" \
       -DPython3_FIND_VIRTUALENV=ONLY \
       -DCMAKE_PROJECT_INCLUDE="$ROOT/scripts/cmake/wheel_include_fix.cmake"
