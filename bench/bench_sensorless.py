@@ -7,7 +7,12 @@ N seeded random parts (onejoc_ros.mechanics.random_parts, all kinds) with an asy
 the planner of commit BASELINE (a git archive in a temp dir, run in a subprocess on the same part descriptions
 in the same run): share planned, plan length against the unrestricted optimum, CPU time per part (median),
 refusal reasons; the plans of the first K planned parts run in the plant from every initial stable edge
-(test/crosscheck_support.py). Writes bench/results/sensorless_search.json."""
+(test/crosscheck_support.py). Writes bench/results/sensorless_search.json.
+
+``--plan-time [--seeds S ...] [--count N] [--baseline REV] [--new REV]``: plan CPU time in the default cell (with
+its centre-of-mass tolerance) of the config parts and N asymmetric random parts per seed, baseline commit against
+the new code, each in a fresh process, alternated; per part both times, the ratio and whether the plans are
+identical (bench_sensorless_search.plan_time_main). Writes bench/results/sensorless_plan_time.json."""
 from __future__ import annotations
 
 import json
@@ -101,10 +106,12 @@ def _reason(message: str) -> str:
     return message[:60]
 
 
-from bench_sensorless_search import search_main  # noqa: E402
+from bench_sensorless_search import plan_time_main, search_main  # noqa: E402
 
 if __name__ == "__main__":
-    if "--search" in sys.argv:
+    if "--plan-time" in sys.argv:
+        plan_time_main(sys.argv[1:])
+    elif "--search" in sys.argv:
         search_main(sys.argv[1:])
     else:
         main()

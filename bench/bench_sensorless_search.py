@@ -180,3 +180,123 @@ def summarise(rows, refusals, binding, plant_rows, a, write_only: bool = False) 
     print(f"refused parts by their most frequent reason: {refusals}")
     print(f"all failed stage checks of the refused parts: {binding}")
     print(f"wrote {out}")
+
+
+# ------------------------------------------------------------------ plan CPU time against a baseline commit
+
+PLAN_TIME_BASELINE = "934b91f"   # the planner before the centre-of-mass search was cut (docs/sensorless.md §2c)
+
+_PLAN_CHILD = r"""
+import json, math, sys, time
+import scipy.spatial, shapely.geometry   # the planner's lazy imports, outside the timed call
+from onejoc_ros.mechanics.part import part_from_dict
+from onejoc_ros.planning.sensorless import PlanningError, plan_sensorless
+from onejoc_ros.cell import default_cell
+cell = default_cell(sensorless=True)
+d = json.loads(sys.stdin.read())
+part = part_from_dict(d)
+t0 = time.process_time()
+try:
+    sp = plan_sensorless(part, cell)
+    cpu = time.process_time() - t0
+    out = {"planned": True, "plan": sp.to_dict(), "com_offset": sp.com_offset}
+except PlanningError as exc:
+    cpu = time.process_time() - t0
+    out = {"planned": False, "why": str(exc), "reasons": exc.reasons}
+out["cpu_s"] = cpu
+print(json.dumps(out, allow_nan=True))
+"""
+
+
+def _tree(rev: str, tmp: str) -> str:
+    """A `git archive` of ``rev`` (onejoc_ros and config) in a new directory under ``tmp``; '.' is this tree."""
+    if rev == ".":
+        return str(ROOT)
+    where = os.path.join(tmp, rev)
+    os.makedirs(where)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "onejoc_ros", "config"], capture_output=True,
+                             check=True).stdout
+    subprocess.run(["tar", "-x", "-C", where], input=archive, check=True)
+    return where
+
+
+def _plan_in(tree: str, d: dict) -> dict:
+    """Plan one part description in a fresh process on the code of ``tree`` (CPU time of plan_sensorless only)."""
+    r = subprocess.run([sys.executable, "-c", _PLAN_CHILD], input=json.dumps(d), capture_output=True, text=True,
+                       cwd=tree, env={**os.environ, "PYTHONPATH": tree}, check=True)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _same(a, b, rel: float) -> bool:
+    """Structures equal, floats within ``rel`` relative (rel 0: exactly; nan equals nan)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k], rel) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y, rel) for x, y in zip(a, b))
+    if isinstance(a, float) or isinstance(b, float):
+        if not isinstance(a, (int, float)) or not isinstance(b, (int, float)):
+            return False
+        if math.isnan(a) or math.isnan(b):
+            return math.isnan(a) and math.isnan(b)
+        return a == b or abs(a - b) <= rel * max(abs(a), abs(b))
+    return a == b
+
+
+def plan_time_main(argv: list[str]) -> None:
+    """``--plan-time``: plan_sensorless in the default sensorless cell (with its centre-of-mass tolerance) on the
+    config parts and seeded random parts with an asymmetric push function, by the BASELINE commit and by the new
+    code, each part in a fresh process per variant, the order alternated part by part (ABBA), CPU time
+    (time.process_time of the plan call); per part both times, their ratio and whether the results are identical
+    (the whole plan: stages, angles, speeds, windows, rotations, durations, timeline, notes, com_offset; or the
+    refusal's message and reason counts) exactly and within 1e-6 relative. Writes bench/results/<out>."""
+    import yaml
+    ap = argparse.ArgumentParser(prog="bench_sensorless.py --plan-time")
+    ap.add_argument("--plan-time", action="store_true")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--count", type=int, default=12, help="asymmetric random parts per seed")
+    ap.add_argument("--baseline", default=PLAN_TIME_BASELINE, help="commit of the baseline planner")
+    ap.add_argument("--new", default=".", help="commit of the new planner ('.': this tree)")
+    ap.add_argument("--out", default="sensorless_plan_time.json", help="file name in bench/results/")
+    a = ap.parse_args(argv)
+    descs = [("config", yaml.safe_load(p.read_text())) for p in sorted((ROOT / "config" / "parts").glob("*.yaml"))]
+    for seed in a.seeds:
+        descs += [(f"seed {seed}", d) for d in asymmetric_parts(seed, a.count)]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"baseline": _tree(a.baseline, tmp), "new": _tree(a.new, tmp)}
+        print(f"{'part':>24} {'set':>7} {'baseline cpu s':>14} {'new cpu s':>10} {'ratio':>7} {'identical':>9} "
+              f"{'result':>10}")
+        for k, (group, d) in enumerate(descs):
+            order = ("baseline", "new") if k % 2 == 0 else ("new", "baseline")
+            res = {v: _plan_in(trees[v], d) for v in order}
+            b, n = res["baseline"], res["new"]
+            strip = lambda r: {key: v for key, v in r.items() if key != "cpu_s"}   # noqa: E731
+            row = {"part": d.get("name", "?"), "set": group, "baseline_cpu_s": b["cpu_s"], "new_cpu_s": n["cpu_s"],
+                   "ratio": b["cpu_s"] / max(n["cpu_s"], 1e-9), "identical": _same(strip(b), strip(n), 0.0),
+                   "within_1e-6": _same(strip(b), strip(n), 1e-6), "planned": n["planned"],
+                   "stages": len(n["plan"]["stages"]) if n["planned"] else None,
+                   "com_offset_m": n.get("com_offset"), "first": order[0]}
+            rows.append(row)
+            res_s = f"{row['stages']} stages" if row["planned"] else "refused"
+            print(f"{row['part']:>24} {group:>7} {b['cpu_s']:>14.3f} {n['cpu_s']:>10.3f} {row['ratio']:>7.2f} "
+                  f"{str(row['identical']):>9} {res_s:>10}", flush=True)
+    rnd = [r for r in rows if r["set"] != "config"]
+    summary = {
+        "parts": len(rows), "random_parts": len(rnd),
+        "identical": sum(r["identical"] for r in rows), "within_1e-6": sum(r["within_1e-6"] for r in rows),
+        "median_cpu_s_random": {"baseline": statistics.median(r["baseline_cpu_s"] for r in rnd) if rnd else None,
+                                "new": statistics.median(r["new_cpu_s"] for r in rnd) if rnd else None},
+        "median_cpu_s_all": {"baseline": statistics.median(r["baseline_cpu_s"] for r in rows),
+                             "new": statistics.median(r["new_cpu_s"] for r in rows)},
+        "median_ratio": statistics.median(r["ratio"] for r in rows),
+        "total_cpu_s": {"baseline": sum(r["baseline_cpu_s"] for r in rows), "new": sum(r["new_cpu_s"] for r in rows)},
+        "config_parts": {r["part"]: {"baseline": r["baseline_cpu_s"], "new": r["new_cpu_s"]} for r in rows
+                         if r["set"] == "config"},
+    }
+    print(json.dumps(summary, indent=1))
+    out = ROOT / "bench" / "results" / a.out
+    out.write_text(json.dumps({"bench": "sensorless_plan_time", "baseline": a.baseline, "new": a.new,
+                               "seeds": a.seeds, "count_per_seed": a.count,
+                               "machine": {"cpus": os.cpu_count(), "load_average_end": os.getloadavg()},
+                               "summary": summary, "rows": rows}, indent=1, allow_nan=True) + "\n")
+    print(f"wrote {out}")

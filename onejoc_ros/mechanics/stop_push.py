@@ -250,7 +250,17 @@ def carried_acceleration(pof: PartOnFence, omega, alpha, u_k=0.0) -> np.ndarray:
 # ------------------------------------------------------------------------------------------- held at the stop
 
 def held_facets(pof: PartOnFence) -> np.ndarray:
-    """Unit facet normals (wrench (t, n, moment about c / size)) of the cone of fence and stop forces."""
+    """Unit facet normals (wrench (t, n, moment about c / size)) of the cone of fence and stop forces (cached on
+    the PartOnFence: they depend on it alone)."""
+    cached = pof.__dict__.get("_held_facets")
+    if cached is None:
+        cached = _held_facets(pof)
+        cached.setflags(write=False)
+        object.__setattr__(pof, "_held_facets", cached)
+    return cached
+
+
+def _held_facets(pof: PartOnFence) -> np.ndarray:
     cu, ch = pof.center
     gens = [np.array([0.0, 1.0, (u - cu) / pof.size]) for u in pof.span]
     nt, nn = pof.stop_normal
@@ -309,24 +319,47 @@ def _slide_root(weights: np.ndarray, wt0: np.ndarray, wn: np.ndarray, lo: float,
                 target: float = 0.0, guess: float | None = None) -> float:
     """Root s of f(s) = sum w (wt0 + s) / |(wt0 + s, wn)| - target (increasing) in [lo, hi]: safeguarded Newton
     from ``guess`` (default: minus the mean of wt0)."""
+    return _slide_root_at(weights, wt0, wn, lo, hi, target, guess)[0]
+
+
+def _slide_root_at(weights: np.ndarray, wt0: np.ndarray, wn: np.ndarray, lo: float, hi: float,
+                   target: float = 0.0, guess: float | None = None):
+    """``_slide_root`` and, when the root is the last point evaluated, (wt0 + s, max(|(wt0 + s, wn)|, _EPS)) there
+    (else None): the caller's own evaluation at the root then is the same arrays."""
     s = min(max(-float(weights @ wt0) if guess is None or not math.isfinite(guess) else float(guess), lo), hi)
     tol = 1e-10 * max(hi - lo, 1e-12)
+    # the same arithmetic as the plain loop, with the loop-invariant wn^2 and the buffers hoisted (the arrays are
+    # small: the per-operation overhead is the cost)
+    wn2 = wn * wn
+    wt = np.empty_like(wt0)
+    r = np.empty_like(wt0)
+    tmp = np.empty_like(wt0)
+    add, hypot, maximum, divide, power, multiply = np.add, np.hypot, np.maximum, np.divide, np.power, np.multiply
     for _ in range(60):
-        wt = wt0 + s
-        r = np.maximum(np.hypot(wt, wn), _EPS)
-        f = float(weights @ (wt / r)) - target
+        add(wt0, s, out=wt)
+        maximum(hypot(wt, wn, out=r), _EPS, out=r)
+        f = float(weights @ divide(wt, r, out=tmp)) - target
         if abs(f) <= 1e-13:
-            return s
+            return s, (wt, r)
         if f > 0:
             hi = s
         else:
             lo = s
-        df = float(weights @ (wn * wn / r ** 3))
+        df = float(weights @ divide(wn2, power(r, 3, out=tmp), out=tmp))
         step = s - f / df if df > 0 else math.nan
         s = step if lo < step < hi else 0.5 * (lo + hi)
         if hi - lo <= tol:
             break
-    return s
+    return s, None
+
+
+def _columns(pof: PartOnFence) -> tuple[np.ndarray, np.ndarray]:
+    """The support points' u and h as contiguous arrays (cached on the PartOnFence)."""
+    cached = pof.__dict__.get("_columns")
+    if cached is None:
+        cached = (np.ascontiguousarray(pof.points[:, 0]), np.ascontiguousarray(pof.points[:, 1]))
+        object.__setattr__(pof, "_columns", cached)
+    return cached
 
 
 def _weighted_levers(pof: PartOnFence) -> tuple[np.ndarray, np.ndarray]:
@@ -346,25 +379,34 @@ def slide(pof: PartOnFence, q: float, omega: float, belt_speed: float, u_k: floa
     Newton steps)."""
     q, omega, u_k = float(q), float(omega), float(u_k)
     # relative_velocity for one sample, without the broadcasting
-    wt0 = belt_speed * math.sin(q) - omega * pof.points[:, 1]
-    wn = omega * (pof.points[:, 0] - u_k) + belt_speed * math.cos(q)
-    extra = np.zeros(3) if inertia is None else np.asarray(inertia, dtype=float).reshape(3)
-    it = min(max(float(extra[0]), -1 + 1e-9), 1 - 1e-9)
+    pu, ph = _columns(pof)
+    wt0 = belt_speed * math.sin(q) - omega * ph
+    wn = omega * (pu - u_k) + belt_speed * math.cos(q)
+    if inertia is None:
+        e0 = e1 = e2 = 0.0
+    else:
+        e0, e1, e2 = (float(x) for x in np.asarray(inertia, dtype=float).reshape(3))
+    it = min(max(e0, -1 + 1e-9), 1 - 1e-9)
     # each point's term (wt0 + s)/|w| equals -it where wt0 + s = -it |wn| / sqrt(1 - it^2): the root's range
     shift = -it * np.abs(wn) / math.sqrt(1 - it * it)
-    lo, hi = float(np.min(shift - wt0)), float(np.max(shift - wt0))
+    shift -= wt0
+    lo, hi = float(shift.min()), float(shift.max())
     a, b = pof.span
     cu = pof.center[0]
     if pof.weights is not None:
-        s = _slide_root(pof.weights, wt0, wn, lo, hi, -it, guess) if hi - lo > _EPS else 0.5 * (lo + hi)
+        s, at = _slide_root_at(pof.weights, wt0, wn, lo, hi, -it, guess) if hi - lo > _EPS else (0.5 * (lo + hi), None)
         # W = weights @ _unit_wrench(...) + extra, with the weighted lever arms precomputed (the same sums)
         wdu, wdh = _weighted_levers(pof)
-        wt = wt0 + s
-        nrm = np.hypot(wt, wn)
+        if at is None:
+            wt = wt0 + s
+            nrm = np.hypot(wt, wn)
+        else:
+            # the root's own wt0 + s and max(|w|, _EPS): where |w| > _EPS that is |w|, elsewhere inv is 0 either way
+            wt, nrm = at
         inv = np.where(nrm > _EPS, 1.0 / np.where(nrm > _EPS, nrm, 1.0), 0.0)
         ft, fn = wt * inv, wn * inv
-        Wn = float(pof.weights @ fn) + float(extra[1])
-        Wm = float(wdu @ fn - wdh @ ft) + float(extra[2]) * pof.size
+        Wn = float(pof.weights @ fn) + e1
+        Wm = float(wdu @ fn - wdh @ ft) + e2 * pof.size
         if Wn <= _EPS:
             return Slide(s, False, -math.inf)
         uN = cu + Wm / Wn
@@ -373,7 +415,7 @@ def slide(pof: PartOnFence, q: float, omega: float, belt_speed: float, u_k: floa
     normals = np.array([[0.0, 1.0, 0.0], [0.0, -(a - cu) / pof.size, 1.0], [0.0, (b - cu) / pof.size, -1.0]])
     worst_n, worst_m = math.inf, math.inf
     for s in np.linspace(lo, hi, SLIDE_GRID):
-        phi = _unit_wrench(pof, wt0[None] + s, wn[None])[0] + extra
+        phi = _unit_wrench(pof, wt0[None] + s, wn[None])[0] + np.array([e0, e1, e2])
         worst_n = min(worst_n, _envelope_margin(pof, phi, normals[:1]))
         worst_m = min(worst_m, _envelope_margin(pof, phi, normals[1:]))
     return Slide(math.nan, worst_n >= 0, worst_m if worst_n >= 0 else -math.inf)

@@ -313,6 +313,19 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
                  -1, du, -1)
 
 
+def _fence_to_belt_many(points_uh: np.ndarray, qs: np.ndarray, pivot_radius: float) -> np.ndarray:
+    """``SP.fence_to_belt`` of the same points at each fence angle of ``qs``: (K, N, 2), the same arithmetic (the
+    same math.cos/sin, products and sums in the same order), vectorised over the angles."""
+    R = pivot_radius
+    q = np.asarray(qs, dtype=float)
+    c = np.array([math.cos(x) for x in q.tolist()])
+    s = np.array([math.sin(x) for x in q.tolist()])
+    ox, oy = R * s - R * q * c, R - R * c - R * q * s
+    u, h = points_uh[None, :, 0], points_uh[None, :, 1]
+    c, s, ox, oy = c[:, None], s[:, None], ox[:, None], oy[:, None]
+    return np.stack([ox + u * c + h * -s, oy + u * s + h * c], axis=-1)
+
+
 def _convex_hits_segment(hull: np.ndarray, shift: np.ndarray, p0: np.ndarray, p1: np.ndarray,
                          tol: float) -> np.ndarray:
     """For each sample k: does the segment p0[k] p1[k] reach more than ``tol`` into the convex polygon
@@ -758,7 +771,7 @@ class _Planner:
         ks = np.arange(k0 + 1, len(s.t))
         if len(ks):
             shift = np.column_stack([np.zeros(len(ks)), -self.v * (s.t[ks] - t0)])
-            f = np.array([SP.fence_to_belt(ends, float(s.q[k]), self.R) for k in ks])    # (K, 4, 2)
+            f = _fence_to_belt_many(ends, s.q[ks], self.R)                               # (K, 4, 2)
             hit = np.zeros(len(ks), dtype=bool)
             for i, j in ((0, 1), (0, 2), (1, 3)):       # the fence face and the two stop walls
                 hit |= _convex_hits_segment(hull0, shift, f[:, i], f[:, j], RELEASE_TOLERANCE)
@@ -811,6 +824,8 @@ class _Search:
         self.reasons: dict[str, int] = {}
         self.examples: dict[str, str] = {}
         self.checks = 0
+        self._hr: dict = {}
+        self.robust_widths: tuple[float, ...] | None = None   # set by run() (it depends on the bound)
 
     # -- the state graph ------------------------------------------------------------------------------------
     def h(self, X: tuple[int, ...]) -> int:
@@ -818,6 +833,53 @@ class _Search:
         if X not in self._h:
             self._h[X] = _level(spread_of(self.pf, X), self.widths, ANGLE_TOL)
         return self._h[X]
+
+    def h_robust(self, X: tuple[int, ...]) -> int:
+        """Stages needed with every stage robust to the centre-of-mass tolerance, with any push angles: the level
+        of X's spread in ``robust_widths`` (docs/sensorless.md §2c), ``bound`` + 1 beyond them. A lower bound on the
+        length of any plan this search can return from X, and >= h(X); h(X) without a tolerance (or for a
+        symmetric push function, where it is not computed)."""
+        if self.robust_widths is None:
+            return self.h(X)
+        if X not in self._hr:
+            d = spread_of(self.pf, X)
+            level = self.bound + 1
+            if d <= ANGLE_TOL:
+                level = 0
+            else:
+                for L, w in enumerate(self.robust_widths, start=1):
+                    if d <= w + ANGLE_TOL:
+                        level = L
+                        break
+            self._hr[X] = max(level, self.h(X))
+        return self._hr[X]
+
+    def _robust_widths(self) -> tuple[float, ...] | None:
+        """W'_1..W'_bound, the backchain's widths W_L with each step's basin shrunk to the part of it that the
+        centre-of-mass check accepts (``com_basins``; a step whose edge may stop being stable is empty):
+        W'_L = max{hi'_j - lo'_i : i <= j < i + m, o_j - o_i <= W'_{L-1}} (W'_0 = 0). A set X that a robust plan
+        of L stages collapses has spread <= W'_L (docs/sensorless.md §2c), so its level is a lower bound. Only
+        for an asymmetric push function (period 2 pi); None otherwise, or without a tolerance."""
+        if self.com_offset <= 0 or self.per.T < TWO_PI - 1e-9 or self.per.m < 2:
+            return None
+        basins, _ = com_basins(self.P.part, self.pf, self.com_offset)
+        m, T = self.per.m, self.per.T
+        lo = np.array([b[0] if b[2] else math.inf for b in basins])
+        hi = np.array([b[1] if b[2] else -math.inf for b in basins])
+        i = np.repeat(np.arange(m), m)
+        j = i + np.tile(np.arange(m), m)
+        span = self.per.lifted_o(j) - self.per.lifted_o(i)
+        q, r = np.divmod(j, m)
+        width = hi[r] + q * T - lo[i]
+        out: list[float] = []
+        w_prev = 0.0
+        for _ in range(self.bound):
+            ok = span <= w_prev + ANGLE_TOL
+            w = float(np.max(width[ok])) if ok.any() else -math.inf
+            w = max(w, w_prev)           # W' never decreases (the pairs i = j stay admissible)
+            out.append(w)
+            w_prev = w
+        return tuple(out)
 
     def successors(self, X: tuple[int, ...]) -> list[tuple[tuple[int, ...], list[AlphaPiece]]]:
         """Every image Y != X of X by a push angle in [-reach, reach], with the open intervals (pieces) of push
@@ -922,6 +984,8 @@ class _Search:
         enters a set X with r stages left only if h(X) <= r (h never overestimates: an executable plan is a
         plan), remembering the (X, r) that failed; so the first L that succeeds is the least."""
         self._failed: dict = {}
+        self.robust_widths = self._robust_widths()
+        self._hr = {}
         for L in range(self.unrestricted, self.bound + 1):
             path = self._dfs(self.start, L)
             if path is not None:
@@ -931,10 +995,10 @@ class _Search:
     def _dfs(self, X, r):
         if self.is_goal(X):
             return []
-        if r <= 0 or self.h(X) > r or self._failed.get(X, -1) >= r:
+        if r <= 0 or self.h_robust(X) > r or self._failed.get(X, -1) >= r:
             return None
         for Y, pieces in self.successors(X):
-            if self.h(Y) > r - 1 or self._failed.get(Y, -1) >= r - 1:
+            if self.h_robust(Y) > r - 1 or self._failed.get(Y, -1) >= r - 1:
                 continue
             t = self.transition(X, Y, pieces)
             if t is None:
