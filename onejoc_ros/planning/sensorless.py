@@ -806,9 +806,12 @@ class _Search:
     """The shortest executable plan (docs/sensorless.md §2a): iterative deepening over sets of possible stable
     edges, each action an executable stage, with Goldberg's backchain level of a set as the lower bound."""
 
-    def __init__(self, P: _Planner, reach: float, com_offset: float = 0.0):
+    def __init__(self, P: _Planner, reach: float, com_offset: float = 0.0, known_failed: dict | None = None):
         self.P, self.pf, self.reach = P, P.pf, reach
         self.com_offset = com_offset       # m: every stage must converge for every centre of mass this far off
+        # (X, r) known to have no plan of at most r stages in a search whose actions include this one's (the search
+        # for the described centre of mass: every stage robust to the tolerance is one of its stages)
+        self.known_failed: dict = dict(known_failed or {})
         self.per = _one_period(P.pf)
         self.o = np.asarray(P.pf.stable_orientations, dtype=float)
         self.bounds = np.array([st.lo for st in P.pf.steps])
@@ -995,10 +998,10 @@ class _Search:
     def _dfs(self, X, r):
         if self.is_goal(X):
             return []
-        if r <= 0 or self.h_robust(X) > r or self._failed.get(X, -1) >= r:
+        if r <= 0 or self.h_robust(X) > r or self._failed.get(X, -1) >= r or self.known_failed.get(X, -1) >= r:
             return None
         for Y, pieces in self.successors(X):
-            if self.h_robust(Y) > r - 1 or self._failed.get(Y, -1) >= r - 1:
+            if self.h_robust(Y) > r - 1 or self._failed.get(Y, -1) >= r - 1 or self.known_failed.get(Y, -1) >= r - 1:
                 continue
             t = self.transition(X, Y, pieces)
             if t is None:
@@ -1172,7 +1175,7 @@ def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "unifo
         note = (f"no plan of at most {len(path) + COM_EXTRA_STAGES} stages converges for every centre of mass within "
                 f"{100 * tol:.0f} % of the part's size; planned for the described centre of mass only")
         for k, f in enumerate(COM_TOLERANCE_STEPS):
-            robust = _Search(P, reach, f * tol * part_extent(part))
+            robust = _Search(P, reach, f * tol * part_extent(part), known_failed=search._failed)
             robust.bound = min(robust.bound, len(path) + COM_EXTRA_STAGES)
             found = robust.run()
             if found is not None:
