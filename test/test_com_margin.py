@@ -12,9 +12,11 @@ margin"): the stages converge for every centre of mass within the plan's ``com_o
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from onejoc_ros.cell import CellError, cell_from_dict, default_cell, replace
 from onejoc_ros.mechanics import load_part, part_from_vertices
@@ -125,3 +127,75 @@ def test_the_push_angle_pre_test_is_sound(seed):
                 negative += 1
                 assert arc < 0, (d["name"], X, alpha, lo, hi, point, arc)
     assert negative > 20                                    # the pre-test has cases to skip
+
+
+def _robust_search(part, rho):
+    from onejoc_ros.planning.sensorless import _Planner, _Search
+    P = _Planner(part, CELL, "uniform", math.radians(5.0))
+    s = _Search(P, math.pi - 1e-9, rho)
+    s.robust_widths = s._robust_widths()
+    return s
+
+
+@pytest.mark.parametrize("seed", [5, 8])
+def test_the_robust_level_is_a_lower_bound(seed):
+    """_Search.h_robust, the level of a set in the backchain widths with every basin shrunk to what the
+    centre-of-mass check accepts, prunes the tolerant searches; it is a lower bound on the stages of any plan they
+    can return because it is consistent: for every stage that can pass the check (its margin at the push angle alone
+    >= 0, which every robust stage needs), h_robust(X) <= 1 + h_robust(image), it is 0 exactly on one edge, and it
+    never undercuts the unrestricted level h. Checked on seeded random parts (asymmetric push functions), random
+    edge sets and push angles."""
+    from onejoc_ros.planning.backchain import apply_stage
+    from onejoc_ros.planning.sensorless import com_margin
+
+    rng = np.random.default_rng(seed)
+    stages = pruned = 0
+    for d in random_parts(seed, 14):
+        part = part_from_dict(d)
+        pf = push_function(part)
+        if pf.symmetry_order != 1 or len(pf.steps) < 2:
+            continue
+        rho = float(rng.uniform(0.02, 0.1)) * part_extent(part)
+        s = _robust_search(part, rho)
+        n = len(pf.steps)
+        assert s.h_robust(s.start) >= s.h(s.start)
+        for _ in range(60):
+            X = tuple(sorted(rng.choice(n, size=int(rng.integers(1, n + 1)), replace=False).tolist()))
+            assert (s.h_robust(X) == 0) == (len(X) == 1)
+            assert s.h_robust(X) >= s.h(X)
+            alpha = float(rng.uniform(-math.pi, math.pi))
+            if com_margin(part, pf, X, (alpha, alpha), rho) < 0:
+                continue
+            Y = apply_stage(pf, X, alpha)
+            stages += 1
+            pruned += s.h_robust(X) > s.h(X)
+            assert s.h_robust(X) <= 1 + s.h_robust(Y), (d["name"], X, alpha, Y)
+    assert stages > 30 and pruned > 0           # stages to check, and sets where the bound is sharper than h
+
+
+def test_the_pruned_tolerant_searches_return_the_same_plans(monkeypatch):
+    """The tolerant searches with the robust lower bound and the nominal search's exhausted sets return the same
+    plans as without them (the right triangle, whose 10 % search fails, and seeded random parts)."""
+    import onejoc_ros.planning.sensorless as SL
+
+    descs = [yaml.safe_load((Path(__file__).resolve().parent.parent / TRIANGLE).read_text())] + list(random_parts(9, 3, kinds=("convex", "trapezoid")))
+    fast = []
+    for desc in descs:
+        try:
+            fast.append(plan_sensorless(part_from_dict(desc), CELL).to_dict())
+        except PlanningError as exc:
+            fast.append(str(exc))
+    original = SL._Search.__init__
+
+    def plain(self, *args, **kwargs):
+        kwargs.pop("known_failed", None)
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(SL._Search, "__init__", plain)
+    monkeypatch.setattr(SL._Search, "_robust_widths", lambda self: None)
+    for desc, want in zip(descs, fast):
+        try:
+            got = plan_sensorless(part_from_dict(desc), CELL).to_dict()
+        except PlanningError as exc:
+            got = str(exc)
+        assert got == want, desc["name"]

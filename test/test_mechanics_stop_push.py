@@ -262,3 +262,96 @@ def test_any_pressure_at_a_pure_translation_is_the_uniform_one():
             assert ms[1] == pytest.approx(ms[0], abs=1e-6) and ms[2] == pytest.approx(ms[0], abs=1e-6)
             checked += 1
     assert checked >= 8
+
+
+def _slide_reference(pof, q, omega, belt_speed, u_k=0.0, inertia=None, guess=None):
+    """``SP.slide`` for uniform pressure as it was written before its per-PartOnFence caches (contiguous point
+    columns) and the reuse of the root's last evaluation: the same arithmetic, computed from scratch."""
+    wt0 = belt_speed * math.sin(q) - omega * pof.points[:, 1]
+    wn = omega * (pof.points[:, 0] - u_k) + belt_speed * math.cos(q)
+    extra = np.zeros(3) if inertia is None else np.asarray(inertia, dtype=float).reshape(3)
+    it = min(max(float(extra[0]), -1 + 1e-9), 1 - 1e-9)
+    shift = -it * np.abs(wn) / math.sqrt(1 - it * it)
+    lo, hi = float(np.min(shift - wt0)), float(np.max(shift - wt0))
+    w = pof.weights
+    if hi - lo > SP._EPS:
+        s = min(max(-float(w @ wt0) if guess is None or not math.isfinite(guess) else float(guess), lo), hi)
+        tol = 1e-10 * max(hi - lo, 1e-12)
+        for _ in range(60):
+            wt = wt0 + s
+            r = np.maximum(np.hypot(wt, wn), SP._EPS)
+            f = float(w @ (wt / r)) + it
+            if abs(f) <= 1e-13:
+                break
+            if f > 0:
+                hi = s
+            else:
+                lo = s
+            df = float(w @ (wn * wn / r ** 3))
+            step = s - f / df if df > 0 else math.nan
+            s = step if lo < step < hi else 0.5 * (lo + hi)
+            if hi - lo <= tol:
+                break
+    else:
+        s = 0.5 * (lo + hi)
+    du, dh = w * (pof.points[:, 0] - pof.center[0]), w * (pof.points[:, 1] - pof.center[1])
+    wt = wt0 + s
+    nrm = np.hypot(wt, wn)
+    inv = np.where(nrm > SP._EPS, 1.0 / np.where(nrm > SP._EPS, nrm, 1.0), 0.0)
+    ft, fn = wt * inv, wn * inv
+    Wn = float(w @ fn) + float(extra[1])
+    Wm = float(du @ fn - dh @ ft) + float(extra[2]) * pof.size
+    if Wn <= SP._EPS:
+        return SP.Slide(s, False, -math.inf)
+    uN = pof.center[0] + Wm / Wn
+    a, b = pof.span
+    return SP.Slide(s, True, min(uN - a, b - uN) / pof.size)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_the_slide_and_cone_caches_return_a_fresh_computation(seed):
+    """The sliding test with the PartOnFence's cached point columns (and the root's last evaluation reused) and the
+    cached facets of the held cone are, bit for bit, what a computation from scratch gives, on seeded random parts,
+    edges, sides and fence states (the sensorless planner's plans rest on them: docs/sensorless.md §2c)."""
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for d in random_parts(seed, 6):
+        part = part_from_dict(d)
+        for edge in stable_edges(part)[:3]:
+            for side in (-1, 1):
+                try:
+                    pof = SP.part_on_fence(part, edge, side, H, L)
+                except SP.StopPushError:
+                    continue
+                fresh = SP.part_on_fence(part, edge, side, H, L)
+                assert np.array_equal(SP.held_facets(pof), SP._held_facets(fresh))
+                assert np.array_equal(SP.held_facets(pof), SP.held_facets(pof))   # the cached copy, again
+                guess = None
+                for _ in range(12):
+                    q, w = float(rng.uniform(-1.5, 1.5)), float(rng.uniform(-3, 3))
+                    uk = float(rng.uniform(-0.05, 0.05))
+                    inertia = None if rng.random() < 0.3 else rng.normal(scale=0.2, size=3)
+                    got = SP.slide(pof, q, w, V, uk, inertia, guess=guess)
+                    want = _slide_reference(fresh, q, w, V, uk, inertia, guess=guess)
+                    assert got == want, (d["name"], edge.index, side, q, w)
+                    guess = got.speed if rng.random() < 0.7 else None
+                    checked += 1
+                shifted = pof.shifted(0.01)          # a shifted copy computes its own columns
+                assert SP.slide(shifted, 0.3, 1.0, V) == _slide_reference(fresh.shifted(0.01), 0.3, 1.0, V)
+    assert checked > 100
+
+
+def test_the_vectorised_release_kinematics_are_the_per_angle_ones():
+    """sensorless._fence_to_belt_many (the release check's fence ends at every return sample) is bit for bit
+    fence_to_belt at each angle, plain and rolling pivots."""
+    from onejoc_ros.planning.sensorless import _fence_to_belt_many
+
+    rng = np.random.default_rng(11)
+    for R in (0.0, 0.01, 0.0173):
+        pts = rng.normal(scale=0.1, size=(4, 2))
+        qs = rng.uniform(-math.pi, math.pi, size=40)
+        want = np.array([SP.fence_to_belt(pts, float(q), R) for q in qs])
+        assert np.array_equal(_fence_to_belt_many(pts, qs, R), want)

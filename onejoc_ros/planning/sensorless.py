@@ -828,6 +828,7 @@ class _Search:
         self.examples: dict[str, str] = {}
         self.checks = 0
         self._hr: dict = {}
+        self._basins = None
         self.robust_widths: tuple[float, ...] | None = None   # set by run() (it depends on the bound)
 
     # -- the state graph ------------------------------------------------------------------------------------
@@ -857,6 +858,12 @@ class _Search:
             self._hr[X] = max(level, self.h(X))
         return self._hr[X]
 
+    def basins(self):
+        """``com_basins`` of the part at this search's tolerance (computed once)."""
+        if self._basins is None:
+            self._basins = com_basins(self.P.part, self.pf, self.com_offset)
+        return self._basins
+
     def _robust_widths(self) -> tuple[float, ...] | None:
         """W'_1..W'_bound, the backchain's widths W_L with each step's basin shrunk to the part of it that the
         centre-of-mass check accepts (``com_basins``; a step whose edge may stop being stable is empty):
@@ -865,7 +872,7 @@ class _Search:
         for an asymmetric push function (period 2 pi); None otherwise, or without a tolerance."""
         if self.com_offset <= 0 or self.per.T < TWO_PI - 1e-9 or self.per.m < 2:
             return None
-        basins, _ = com_basins(self.P.part, self.pf, self.com_offset)
+        basins, _ = self.basins()
         m, T = self.per.m, self.per.T
         lo = np.array([b[0] if b[2] else math.inf for b in basins])
         hi = np.array([b[1] if b[2] else -math.inf for b in basins])
@@ -928,7 +935,8 @@ class _Search:
                 if not isinstance(m, str) and self.com_offset > 0:
                     # the arc of the part's turn: its actual rotation range and the push angle (the backchain's)
                     arc = (min(m.rotation[0], alpha), max(m.rotation[1], alpha))
-                    cm = com_margin(self.P.part, self.pf, X, arc, self.com_offset, starts=X == self.start)
+                    cm = com_margin(self.P.part, self.pf, X, arc, self.com_offset, starts=X == self.start,
+                                    basins=self.basins())
                     if cm < 0:
                         m = (f"centre-of-mass margin: with the centre of mass up to {1e3 * self.com_offset:.1f} mm "
                              f"off a basin boundary may cross the part's turn ({math.degrees(cm):.1f} deg)")
@@ -953,7 +961,8 @@ class _Search:
         contains ``alpha``, and an arc through a point whose margin is negative has a negative margin too (in the
         point's basin its ends only lie further out; in another basin it crosses that basin's boundary), so every
         regime's stage would fail the check. Counted as the outboard regime's failure (test_com_margin)."""
-        cm = com_margin(self.P.part, self.pf, X, (alpha, alpha), self.com_offset, starts=X == self.start)
+        cm = com_margin(self.P.part, self.pf, X, (alpha, alpha), self.com_offset, starts=X == self.start,
+                        basins=self.basins())
         if cm >= 0:
             return False
         self.checks += 1
@@ -1093,7 +1102,8 @@ def com_basins(part: Part, pf, rho: float) -> tuple[tuple[tuple[float, float, bo
     return tuple(out), tuple(appearing)
 
 
-def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float, starts: bool = False) -> float:
+def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float, starts: bool = False,
+               basins=None) -> float:
     """How far (rad; >= 0: robust) a stage that turns the part by ``rotation`` = (lo, hi) from the stable edges
     ``edges`` stays inside the target basins for every centre of mass within ``rho`` (m) of the described one
     (docs/sensorless.md, "Centre-of-mass margin"). The push function's basin boundaries are the directions of the
@@ -1104,8 +1114,8 @@ def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float,
     normal and the basin's orientation o, so there only the side of o away from it is kept (``com_basins``). So
     the turned arc [x - hi, x - lo] of every possible edge x (``starts``: also of every hull edge that may become
     stable, the part may rest on it at the start) must lie inside its basin so shrunk, on an edge with foot
-    margins > rho."""
-    basins, appearing = com_basins(part, pf, rho)
+    margins > rho. ``basins``: ``com_basins(part, pf, rho)`` if the caller has it (it depends on those alone)."""
+    basins, appearing = com_basins(part, pf, rho) if basins is None else basins
     o = np.asarray(pf.stable_orientations, dtype=float)
     xs = [float(o[i]) for i in edges] + (list(appearing) if starts else [])
     worst = math.inf
