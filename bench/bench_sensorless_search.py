@@ -1,5 +1,7 @@
 """``bench/bench_sensorless.py --search [N] [--seed S] [--plant K]``: the executable-plan search on random parts
-against the BASELINE planner in the same run (see bench_sensorless.py's docstring)."""
+against the BASELINE planner in the same run (see bench_sensorless.py's docstring); ``--plan-time``: plan CPU time
+with the default cell's centre-of-mass tolerance against a baseline commit, and whether the plans are identical
+(``plan_time_main``)."""
 from __future__ import annotations
 
 import argparse

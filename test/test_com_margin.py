@@ -178,7 +178,8 @@ def test_the_pruned_tolerant_searches_return_the_same_plans(monkeypatch):
     plans as without them (the right triangle, whose 10 % search fails, and seeded random parts)."""
     import onejoc_ros.planning.sensorless as SL
 
-    descs = [yaml.safe_load((Path(__file__).resolve().parent.parent / TRIANGLE).read_text())] + list(random_parts(9, 3, kinds=("convex", "trapezoid")))
+    descs = [yaml.safe_load((Path(__file__).resolve().parent.parent / TRIANGLE).read_text())]
+    descs += list(random_parts(9, 3, kinds=("convex", "trapezoid")))
     fast = []
     for desc in descs:
         try:
