@@ -313,6 +313,19 @@ def carry(pof: SP.PartOnFence, kin: SP.PartOnFence, s: Samples, belt_speed: floa
                  -1, du, -1)
 
 
+def _fence_to_belt_many(points_uh: np.ndarray, qs: np.ndarray, pivot_radius: float) -> np.ndarray:
+    """``SP.fence_to_belt`` of the same points at each fence angle of ``qs``: (K, N, 2), the same arithmetic (the
+    same math.cos/sin, products and sums in the same order), vectorised over the angles."""
+    R = pivot_radius
+    q = np.asarray(qs, dtype=float)
+    c = np.array([math.cos(x) for x in q.tolist()])
+    s = np.array([math.sin(x) for x in q.tolist()])
+    ox, oy = R * s - R * q * c, R - R * c - R * q * s
+    u, h = points_uh[None, :, 0], points_uh[None, :, 1]
+    c, s, ox, oy = c[:, None], s[:, None], ox[:, None], oy[:, None]
+    return np.stack([ox + u * c + h * -s, oy + u * s + h * c], axis=-1)
+
+
 def _convex_hits_segment(hull: np.ndarray, shift: np.ndarray, p0: np.ndarray, p1: np.ndarray,
                          tol: float) -> np.ndarray:
     """For each sample k: does the segment p0[k] p1[k] reach more than ``tol`` into the convex polygon
@@ -758,7 +771,7 @@ class _Planner:
         ks = np.arange(k0 + 1, len(s.t))
         if len(ks):
             shift = np.column_stack([np.zeros(len(ks)), -self.v * (s.t[ks] - t0)])
-            f = np.array([SP.fence_to_belt(ends, float(s.q[k]), self.R) for k in ks])    # (K, 4, 2)
+            f = _fence_to_belt_many(ends, s.q[ks], self.R)                               # (K, 4, 2)
             hit = np.zeros(len(ks), dtype=bool)
             for i, j in ((0, 1), (0, 2), (1, 3)):       # the fence face and the two stop walls
                 hit |= _convex_hits_segment(hull0, shift, f[:, i], f[:, j], RELEASE_TOLERANCE)
@@ -793,9 +806,12 @@ class _Search:
     """The shortest executable plan (docs/sensorless.md §2a): iterative deepening over sets of possible stable
     edges, each action an executable stage, with Goldberg's backchain level of a set as the lower bound."""
 
-    def __init__(self, P: _Planner, reach: float, com_offset: float = 0.0):
+    def __init__(self, P: _Planner, reach: float, com_offset: float = 0.0, known_failed: dict | None = None):
         self.P, self.pf, self.reach = P, P.pf, reach
         self.com_offset = com_offset       # m: every stage must converge for every centre of mass this far off
+        # (X, r) known to have no plan of at most r stages in a search whose actions include this one's (the search
+        # for the described centre of mass: every stage robust to the tolerance is one of its stages)
+        self.known_failed: dict = dict(known_failed or {})
         self.per = _one_period(P.pf)
         self.o = np.asarray(P.pf.stable_orientations, dtype=float)
         self.bounds = np.array([st.lo for st in P.pf.steps])
@@ -811,6 +827,9 @@ class _Search:
         self.reasons: dict[str, int] = {}
         self.examples: dict[str, str] = {}
         self.checks = 0
+        self._hr: dict = {}
+        self._basins = None
+        self.robust_widths: tuple[float, ...] | None = None   # set by run() (it depends on the bound)
 
     # -- the state graph ------------------------------------------------------------------------------------
     def h(self, X: tuple[int, ...]) -> int:
@@ -818,6 +837,59 @@ class _Search:
         if X not in self._h:
             self._h[X] = _level(spread_of(self.pf, X), self.widths, ANGLE_TOL)
         return self._h[X]
+
+    def h_robust(self, X: tuple[int, ...]) -> int:
+        """Stages needed with every stage robust to the centre-of-mass tolerance, with any push angles: the level
+        of X's spread in ``robust_widths`` (docs/sensorless.md §2c), ``bound`` + 1 beyond them. A lower bound on the
+        length of any plan this search can return from X, and >= h(X); h(X) without a tolerance (or for a
+        symmetric push function, where it is not computed)."""
+        if self.robust_widths is None:
+            return self.h(X)
+        if X not in self._hr:
+            d = spread_of(self.pf, X)
+            level = self.bound + 1
+            if d <= ANGLE_TOL:
+                level = 0
+            else:
+                for L, w in enumerate(self.robust_widths, start=1):
+                    if d <= w + ANGLE_TOL:
+                        level = L
+                        break
+            self._hr[X] = max(level, self.h(X))
+        return self._hr[X]
+
+    def basins(self):
+        """``com_basins`` of the part at this search's tolerance (computed once)."""
+        if self._basins is None:
+            self._basins = com_basins(self.P.part, self.pf, self.com_offset)
+        return self._basins
+
+    def _robust_widths(self) -> tuple[float, ...] | None:
+        """W'_1..W'_bound, the backchain's widths W_L with each step's basin shrunk to the part of it that the
+        centre-of-mass check accepts (``com_basins``; a step whose edge may stop being stable is empty):
+        W'_L = max{hi'_j - lo'_i : i <= j < i + m, o_j - o_i <= W'_{L-1}} (W'_0 = 0). A set X that a robust plan
+        of L stages collapses has spread <= W'_L (docs/sensorless.md §2c), so its level is a lower bound. Only
+        for an asymmetric push function (period 2 pi); None otherwise, or without a tolerance."""
+        if self.com_offset <= 0 or self.per.T < TWO_PI - 1e-9 or self.per.m < 2:
+            return None
+        basins, _ = self.basins()
+        m, T = self.per.m, self.per.T
+        lo = np.array([b[0] if b[2] else math.inf for b in basins])
+        hi = np.array([b[1] if b[2] else -math.inf for b in basins])
+        i = np.repeat(np.arange(m), m)
+        j = i + np.tile(np.arange(m), m)
+        span = self.per.lifted_o(j) - self.per.lifted_o(i)
+        q, r = np.divmod(j, m)
+        width = hi[r] + q * T - lo[i]
+        out: list[float] = []
+        w_prev = 0.0
+        for _ in range(self.bound):
+            ok = span <= w_prev + ANGLE_TOL
+            w = float(np.max(width[ok])) if ok.any() else -math.inf
+            w = max(w, w_prev)           # W' never decreases (the pairs i = j stay admissible)
+            out.append(w)
+            w_prev = w
+        return tuple(out)
 
     def successors(self, X: tuple[int, ...]) -> list[tuple[tuple[int, ...], list[AlphaPiece]]]:
         """Every image Y != X of X by a push angle in [-reach, reach], with the open intervals (pieces) of push
@@ -863,7 +935,8 @@ class _Search:
                 if not isinstance(m, str) and self.com_offset > 0:
                     # the arc of the part's turn: its actual rotation range and the push angle (the backchain's)
                     arc = (min(m.rotation[0], alpha), max(m.rotation[1], alpha))
-                    cm = com_margin(self.P.part, self.pf, X, arc, self.com_offset, starts=X == self.start)
+                    cm = com_margin(self.P.part, self.pf, X, arc, self.com_offset, starts=X == self.start,
+                                    basins=self.basins())
                     if cm < 0:
                         m = (f"centre-of-mass margin: with the centre of mass up to {1e3 * self.com_offset:.1f} mm "
                              f"off a basin boundary may cross the part's turn ({math.degrees(cm):.1f} deg)")
@@ -888,7 +961,8 @@ class _Search:
         contains ``alpha``, and an arc through a point whose margin is negative has a negative margin too (in the
         point's basin its ends only lie further out; in another basin it crosses that basin's boundary), so every
         regime's stage would fail the check. Counted as the outboard regime's failure (test_com_margin)."""
-        cm = com_margin(self.P.part, self.pf, X, (alpha, alpha), self.com_offset, starts=X == self.start)
+        cm = com_margin(self.P.part, self.pf, X, (alpha, alpha), self.com_offset, starts=X == self.start,
+                        basins=self.basins())
         if cm >= 0:
             return False
         self.checks += 1
@@ -922,6 +996,8 @@ class _Search:
         enters a set X with r stages left only if h(X) <= r (h never overestimates: an executable plan is a
         plan), remembering the (X, r) that failed; so the first L that succeeds is the least."""
         self._failed: dict = {}
+        self.robust_widths = self._robust_widths()
+        self._hr = {}
         for L in range(self.unrestricted, self.bound + 1):
             path = self._dfs(self.start, L)
             if path is not None:
@@ -931,10 +1007,10 @@ class _Search:
     def _dfs(self, X, r):
         if self.is_goal(X):
             return []
-        if r <= 0 or self.h(X) > r or self._failed.get(X, -1) >= r:
+        if r <= 0 or self.h_robust(X) > r or self._failed.get(X, -1) >= r or self.known_failed.get(X, -1) >= r:
             return None
         for Y, pieces in self.successors(X):
-            if self.h(Y) > r - 1 or self._failed.get(Y, -1) >= r - 1:
+            if self.h_robust(Y) > r - 1 or self._failed.get(Y, -1) >= r - 1 or self.known_failed.get(Y, -1) >= r - 1:
                 continue
             t = self.transition(X, Y, pieces)
             if t is None:
@@ -1026,7 +1102,8 @@ def com_basins(part: Part, pf, rho: float) -> tuple[tuple[tuple[float, float, bo
     return tuple(out), tuple(appearing)
 
 
-def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float, starts: bool = False) -> float:
+def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float, starts: bool = False,
+               basins=None) -> float:
     """How far (rad; >= 0: robust) a stage that turns the part by ``rotation`` = (lo, hi) from the stable edges
     ``edges`` stays inside the target basins for every centre of mass within ``rho`` (m) of the described one
     (docs/sensorless.md, "Centre-of-mass margin"). The push function's basin boundaries are the directions of the
@@ -1037,8 +1114,8 @@ def com_margin(part: Part, pf, edges, rotation: tuple[float, float], rho: float,
     normal and the basin's orientation o, so there only the side of o away from it is kept (``com_basins``). So
     the turned arc [x - hi, x - lo] of every possible edge x (``starts``: also of every hull edge that may become
     stable, the part may rest on it at the start) must lie inside its basin so shrunk, on an edge with foot
-    margins > rho."""
-    basins, appearing = com_basins(part, pf, rho)
+    margins > rho. ``basins``: ``com_basins(part, pf, rho)`` if the caller has it (it depends on those alone)."""
+    basins, appearing = com_basins(part, pf, rho) if basins is None else basins
     o = np.asarray(pf.stable_orientations, dtype=float)
     xs = [float(o[i]) for i in edges] + (list(appearing) if starts else [])
     worst = math.inf
@@ -1108,7 +1185,7 @@ def plan_sensorless(part: Part, cell: Cell | None = None, pressure: str = "unifo
         note = (f"no plan of at most {len(path) + COM_EXTRA_STAGES} stages converges for every centre of mass within "
                 f"{100 * tol:.0f} % of the part's size; planned for the described centre of mass only")
         for k, f in enumerate(COM_TOLERANCE_STEPS):
-            robust = _Search(P, reach, f * tol * part_extent(part))
+            robust = _Search(P, reach, f * tol * part_extent(part), known_failed=search._failed)
             robust.bound = min(robust.bound, len(path) + COM_EXTRA_STAGES)
             found = robust.run()
             if found is not None:
