@@ -231,6 +231,13 @@ def _segment_distances(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndar
     return np.where(intersect, 0.0, dist)
 
 
+def _median_finite(x: np.ndarray) -> float:
+    """np.nanmedian of ``x`` (the median of its values that are not NaN: the middle one, or the mean of the two
+    middle ones) when one of them is finite, else 0; without nanmedian's masked-array path."""
+    x = x[~np.isnan(x)]
+    return float(np.median(x)) if np.isfinite(x).any() else 0.0
+
+
 @dataclass(frozen=True)
 class _Fit:
     t: np.ndarray
@@ -256,7 +263,16 @@ def find_silhouette(gray: np.ndarray, cam: CameraModel, cfg: PoseConfig,
     """Step 1 of the pipeline: the one dark blob of a grey image (its outer contour, OpenCV pixel points), or the
     :class:`Rejection` saying why there is none (no part, several blobs, at the border). Shared by the pose
     estimator and the part identification (:mod:`onejoc_ros.vision.identify`)."""
-    mask = (gray < cfg.level).astype(np.uint8)
+    if gray.dtype == np.uint8:
+        # gray < level for integer grey values is gray <= ceil(level) - 1: OpenCV's inverted binary threshold
+        # gives the same mask, ~10x faster than the comparison and the cast
+        below = math.ceil(cfg.level) - 1
+        if below < 0:
+            mask = np.zeros(gray.shape, dtype=np.uint8)
+        else:
+            mask = cv2.threshold(gray, min(below, 255), 1, cv2.THRESH_BINARY_INV)[1]
+    else:
+        mask = (gray < cfg.level).astype(np.uint8)
     if fence is not None:
         poly = np.round(cam.belt_to_pixel(fence.polygon()) * 16).astype(np.int32)
         cv2.fillPoly(mask, [poly], 0, lineType=cv2.LINE_8, shift=4)
@@ -319,6 +335,12 @@ class PoseEstimator:
         self._chamfer_pts = self._resample_outline(n_ch) - outline.centroid
         radius_px = outline.radius * math.sqrt(abs(float(np.linalg.det(self._a))))
         self._coarse_step = min(math.radians(5.0), 2.0 / max(radius_px, 1.0))   # <= 2 px at the far vertex
+        # per-estimator constants of the per-frame steps (computed once: the same numbers as per frame)
+        self._radius = outline.radius
+        n_half = int(round(config.edge_halfwidth_px / 0.5))
+        s = np.arange(-n_half - 1, n_half + 2) * 0.5       # profile offsets, px (0.5 px apart)
+        self._profile_offsets = (s, s[None], np.arange(len(s) - 2)[None, :])
+        self._coarse_grid: tuple[np.ndarray, ...] | None = None
 
     # -- model sampling -------------------------------------------------------------------------------
     def _resample_outline(self, n: int) -> np.ndarray:
@@ -422,9 +444,9 @@ class PoseEstimator:
         boundary = blob - cv2.erode(blob, np.ones((3, 3), np.uint8))
         dt = cv2.distanceTransform((1 - boundary).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_3)
         sym = self.outline.symmetry
-        count = max(int(math.ceil(sym / self._coarse_step)), 8)
-        angles = np.arange(count) * (sym / count)
-        cost = self._chamfer(dt, origin, centroid_px, angles)
+        angles = self._coarse_angles()
+        count = len(angles)
+        cost = self._chamfer(dt, origin, centroid_px, None)     # the coarse grid (its products cached)
         # distinct local minima (circular over one symmetry period), best first
         is_min = (cost <= np.roll(cost, 1)) & (cost <= np.roll(cost, -1))
         minima = np.flatnonzero(is_min)
@@ -446,19 +468,50 @@ class PoseEstimator:
         return out
 
     def _chamfer(self, dt: np.ndarray, origin: tuple[int, int], centroid_px: np.ndarray,
-                 angles: np.ndarray) -> np.ndarray:
+                 angles: np.ndarray | None) -> np.ndarray:
+        """The mean distance-transform value under the model outline turned by each of ``angles`` (None: the
+        coarse grid of :meth:`_coarse`, whose frame-independent products are computed once per estimator)."""
+        if angles is None:
+            au, bu, av, bv = self._coarse_products()
+        else:
+            au, bu, av, bv = self._chamfer_products(angles)
+        # pixel positions, the same sums in the same order as cx + a00 rx + a01 ry - origin (in place)
+        u = au + centroid_px[0]
+        u += bu
+        u -= origin[0]
+        v = av + centroid_px[1]
+        v += bv
+        v -= origin[1]
+        hh, ww = dt.shape
+        ui = np.rint(u, out=u).astype(np.intp)
+        vi = np.rint(v, out=v).astype(np.intp)
+        np.clip(ui, 0, ww - 1, out=ui)
+        np.clip(vi, 0, hh - 1, out=vi)
+        vi *= ww
+        vi += ui
+        return np.ascontiguousarray(dt).ravel()[vi].mean(axis=1)
+
+    def _chamfer_products(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """a00 rx, a01 ry, a10 rx, a11 ry for the model points turned by ``angles`` (angles x points each)."""
         c, s = np.cos(angles), np.sin(angles)
         q = self._chamfer_pts
         # rotated model points about the centroid, belt-frame offsets (angles x points x 2)
         rx = c[:, None] * q[None, :, 0] - s[:, None] * q[None, :, 1]
         ry = s[:, None] * q[None, :, 0] + c[:, None] * q[None, :, 1]
         a = self._a
-        u = centroid_px[0] + a[0, 0] * rx + a[0, 1] * ry - origin[0]
-        v = centroid_px[1] + a[1, 0] * rx + a[1, 1] * ry - origin[1]
-        hh, ww = dt.shape
-        ui = np.clip(np.rint(u).astype(np.intp), 0, ww - 1)
-        vi = np.clip(np.rint(v).astype(np.intp), 0, hh - 1)
-        return dt[vi, ui].mean(axis=1)
+        return a[0, 0] * rx, a[0, 1] * ry, a[1, 0] * rx, a[1, 1] * ry
+
+    def _coarse_angles(self) -> np.ndarray:
+        sym = self.outline.symmetry
+        count = max(int(math.ceil(sym / self._coarse_step)), 8)
+        return np.arange(count) * (sym / count)
+
+    def _coarse_products(self) -> tuple[np.ndarray, ...]:
+        if self._coarse_grid is None:
+            self._coarse_grid = self._chamfer_products(self._coarse_angles())
+            for arr in self._coarse_grid:
+                arr.setflags(write=False)
+        return self._coarse_grid
 
     # -- sub-pixel refinement -------------------------------------------------------------------------
     def _measure(self, gray: np.ndarray, t: np.ndarray, theta: float, samples: _EdgeSamples,
@@ -491,18 +544,21 @@ class PoseEstimator:
             return p, nb, empty, np.zeros(0, dtype=bool), (np.zeros(0) if with_bias else None)
         pix = cam.belt_to_pixel(p)
         ti = cam.belt_direction_to_pixel(tb)
-        ni = np.c_[ti[:, 1], -ti[:, 0]]
+        ni = np.empty_like(ti)            # the image normal: the tangent turned, pointing out of the part
+        ni[:, 0] = ti[:, 1]
+        ni[:, 1] = -ti[:, 0]
         ni *= np.sign(np.einsum("ij,ij->i", ni, cam.belt_direction_to_pixel(nb)))[:, None]
         ni /= np.hypot(ni[:, 0], ni[:, 1])[:, None]
         ds = 0.5
         hw = cfg.edge_halfwidth_px
-        n_half = int(round(hw / ds))
-        s = np.arange(-n_half - 1, n_half + 2) * ds          # the window plus one level sample each side
-        mx = (pix[:, 0:1] + ni[:, 0:1] * s[None]).astype(np.float32)
-        my = (pix[:, 1:2] + ni[:, 1:2] * s[None]).astype(np.float32)
+        s, s_row, j0 = self._profile_offsets       # the window plus one level sample each side (constants)
+        mx = (pix[:, 0:1] + ni[:, 0:1] * s_row).astype(np.float32)
+        my = (pix[:, 1:2] + ni[:, 1:2] * s_row).astype(np.float32)
         h, w = gray.shape
-        valid = (mx.min(axis=1) >= 0) & (my.min(axis=1) >= 0) & (mx.max(axis=1) <= w - 1) & \
-                (my.max(axis=1) <= h - 1)
+        # a profile's coordinates are monotone along it (a float line, rounded): its ends bound it exactly
+        x_lo, x_hi = np.minimum(mx[:, 0], mx[:, -1]), np.maximum(mx[:, 0], mx[:, -1])
+        y_lo, y_hi = np.minimum(my[:, 0], my[:, -1]), np.maximum(my[:, 0], my[:, -1])
+        valid = (x_lo >= 0) & (y_lo >= 0) & (x_hi <= w - 1) & (y_hi <= h - 1)
         prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         # inside and outside levels at the window ends; the edge is where the dark share of the window ends:
         # for any symmetric blur and a window centred on the edge this is exact, and the fit centres it
@@ -518,13 +574,15 @@ class PoseEstimator:
             # a clean blurred step is point-symmetric about the edge: P(e + x) + P(e - x) = a + b. A profile
             # that also crosses something else (the fence beside a corner, another part) is not, and is dropped
             kk = core.shape[1]
-            j = (2.0 * edge[:, None] + 2.0 * hw) / ds - np.arange(kk)[None, :]
+            j = (2.0 * edge[:, None] + 2.0 * hw) / ds - j0
             inside = (j >= 0) & (j <= kk - 1)
             jc = np.clip(j, 0, kk - 1.000001)
             m = np.floor(jc).astype(np.intp)
             f = jc - m
-            r_idx = np.arange(len(core))[:, None]
-            mirrored = core[r_idx, m] * (1 - f) + core[r_idx, m + 1] * f
+            # core[row, m] and core[row, m + 1] by flat index into the (contiguous) core samples
+            m += (np.arange(len(core)) * kk)[:, None]
+            flat = np.ascontiguousarray(core).ravel()
+            mirrored = flat[m] * (1 - f) + flat[m + 1] * f
             asym = np.where(inside, core + mirrored - (a_in + b_out)[:, None], 0.0)
             asym_rms = np.sqrt((asym ** 2).sum(axis=1) / np.maximum(inside.sum(axis=1), 1))
             valid &= asym_rms <= cfg.max_asymmetry * np.maximum(contrast, 1e-6)
@@ -561,11 +619,11 @@ class PoseEstimator:
             return None
         jn = normals @ (_rot(theta) @ np.array([[0.0, -1.0], [1.0, 0.0]])).T     # (R J n)
         columns = [-nb, np.einsum("ij,ij->i", jn, meas - t)]
-        units = [1.0, 1.0, 1.0 / self.outline.radius]           # theta (and the scale) in units of the part's radius
+        units = [1.0, 1.0, 1.0 / self._radius]           # theta (and the scale) in units of the part's radius
         fit_scale = points is not None and cfg.scale_tolerance > 0
         if fit_scale:
             columns.append(-np.einsum("ij,ij->i", normals, points - self.outline.centroid))
-            units.append(1.0 / self.outline.radius)
+            units.append(1.0 / self._radius)
         jac = np.column_stack(columns)
         jw = jac * w[:, None]
         ntn = jw.T @ jac
@@ -627,7 +685,7 @@ class PoseEstimator:
         px_per_m = self._px_per_m
         inlier = cfg.inlier_px / px_per_m
         t, theta = np.array(t0, dtype=float), float(theta0)
-        radius = self.outline.radius
+        radius = self._radius
         converged = False
         fit_scale = cfg.scale_tolerance > 0
         scale = float(scale0) if fit_scale else 1.0
@@ -659,8 +717,7 @@ class PoseEstimator:
         score = self._score(r, valid)
         return _Fit(t=t, theta=theta, converged=converged, edge_points=int(good.sum()),
                     rms_px=float(np.sqrt(np.mean(r_px[good] ** 2))), inlier_fraction=float(good.sum()) / total,
-                    score=score, threshold_bias_px=float(np.nanmedian(np.where(good, bias, np.nan))) if
-                    np.isfinite(bias[good]).any() else 0.0, scale=scale)
+                    score=score, threshold_bias_px=_median_finite(bias[good]), scale=scale)
 
     # -- reporting ------------------------------------------------------------------------------------
     def _report(self, fit: _Fit, area_px: float) -> PoseEstimate:
