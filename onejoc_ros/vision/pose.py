@@ -341,6 +341,7 @@ class PoseEstimator:
         s = np.arange(-n_half - 1, n_half + 2) * 0.5       # profile offsets, px (0.5 px apart)
         self._profile_offsets = (s, s[None], np.arange(len(s) - 2)[None, :])
         self._coarse_grid: tuple[np.ndarray, ...] | None = None
+        self._normal_sign = 1.0 if float(np.linalg.det(self._a)) > 0 else -1.0    # see _measure_belt
 
     # -- model sampling -------------------------------------------------------------------------------
     def _resample_outline(self, n: int) -> np.ndarray:
@@ -544,10 +545,14 @@ class PoseEstimator:
             return p, nb, empty, np.zeros(0, dtype=bool), (np.zeros(0) if with_bias else None)
         pix = cam.belt_to_pixel(p)
         ti = cam.belt_direction_to_pixel(tb)
-        ni = np.empty_like(ti)            # the image normal: the tangent turned, pointing out of the part
+        # the image normal: the image tangent turned by -90 deg, then pointing out of the part. With n = J t
+        # (J the -90 deg turn) and the camera's linear map A, (J A t) . (A J t) = det(A) |t|^2: the sign that
+        # turns it outward is that of det(A) for every point (one number per camera, exactly +-1)
+        ni = np.empty_like(ti)
         ni[:, 0] = ti[:, 1]
         ni[:, 1] = -ti[:, 0]
-        ni *= np.sign(np.einsum("ij,ij->i", ni, cam.belt_direction_to_pixel(nb)))[:, None]
+        if self._normal_sign < 0:
+            ni *= -1.0
         ni /= np.hypot(ni[:, 0], ni[:, 1])[:, None]
         ds = 0.5
         hw = cfg.edge_halfwidth_px
@@ -562,8 +567,8 @@ class PoseEstimator:
         prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         # inside and outside levels at the window ends; the edge is where the dark share of the window ends:
         # for any symmetric blur and a window centred on the edge this is exact, and the fit centres it
-        a_in = prof[:, :3].mean(axis=1)
-        b_out = prof[:, -3:].mean(axis=1)
+        a_in = (prof[:, 0] + prof[:, 1] + prof[:, 2]) / 3       # np.mean's float32 sum and division, in order
+        b_out = (prof[:, -3] + prof[:, -2] + prof[:, -1]) / 3
         contrast = b_out - a_in
         core = prof[:, 1:-1]
         dark = (b_out[:, None] - core) / np.maximum(contrast, 1e-6)[:, None]
@@ -584,7 +589,7 @@ class PoseEstimator:
             flat = np.ascontiguousarray(core).ravel()
             mirrored = flat[m] * (1 - f) + flat[m + 1] * f
             asym = np.where(inside, core + mirrored - (a_in + b_out)[:, None], 0.0)
-            asym_rms = np.sqrt((asym ** 2).sum(axis=1) / np.maximum(inside.sum(axis=1), 1))
+            asym_rms = np.sqrt((asym ** 2).sum(axis=1) / np.maximum(np.count_nonzero(inside, axis=1), 1))
             valid &= asym_rms <= cfg.max_asymmetry * np.maximum(contrast, 1e-6)
         measured = cam.pixel_to_belt(pix + ni * edge[:, None])
         if not with_bias:
