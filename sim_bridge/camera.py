@@ -351,5 +351,8 @@ class CameraModel:
             i = int(self._rng.integers(self._noise_bank.shape[0]))
             oy, ox = (int(v) for v in self._rng.integers(self._margin, size=2))
             noise = self._noise_bank[i, oy:oy + c.height, ox:ox + c.width]
-            img = np.clip(img.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+            # clip(img + noise, 0, 255) in int16, as uint8: the same numbers with one temporary less
+            buf = np.add(img, noise, dtype=np.int16)
+            np.clip(buf, 0, 255, out=buf)
+            img = buf.astype(np.uint8)
         return img
