@@ -218,6 +218,21 @@ class FeedContext:
         x = (radius + uh[:, 0]) * np.cos(qa)[..., None] - uh[:, 1] * np.sin(qa)[..., None]
         return x[0] if x.ndim == 2 and np.ndim(q) == 0 else x
 
+    def hull_rel(self) -> list:
+        """``(hull - centre of mass).tolist()``, computed once (the catch and landing models index it per call)."""
+        rel = self.__dict__.get("_hull_rel")
+        if rel is None:
+            rel = self._hull_rel = (self.hull - self.part.center_of_mass).tolist()
+        return rel
+
+    def fence_coords_list(self, edge: int) -> list:
+        """``fence_coords[edge].tolist()``, cached (the scalar belt margins loop over it in plain floats)."""
+        lists = self.__dict__.setdefault("_fence_coord_lists", {})
+        uh = lists.get(edge)
+        if uh is None:
+            uh = lists[edge] = self.fence_coords[edge].tolist()
+        return uh
+
     def pose(self, edge: int, radius: float, q: float) -> tuple[float, float, float]:
         """Pose (x, y, theta) of the part frame for the part resting on ``edge`` at ``radius``, fence at q."""
         e = self.edges[edge]
@@ -465,13 +480,22 @@ def _sweep(q_a: float, q_b: float, step: float = PUSH_SAMPLE_STEP) -> np.ndarray
 
 def _rest_margins(ctx: FeedContext, edge: int, radius: float, q: float, prefix: str) -> dict[str, float]:
     m0, m1 = ctx.margins_of(edge)
-    xs = ctx.world_x(edge, radius, q)
+    x_lo, x_hi = _world_x_range(ctx, edge, radius, q)
     b = ctx.cell.belt
     return {
         f"{prefix}: edge clear of the pivot": radius - m0 - FENCE_END_MARGIN,
         f"{prefix}: edge on the fence (length)": ctx.L - (radius + m1) - FENCE_END_MARGIN,
-        f"{prefix}: on the belt": float(min(xs.min() - b.x_min, b.x_max - xs.max())) - BELT_MARGIN,
+        f"{prefix}: on the belt": float(min(x_lo - b.x_min, b.x_max - x_hi)) - BELT_MARGIN,
     }
+
+
+def _world_x_range(ctx: FeedContext, edge: int, radius: float, q: float) -> tuple[float, float]:
+    """(min, max) of ``ctx.world_x(edge, radius, q)`` for one angle, in plain floats: cos and sin by NumPy (the
+    same values), then per vertex the same two products and difference, so the same numbers without the
+    arrays (every catch takes it twice)."""
+    cq, sq = float(np.cos(q)), float(np.sin(q))
+    xs = [(radius + u) * cq - h * sq for u, h in ctx.fence_coords_list(edge)]
+    return min(xs), max(xs)
 
 
 def _angle_margins(ctx: FeedContext, q: float, name: str) -> dict[str, float]:
@@ -504,6 +528,33 @@ def stable_push(ctx: FeedContext, state: RestState, q_to: float, label: str = "p
     motions = (FenceMotion.move(q_to, w, carrying=True, label=label),) if q_to != q_a else ()
     return Prediction("stable_push", {"from_angle": q_a, "to_angle": q_to, "speed": w}, state,
                       RestState(e, r, q_to), dur, motions, margins)
+
+
+def _drop_angles(seg: Segment, ts: list) -> list:
+    """``seg.sample(np.array(ts))[0].tolist()`` in plain floats: the same arithmetic element by element (the
+    clip, the three branches of the trapezoidal profile, tau ** 2 as NumPy's square tau * tau), without the
+    angular velocity and the arrays (every release and catch samples its drop)."""
+    q0, q1 = seg.q0, seg.q1
+    T = seg.duration
+    if q1 == q0 or seg.peak_speed == 0.0:
+        return [q0] * len(ts)
+    sgn = math.copysign(1.0, q1 - q0)
+    a, vp = seg.acceleration, seg.peak_speed
+    ta = vp / a
+    ha = 0.5 * a
+    flat0 = ha * ta ** 2
+    d = abs(q1 - q0)
+    out = []
+    for t in ts:
+        tau = min(max(t - seg.t0, 0.0), T)
+        if tau < ta:
+            dist = ha * (tau * tau)
+        elif tau <= T - ta:
+            dist = flat0 + vp * (tau - ta)
+        else:
+            dist = d - ha * ((T - tau) * (T - tau))
+        out.append(q0 + sgn * dist)
+    return out
 
 
 def _drop_segment(ctx: FeedContext, q1: float, q2: float) -> Segment:
@@ -550,19 +601,32 @@ def _drift_gap(ctx: FeedContext, hulls: np.ndarray, q: np.ndarray) -> np.ndarray
     """``fence_gap(ctx, hulls, broadcast q)[0]`` for ``hulls`` (k, n, m, 2) and angles ``q`` (n,): the gap alone
     (no argmin vertex or abscissa), cos and sin taken once per angle. The same arithmetic element by element,
     so the same numbers: the minimum over the vertices over the fence and the hull edges' crossings of the
-    pivot and tip lines (every release and catch evaluates it on its drift samples)."""
+    pivot and tip lines (every release and catch evaluates it on its drift samples).
+
+    Work that cannot change the result is skipped: a hull edge crosses the line s = c only between a vertex
+    strictly below c and one strictly above, so where no abscissa of any hull is on both sides of c (the usual
+    case: the part away from the pivot and the tip) that line's crossings (all +inf) are not computed, and when
+    every abscissa lies on the fence the mask of vertices over it is all true."""
     cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
     x, y = hulls[..., 0], hulls[..., 1]
     s = x * cq + y * sq
     h = -x * sq + y * cq
-    best = np.where((s >= 0) & (s <= ctx.L), h, np.inf).min(axis=-1)
+    s_lo, s_hi = float(s.min()), float(s.max())
+    L = ctx.L
+    if s_lo >= 0 and s_hi <= L:
+        best = h.min(axis=-1)
+    else:
+        best = np.where((s >= 0) & (s <= L), h, np.inf).min(axis=-1)
+    lines = [line for line in (0.0, L) if s_lo < line < s_hi]
+    if not lines:
+        return best
     nxt = ctx.__dict__.get("_next_vertex")
     if nxt is None:
         nxt = ctx._next_vertex = np.arange(1, ctx.m + 1) % ctx.m     # np.roll(., -1) along the vertices
     sn, hn = s[..., nxt], h[..., nxt]
     ds, dh = sn - s, hn - h
     with np.errstate(divide="ignore", invalid="ignore"):     # lam is inf/nan only where there is no crossing
-        for line in (0.0, ctx.L):
+        for line in lines:
             a = s - line
             cross = a * (sn - line) < 0
             hc = np.where(cross, h + (line - s) / ds * dh, np.inf).min(axis=-1)
@@ -671,16 +735,20 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     q_lift = q1 - delta_part
     # drift after lift-off: sample the rest of the drop, for the modelled turn during lift-off (delta/2,
     # the outcome) and both its extremes (0 and delta, the margins hold for them too): one gap evaluation
-    ts = np.array(_linspace(tau, seg.t1, DRIFT_SAMPLES))
-    qs, _ = seg.sample(ts)
+    ts_l = _linspace(tau, seg.t1, DRIFT_SAMPLES)
+    ts = np.array(ts_l)
+    qs = np.array(_drop_angles(seg, ts_l))
     shift = np.zeros((DRIFT_SAMPLES, 1, 2))
     shift[:, 0, 1] = ctx.v * (ts - tau)
     hull3 = ctx.world_hull(e, r, np.array([q_lift, q1, q1 - delta]))
     hulls3 = hull3[:, None, :, :] - shift[None]
     allg = _drift_gap(ctx, hulls3, qs)
     hulls = hulls3[0]
-    finite = np.isfinite(allg[:, 1:])
-    min_gap = float(allg[:, 1:][finite].min()) if finite.any() else math.inf
+    moving = allg[:, 1:]
+    min_gap = float(moving.min())        # the least finite gap (+inf where every one is); NaN, -inf: masked as before
+    if math.isnan(min_gap) or min_gap == -math.inf:
+        finite = np.isfinite(moving)
+        min_gap = float(moving[finite].min()) if finite.any() else math.inf
     final_gap = float(np.min(allg[:, -1]))
     margins[f"{label}: fence clear of the drifting part"] = min_gap
     margins[f"{label}: clearance when the fence stops"] = final_gap - ctx.clearance
@@ -710,14 +778,13 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
         d = min(abs(wrap_to_pi(psi - lo_x)), abs(wrap_to_pi(psi - hi_x)))
         margins[f"{label}: catch lands on the expected edge"] = -d - 1e-3
     # the support vertex in direction phi_c (first contact): consistent with the world computation
-    h = ctx.hull - ctx.part.center_of_mass
-    jv_model = int(np.argmax(h[:, 0] * math.cos(phi_c) + h[:, 1] * math.sin(phi_c)))
-    j = jv if jv >= 0 else jv_model
+    h = ctx.hull_rel()
+    j = jv                                   # >= 0: a landing on the fence's end raised above
     # rotation sense at the first-contact vertex: the fence force (direction psi) acts through vertex j, so
     # the part turns toward increasing contact direction iff psi > beta_j (the vertex's direction from the
     # centre of mass); the predicted edge must lie on that side with margin (plant cross-check: the L bracket
     # at q = 0.15, theta = -1.4265 rolled back about its first-contact vertex onto a non-stable end face)
-    beta = math.atan2(h[j, 1], h[j, 0])
+    beta = math.atan2(h[j][1], h[j][0])
     beta += TWO_PI * round((psi - beta) / TWO_PI)
     sense = 1.0 if new_normal > phi_c else -1.0
     # beta moves by at most asin(rho / |v_j - c|) with the centre of mass (docs "Centre-of-mass margin")
@@ -832,12 +899,12 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     push says (``_landing_slip_rate``). With a fence that always sticks this is rolling without slip; with a
     frictionless flat fence the centre of mass keeps its abscissa (docs "Contact point"). Returns (radius,
     quasi-static duration of the roll in s)."""
-    h = ctx.hull - ctx.part.center_of_mass
     ed = ctx.edges[new_edge]
     up = new_normal >= phi_c
     s, phi, k, t_roll = s_v, phi_c, j, 0.0
-    hl = h.tolist()
+    hl = ctx.hull_rel()
     v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
+    ux, uy = v * math.sin(q), v * math.cos(q) + 0.0        # _slip_rate_w's, fence_speed 0
     half_pi = 0.5 * math.pi
     for _ in range(ctx.m + 1):
         edge_k, target = _landing_stage(ctx, k, phi, up, new_edge, new_normal)
@@ -847,7 +914,14 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
             # _fence_vector and _landing_slip_rate on plain floats (the same arithmetic)
             rho = -half_pi - 0.5 * (phi_a + phi_b)
             cr, sr = math.cos(rho), math.sin(rho)
-            slip, omega = _slip_rate_w(v, mu, c2, -(sr * hx + cr * hy), cr * hx - sr * hy, q, 0.0)
+            wx, wy = -(sr * hx + cr * hy), cr * hx - sr * hy
+            # _slip_rate_w's sticking case inline (ux, uy are fixed at this q), the sliding one by the call
+            wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
+            fx, fy = ux - wu * wx, uy - wu * wy
+            if fy > 0 and abs(fx) <= mu * fy:
+                slip, omega = 0.0, (wx * fx + wy * fy) / c2
+            else:
+                slip, omega = _slip_rate_w(v, mu, c2, wx, wy, q, 0.0)
             dphi = phi_b - phi_a
             # d phi / dt = -omega; a model turning the other way than the catch rule says: no slip (roll)
             if -omega * dphi > 1e-12:
@@ -877,7 +951,6 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
     contact's normal speed), then, once flat on its edge, sliding at v sin|q| - mu (v cos q + qdot s) >= 0.
     Returns (the foot radius at the end, or where the rest of the roll takes it on the fence at rest at its
     last angle; whether it lay flat before the end; the radius-like abscissa at every time)."""
-    h = ctx.hull - ctx.part.center_of_mass
     new_edge = info.edge_after
     ed = ctx.edges[new_edge]
     up = new_normal >= info.contact_direction
@@ -889,7 +962,7 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
     # plain floats (the same arithmetic as _flat_slide_speed, _fence_vector and _landing_slip_rate, without
     # their per-step calls and arrays: this loop runs ~100-300 steps per convergent turn)
     tl, ql, wl = ts.tolist(), qs.tolist(), ws.tolist()
-    hl = h.tolist()
+    hl = ctx.hull_rel()
     v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
     half_pi = 0.5 * math.pi
     for i in range(n):
