@@ -375,6 +375,91 @@ def test_fast_gaps_are_fence_gap_exactly():
                 assert P._fence_gap_one(ctx, hull.tolist(), q) == (float(g), int(j), float(s))
 
 
+def test_drift_gap_shortcuts_are_exercised_and_exact():
+    """_drift_gap skips the pivot and tip crossings where no abscissa straddles them and the on-fence mask where
+    every abscissa is on the fence: hulls near the pivot, mid-fence and past the tip hit every branch, and each
+    equals fence_gap's gap bit for bit."""
+    rng = np.random.default_rng(17)
+    branches = set()
+    for ctx in _random_contexts(17, 4):
+        for r in (-0.02, 0.0, 0.01, 0.12, 0.2, ctx.L - 0.01, ctx.L + 0.02):
+            e = int(rng.integers(ctx.k))
+            qs = np.sort(rng.uniform(-0.6, 0.6, 7))
+            shift = np.zeros((7, 1, 2))
+            shift[:, 0, 1] = rng.uniform(0, 0.03, 7)
+            hulls = ctx.world_hull(e, r, rng.uniform(-0.5, 0.5, 3))[:, None] - shift[None]
+            assert np.array_equal(P._drift_gap(ctx, hulls, qs), P.fence_gap(ctx, hulls, np.broadcast_to(qs, (3, 7)))[0])
+            cq, sq = np.cos(qs)[:, None], np.sin(qs)[:, None]
+            s = hulls[..., 0] * cq + hulls[..., 1] * sq
+            branches.add((bool(s.min() >= 0 and s.max() <= ctx.L), bool(s.min() < 0 < s.max()),
+                          bool(s.min() < ctx.L < s.max())))
+    assert {(True, False, False), (False, True, False), (False, False, True)} <= branches
+
+
+def test_plain_float_drop_and_belt_margins_are_numpys():
+    """The drop's angles (_drop_angles) are Segment.sample's, the one-angle belt range (_world_x_range) is
+    world_x's, and the landing with its sticking case inline is the per-step _slip_rate_w loop's: bit for bit."""
+    from onejoc_ros.planning.trajectory import Segment
+    rng = np.random.default_rng(29)
+    for ctx in _random_contexts(29, 4):
+        for _ in range(20):
+            q1, q2 = float(rng.uniform(-0.5, 1.5)), float(rng.uniform(-1.5, 0.5))
+            if q2 >= q1:
+                continue
+            seg = P._drop_segment(ctx, q1, q2)
+            ts = P._linspace(float(rng.uniform(0, 0.3 * seg.t1)), seg.t1 * float(rng.uniform(0.9, 1.1)), 28)
+            assert P._drop_angles(seg, ts) == seg.sample(np.array(ts))[0].tolist()
+            e, r, q = int(rng.integers(ctx.k)), float(rng.uniform(0.0, 0.3)), float(rng.uniform(-1.5, 1.5))
+            xs = ctx.world_x(e, r, q)
+            assert P._world_x_range(ctx, e, r, q) == (float(xs.min()), float(xs.max()))
+        hold = Segment(0.0, 1.0, 0.3, 0.3, 0.0, 1.0)
+        assert P._drop_angles(hold, [0.0, 0.5]) == hold.sample(np.array([0.0, 0.5]))[0].tolist()
+        # the landing: the reference loop calls _slip_rate_w at every step
+        landed = 0
+        for _ in range(15):
+            a = int(rng.integers(ctx.k))
+            b = (a - 1) % ctx.k
+            phi_c = ctx.edges[a].normal - float(rng.uniform(0.05, 0.6))
+            new_normal = ctx.edges[b].normal
+            new_normal += P.TWO_PI * round((phi_c - new_normal) / P.TWO_PI)
+            q = float(rng.uniform(-1.2, 0.2))
+            j = int(rng.integers(ctx.m))
+            try:
+                got = P._landing_radius(ctx, j, 0.1, phi_c, b, new_normal, q)
+            except P.PrimitiveInfeasible:
+                got = None
+            assert got == _reference_landing(ctx, j, 0.1, phi_c, b, new_normal, q)
+            landed += got is not None
+        assert landed >= 10
+
+
+def _reference_landing(ctx, j, s_v, phi_c, new_edge, new_normal, q):
+    """_landing_radius as it was before its sticking case was inlined (a _slip_rate_w call per step)."""
+    ed = ctx.edges[new_edge]
+    up = new_normal >= phi_c
+    s, phi, k, t_roll = s_v, phi_c, j, 0.0
+    hl = (ctx.hull - ctx.part.center_of_mass).tolist()
+    for _ in range(ctx.m + 1):
+        edge_k, target = P._landing_stage(ctx, k, phi, up, new_edge, new_normal)
+        grid = P._linspace(float(phi), float(target), P.LANDING_STEPS + 1)
+        hx, hy = hl[k]
+        for phi_a, phi_b in zip(grid[:-1], grid[1:]):
+            rho = -0.5 * math.pi - 0.5 * (phi_a + phi_b)
+            cr, sr = math.cos(rho), math.sin(rho)
+            slip, omega = P._slip_rate_w(ctx.v, ctx.mu, ctx.limit_length ** 2, -(sr * hx + cr * hy),
+                                         cr * hx - sr * hy, q, 0.0)
+            dphi = phi_b - phi_a
+            if -omega * dphi > 1e-12:
+                s += slip * dphi / (-omega)
+                t_roll += dphi / (-omega)
+        phi = target
+        if edge_k == ed.hull_index:
+            return (s + ed.foot_margins[0] if up else s - ed.foot_margins[1]), t_roll
+        s += ctx.hull_edge_lengths[edge_k] if up else -ctx.hull_edge_lengths[edge_k]
+        k = (k + 1) % ctx.m if up else (k - 1) % ctx.m
+    return None
+
+
 def test_plain_linspace_is_numpys():
     rng = np.random.default_rng(3)
     for _ in range(300):

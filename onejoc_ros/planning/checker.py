@@ -34,7 +34,7 @@ import numpy as np
 
 from onejoc_ros.cell import Cell
 from onejoc_ros.mechanics.angles import TWO_PI, wrap_to_pi
-from onejoc_ros.mechanics.friction import push_check
+from onejoc_ros.mechanics.friction import push_margins
 from onejoc_ros.mechanics.part import Part
 from onejoc_ros.mechanics.push import push_function
 from onejoc_ros.mechanics.radius import stable_edges
@@ -71,6 +71,14 @@ class _Part:
         if d[i] > 1e-6:
             raise ValueError(f"no stable edge with normal {normal}")
         return i
+
+    def hull_x_many(self, edge: int, r: float, qs: np.ndarray) -> np.ndarray:
+        """``hull_world(edge, r, q)[:, 0]`` for every q of ``qs`` (n,), shape (n, m)."""
+        e = self.edges[edge]
+        theta = qs - math.pi / 2 - e.normal
+        rel = self.hull - self.c
+        com_x = r * np.cos(qs) - e.distance * np.sin(qs)
+        return com_x[:, None] + (rel[:, 0][None, :] * np.cos(theta)[:, None] - rel[:, 1][None, :] * np.sin(theta)[:, None])
 
     def hull_world(self, edge: int, r: float, q: float) -> np.ndarray:
         e = self.edges[edge]
@@ -233,15 +241,26 @@ def _check_push(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float, stabi
     m0, m1 = e.foot_margins
     qs, ws = _sample_ccw_move(cell, seg, dt, "push", note)
     note("push: edge on the fence", float(min(r - m0, fe.length - r - m1)))
-    for qq in qs:
-        hull = P.hull_world(edge, r, float(qq))
-        note("push: on the belt", float(min(hull[:, 0].min() - cell.belt.x_min, cell.belt.x_max - hull[:, 0].max())))
+    # the hull's belt-frame x at every sample at once (hull_world's rotation, vectorised over the samples)
+    xs = P.hull_x_many(edge, r, np.asarray(qs, dtype=float))
+    for v in np.minimum(xs.min(axis=1) - cell.belt.x_min, cell.belt.x_max - xs.max(axis=1)).tolist():
+        note("push: on the belt", v)
+    # the mechanics' push test at every stability_step of cruise: the angles chosen as before, then their margins
+    # from friction.push_margins (push_check's formula over arrays), one call per distinct trajectory speed
+    picked: list[tuple[float, float]] = []
     last = -math.inf
     for qq, ww in zip(qs, ws):
         if ww >= 0.95 * seg.peak_speed and abs(qq - last) >= stability_step:
             last = float(qq)
-            m = push_check(P.part, e, r, float(ww) / cell.belt.speed, cell.friction.fence, fence_angle=float(qq)).margin
-            note("push: stable (mechanics push test at the trajectory's angle and speed)", float(m), 0.0)
+            picked.append((last, float(ww)))
+    margins: dict[int, float] = {}
+    for speed in sorted({w for _, w in picked}):
+        idx = [i for i, (_, w) in enumerate(picked) if w == speed]
+        vals = push_margins(P.part, e, r, speed / cell.belt.speed, cell.friction.fence,
+                            np.array([picked[i][0] for i in idx]))
+        margins.update(zip(idx, vals.tolist()))
+    for i in range(len(picked)):
+        note("push: stable (mechanics push test at the trajectory's angle and speed)", margins[i], 0.0)
 
 
 def _check_converging(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float,
