@@ -607,8 +607,13 @@ def _drift_gap(ctx: FeedContext, hulls: np.ndarray, q: np.ndarray) -> np.ndarray
     strictly below c and one strictly above, so where no abscissa of any hull is on both sides of c (the usual
     case: the part away from the pivot and the tip) that line's crossings (all +inf) are not computed, and when
     every abscissa lies on the fence the mask of vertices over it is all true."""
+    return _drift_gap_xy(ctx, hulls[..., 0], hulls[..., 1], q)
+
+
+def _drift_gap_xy(ctx: FeedContext, x: np.ndarray, y: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``_drift_gap`` with the hulls' x and y apart, broadcast to (k, n, m) (release_and_catch passes x once per
+    lift-off hull: the drift moves y only)."""
     cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
-    x, y = hulls[..., 0], hulls[..., 1]
     s = x * cq + y * sq
     h = -x * sq + y * cq
     s_lo, s_hi = float(s.min()), float(s.max())
@@ -738,12 +743,15 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     ts_l = _linspace(tau, seg.t1, DRIFT_SAMPLES)
     ts = np.array(ts_l)
     qs = np.array(_drop_angles(seg, ts_l))
-    shift = np.zeros((DRIFT_SAMPLES, 1, 2))
-    shift[:, 0, 1] = ctx.v * (ts - tau)
-    hull3 = ctx.world_hull(e, r, np.array([q_lift, q1, q1 - delta]))
-    hulls3 = hull3[:, None, :, :] - shift[None]
-    allg = _drift_gap(ctx, hulls3, qs)
-    hulls = hulls3[0]
+    dy = ctx.v * (ts - tau)               # the belt's drift since lift-off (along -y)
+    # world_hull at the three lift-off angles, x and y kept apart (the drift moves y only: x - 0 is x)
+    uh = ctx.fence_coords[e]
+    q3 = np.array([q_lift, q1, q1 - delta])
+    c3, s3 = np.cos(q3)[:, None], np.sin(q3)[:, None]
+    sv, hv = r + uh[:, 0], uh[:, 1]
+    x3 = sv * c3 - hv * s3
+    y3 = sv * s3 + hv * c3
+    allg = _drift_gap_xy(ctx, x3[:, None, :], y3[:, None, :] - dy[None, :, None], qs)
     moving = allg[:, 1:]
     min_gap = float(moving.min())        # the least finite gap (+inf where every one is); NaN, -inf: masked as before
     if math.isnan(min_gap) or min_gap == -math.inf:
@@ -752,8 +760,8 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     final_gap = float(np.min(allg[:, -1]))
     margins[f"{label}: fence clear of the drifting part"] = min_gap
     margins[f"{label}: clearance when the fence stops"] = final_gap - ctx.clearance
-    hull_stop = hulls[-1]
-    gap_stop, jv, s_stop = _fence_gap_one(ctx, hull_stop.tolist(), q2)
+    hull_stop = list(zip(x3[0].tolist(), (y3[0] - dy[-1]).tolist()))     # the modelled hull when the fence stops
+    gap_stop, jv, s_stop = _fence_gap_one(ctx, hull_stop, q2)
     if not math.isfinite(gap_stop):
         raise PrimitiveInfeasible(f"{label}: the drifting part misses the fence at {math.degrees(q2):.1f} deg")
     jv = int(jv)
@@ -1065,13 +1073,16 @@ def _catch_with_slide(ctx: FeedContext, state: RestState, q2: float, expected_ed
 
 
 def turn(ctx: FeedContext, state: RestState, theta_plus: float, theta_minus: float,
-         expected_edge: int | None = None) -> Prediction:
-    """Turn: stable push 0 -> theta_plus, release, catch at theta_minus <= 0, stable push back to 0."""
+         expected_edge: int | None = None, up: Prediction | None = None) -> Prediction:
+    """Turn: stable push 0 -> theta_plus, release, catch at theta_minus <= 0, stable push back to 0. ``up``: that
+    first push when the caller has it already (``stable_push(ctx, state, theta_plus, label="push to
+    theta_plus")``, e.g. from a pre-test: the same prediction, not recomputed)."""
     if state.fence_angle != 0.0:
         raise PrimitiveInfeasible("a turn starts with the fence at 0")
     if theta_minus > 0:
         raise PrimitiveInfeasible("theta_minus must be <= 0 (the push back to 0 is counter-clockwise)")
-    up = stable_push(ctx, state, theta_plus, label="push to theta_plus")
+    if up is None:
+        up = stable_push(ctx, state, theta_plus, label="push to theta_plus")
     catch, hold = _catch_with_slide(ctx, up.after, theta_minus, expected_edge, "catch at theta_minus")
     back = stable_push(ctx, catch.after, 0.0, label="push back to 0")
     return _chain("turn", {"theta_plus": theta_plus, "theta_minus": theta_minus, "hold": hold}, state,
@@ -1133,7 +1144,7 @@ def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caugh
 
 
 def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta_minus: float,
-                    expected_edge: int | None = None) -> Prediction:
+                    expected_edge: int | None = None, up: Prediction | None = None) -> Prediction:
     """Convergent turn: push 0 -> theta_plus, release, catch on the fence at theta_minus < -atan mu (steeper
     than the friction angle: the catch rotates the part by theta_plus + |theta_minus| - atan mu), converging
     push back to 0 (docs "Convergent turn").
@@ -1148,7 +1159,8 @@ def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta
         raise PrimitiveInfeasible(f"a convergent turn catches on a fence steeper than the friction angle "
                                   f"({math.degrees(ctx.friction_angle):.1f} deg): theta_minus "
                                   f"{math.degrees(theta_minus):.1f} deg (a turn catches there)")
-    up = stable_push(ctx, state, theta_plus, label="push to theta_plus")
+    if up is None:              # (as turn's ``up``)
+        up = stable_push(ctx, state, theta_plus, label="push to theta_plus")
     catch, info = release_and_catch(ctx, up.after, theta_minus, expected_edge, label="catch at theta_minus",
                                     rests=False)
     # the part may still be rolling (on a fence this steep it slides as it turns): followed in time from its
@@ -1169,11 +1181,13 @@ def convergent_turn(ctx: FeedContext, state: RestState, theta_plus: float, theta
                   [up, catch, back, convergence])
 
 
-def jog_in(ctx: FeedContext, state: RestState, t: float) -> Prediction:
-    """Inward jog: slow raise by t (stable push), fast drop back to 0, the part drifts back onto the fence."""
+def jog_in(ctx: FeedContext, state: RestState, t: float, up: Prediction | None = None) -> Prediction:
+    """Inward jog: slow raise by t (stable push), fast drop back to 0, the part drifts back onto the fence.
+    ``up``: the raise when the caller has it (``stable_push(ctx, state, t, label="jog raise")``)."""
     if state.fence_angle != 0.0 or not t > 0:
         raise PrimitiveInfeasible("an inward jog starts at fence angle 0 and needs t > 0")
-    up = stable_push(ctx, state, t, label="jog raise")
+    if up is None:
+        up = stable_push(ctx, state, t, label="jog raise")
     catch, _ = release_and_catch(ctx, up.after, 0.0, state.edge, label="jog catch")
     return _chain("jog_in", {"t": t}, state, [up, catch])
 

@@ -430,6 +430,15 @@ def _memoised(ctx: FeedContext, key: tuple, model: Callable[[], Prediction]) -> 
     return hit[0]
 
 
+def _memo_hit(ctx: FeedContext, key: tuple) -> Prediction | None:
+    """The memoised prediction under ``key`` (None when not there or memoised as infeasible): a model's first
+    part that a pre-test has computed already (a turn's push up, a jog's raise) is handed to the model instead
+    of being recomputed (the same function of the same arguments, so the same prediction)."""
+    memo = ctx.__dict__.get("_sb_memo")
+    hit = memo.get(key) if memo is not None else None
+    return hit[0] if hit is not None else None
+
+
 def _zkey(x: float) -> tuple[float, float]:
     """A float as a memo key that tells -0.0 from 0.0."""
     return x, math.copysign(1.0, x)
@@ -440,7 +449,8 @@ def _zkey(x: float) -> tuple[float, float]:
 def _jog(ctx: FeedContext, state: RestState, t: float, inward: bool) -> Prediction:
     t = float(t)
     return _memoised(ctx, ("jog", state, _zkey(t), inward),
-                     lambda: jog_in(ctx, state, t) if inward else jog_out(ctx, state, t))
+                     lambda: jog_in(ctx, state, t, up=_memo_hit(ctx, ("jog raise", state, _zkey(t))))
+                     if inward else jog_out(ctx, state, t))
 
 
 def _jog_feasible(ctx: FeedContext, state: RestState, t: float, inward: bool) -> bool:
@@ -675,7 +685,8 @@ def step_prediction(ctx: FeedContext, state: RestState, st: Step, g: Sequence[fl
     model = turn if st.kind == "turn" else convergent_turn
     tp, tm, b = float(g[0]), float(g[1]), st.edges[-1]
     return _memoised(ctx, (st.kind, state, _zkey(tp), _zkey(tm), b),
-                     lambda: model(ctx, state, tp, tm, expected_edge=b))
+                     lambda: model(ctx, state, tp, tm, expected_edge=b,
+                                   up=_memo_hit(ctx, ("push", state, _zkey(tp)))))
 
 
 def step_surely_infeasible(ctx: FeedContext, state: RestState, st: Step, g: Sequence[float]) -> bool:
