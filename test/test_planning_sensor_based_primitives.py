@@ -488,3 +488,21 @@ def test_catch_surely_infeasible_is_sound():
                 continue
             assert not pred.feasible, (st, q2, expected)
     assert said > 50
+
+
+def test_checker_push_margins_are_push_checks():
+    """The checker's push tests (friction.push_margins_along: push_check's integral summed in another order) equal
+    push_check's margins to rounding on random parts, edges, radii, speeds and fence angles."""
+    from onejoc_ros.mechanics.friction import push_check, push_margins_along
+    rng = np.random.default_rng(31)
+    n = 0
+    for ctx in _random_contexts(31, 4):
+        for _ in range(3):
+            e = ctx.edges[int(rng.integers(ctx.k))]
+            r, kappa, mu = float(rng.uniform(0.05, 0.3)), float(rng.uniform(0.5, 8.0)), float(rng.uniform(0.1, 0.6))
+            qs = rng.uniform(-1.2, 1.5, 4)
+            got = push_margins_along(ctx.part, e, r, kappa, mu, qs)
+            ref = [push_check(ctx.part, e, r, kappa, mu, fence_angle=float(q)).margin for q in qs]
+            assert np.allclose(got, ref, rtol=0, atol=1e-12)
+            n += int(np.sum(np.sign(got) == np.sign(ref)))
+    assert n == 48

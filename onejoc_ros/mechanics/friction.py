@@ -310,6 +310,37 @@ def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu
     return vals.min(axis=-1).reshape(r_arr.shape)
 
 
+def push_margins_along(part, edge, r, omega_over_v, mu_fence, qs):
+    """``push_check(...).margin`` (known pressure) for one contact radius and speed at the fence angles ``qs``
+    (n,): ``push_margins``' formula rearranged for speed (the checker tests every 3 deg of a push this way): the
+    node terms that do not depend on the angle once, the normalisation 1 / sqrt(vx^2 + vy^2) folded into the
+    weights, the moment as two products with the nodes' coordinates. The same integral summed in another order:
+    equal to push_check to rounding (about 1e-15; test_planning_sensor_based_primitives.py), about 2x faster than
+    push_margins. (The planner's push-radius tables keep push_margins: their bits do not change.)"""
+    _validate(edge, float(r), omega_over_v, mu_fence)
+    pts, w = _support_quadrature(part)
+    p = _fence_nodes(part, edge, pts)
+    kappa = float(omega_over_v)
+    qs = np.asarray(qs, dtype=float)
+    vx = (-kappa * (p[:, 1] + edge.distance))[None, :] + np.sin(qs)[:, None]
+    vy = (kappa * (p[:, 0] + float(r)))[None, :] + np.cos(qs)[:, None]
+    n2 = vx * vx
+    n2 += vy * vy
+    g = np.zeros_like(n2)
+    np.sqrt(n2, out=n2)
+    np.divide(w[None, :], n2, out=g, where=n2 > 0)
+    vx *= g
+    vy *= g
+    W = np.stack([vx.sum(axis=1), vy.sum(axis=1), vy @ p[:, 0] - vx @ p[:, 1]], axis=-1)
+    scale = part.size
+    facets = _contact_facets(edge, 0.0, mu_fence)
+    Fn = facets * np.array([1.0, 1.0, scale])
+    Fn = Fn / np.linalg.norm(Fn, axis=1)[:, None]
+    Wn = W * np.array([1.0, 1.0, 1.0 / scale])
+    vals = (Wn @ Fn.T) / np.maximum(np.linalg.norm(Wn, axis=-1), 1e-300)[:, None]
+    return vals.min(axis=-1)
+
+
 def coarse_quadrature(part: Part, subtriangles: int = 200) -> tuple[np.ndarray, np.ndarray]:
     """A coarser quadrature of the known support pressure (nodes relative to c, weights), cached on the part:
     for brackets that the default quadrature then confirms (push_margins)."""
@@ -458,4 +489,4 @@ def catch(part: Part, phi: float, fence_angle: float = 0.0) -> CatchResult:
 
 __all__ = ["CatchResult", "FrictionError", "PushCheck", "R_MAX_FACTOR", "catch", "contact_direction",
            "min_contact_radii", "min_contact_radius", "push_check", "push_is_stable", "push_is_stable_over",
-           "rotation_center", "push_margins", "coarse_quadrature"]
+           "rotation_center", "push_margins", "push_margins_along", "coarse_quadrature"]

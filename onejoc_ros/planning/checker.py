@@ -34,7 +34,7 @@ import numpy as np
 
 from onejoc_ros.cell import Cell
 from onejoc_ros.mechanics.angles import TWO_PI, wrap_to_pi
-from onejoc_ros.mechanics.friction import push_margins
+from onejoc_ros.mechanics.friction import push_margins_along
 from onejoc_ros.mechanics.part import Part
 from onejoc_ros.mechanics.push import push_function
 from onejoc_ros.mechanics.radius import stable_edges
@@ -246,7 +246,7 @@ def _check_push(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float, stabi
     for v in np.minimum(xs.min(axis=1) - cell.belt.x_min, cell.belt.x_max - xs.max(axis=1)).tolist():
         note("push: on the belt", v)
     # the mechanics' push test at every stability_step of cruise: the angles chosen as before, then their margins
-    # from friction.push_margins (push_check's formula over arrays), one call per distinct trajectory speed
+    # from friction.push_margins_along (push_check's formula over arrays), one call per distinct trajectory speed
     picked: list[tuple[float, float]] = []
     last = -math.inf
     for qq, ww in zip(qs, ws):
@@ -256,8 +256,8 @@ def _check_push(P: _Part, cell: Cell, edge: int, r: float, seg, dt: float, stabi
     margins: dict[int, float] = {}
     for speed in sorted({w for _, w in picked}):
         idx = [i for i, (_, w) in enumerate(picked) if w == speed]
-        vals = push_margins(P.part, e, r, speed / cell.belt.speed, cell.friction.fence,
-                            np.array([picked[i][0] for i in idx]))
+        vals = push_margins_along(P.part, e, r, speed / cell.belt.speed, cell.friction.fence,
+                                  np.array([picked[i][0] for i in idx]))
         margins.update(zip(idx, vals.tolist()))
     for i in range(len(picked)):
         note("push: stable (mechanics push test at the trajectory's angle and speed)", margins[i], 0.0)
