@@ -310,6 +310,9 @@ def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu
     return vals.min(axis=-1).reshape(r_arr.shape)
 
 
+PUSH_ANGLE_CHUNK = 4        # fence angles per pass of push_margins_along
+
+
 def push_margins_along(part, edge, r, omega_over_v, mu_fence, qs):
     """``push_check(...).margin`` (known pressure) for one contact radius and speed at the fence angles ``qs``
     (n,): ``push_margins``' formula rearranged for speed (the checker tests every 3 deg of a push this way): the
@@ -321,17 +324,24 @@ def push_margins_along(part, edge, r, omega_over_v, mu_fence, qs):
     pts, w = _support_quadrature(part)
     p = _fence_nodes(part, edge, pts)
     kappa = float(omega_over_v)
-    qs = np.asarray(qs, dtype=float)
-    vx = (-kappa * (p[:, 1] + edge.distance))[None, :] + np.sin(qs)[:, None]
-    vy = (kappa * (p[:, 0] + float(r)))[None, :] + np.cos(qs)[:, None]
-    n2 = vx * vx
-    n2 += vy * vy
-    g = np.zeros_like(n2)
-    np.sqrt(n2, out=n2)
-    np.divide(w[None, :], n2, out=g, where=n2 > 0)
-    vx *= g
-    vy *= g
-    W = np.stack([vx.sum(axis=1), vy.sum(axis=1), vy @ p[:, 0] - vx @ p[:, 1]], axis=-1)
+    qs = np.asarray(qs, dtype=float).ravel()
+    ax = (-kappa * (p[:, 1] + edge.distance))[None, :]
+    ay = (kappa * (p[:, 0] + float(r)))[None, :]
+    W = np.empty((len(qs), 3))
+    for i in range(0, len(qs), PUSH_ANGLE_CHUNK):      # a few angles at a time: the (angles, nodes) arrays stay
+        qc = qs[i:i + PUSH_ANGLE_CHUNK]                 # in the cache (one angle: NumPy's per-call overhead)
+        vx = ax + np.sin(qc)[:, None]
+        vy = ay + np.cos(qc)[:, None]
+        n2 = vx * vx
+        n2 += vy * vy
+        g = np.zeros_like(n2)
+        np.sqrt(n2, out=n2)
+        np.divide(w[None, :], n2, out=g, where=n2 > 0)
+        vx *= g
+        vy *= g
+        W[i:i + len(qc), 0] = vx.sum(axis=1)
+        W[i:i + len(qc), 1] = vy.sum(axis=1)
+        W[i:i + len(qc), 2] = vy @ p[:, 0] - vx @ p[:, 1]
     scale = part.size
     facets = _contact_facets(edge, 0.0, mu_fence)
     Fn = facets * np.array([1.0, 1.0, scale])
