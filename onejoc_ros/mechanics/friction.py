@@ -311,15 +311,18 @@ def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu
 
 
 PUSH_ANGLE_CHUNK = 4        # fence angles per pass of push_margins_along
+_PUSH_BUFFERS: dict[int, tuple[np.ndarray, ...]] = {}    # its scratch arrays per number of quadrature nodes
 
 
 def push_margins_along(part, edge, r, omega_over_v, mu_fence, qs):
     """``push_check(...).margin`` (known pressure) for one contact radius and speed at the fence angles ``qs``
     (n,): ``push_margins``' formula rearranged for speed (the checker tests every 3 deg of a push this way): the
     node terms that do not depend on the angle once, the normalisation 1 / sqrt(vx^2 + vy^2) folded into the
-    weights, the moment as two products with the nodes' coordinates. The same integral summed in another order:
-    equal to push_check to rounding (about 1e-15; test_planning_sensor_based_primitives.py), about 2x faster than
-    push_margins. (The planner's push-radius tables keep push_margins: their bits do not change.)"""
+    weights, the moment as two products with the nodes' coordinates, four angles per pass in reused scratch arrays,
+    and no BLAS call (a matrix-vector product this size runs on OpenBLAS threads, whose waiting cost 5-20 ms of CPU
+    per call on the shared machine). The same integral summed in another order: equal to push_check to rounding
+    (about 1e-15; test_planning_sensor_based_primitives.py), 3-5x faster per angle. (The planner's push-radius
+    tables keep push_margins: their bits do not change.)"""
     _validate(edge, float(r), omega_over_v, mu_fence)
     pts, w = _support_quadrature(part)
     p = _fence_nodes(part, edge, pts)
@@ -328,20 +331,30 @@ def push_margins_along(part, edge, r, omega_over_v, mu_fence, qs):
     ax = (-kappa * (p[:, 1] + edge.distance))[None, :]
     ay = (kappa * (p[:, 0] + float(r)))[None, :]
     W = np.empty((len(qs), 3))
+    n = len(w)
+    bufs = _PUSH_BUFFERS.get(n)
+    if bufs is None:      # reused scratch arrays: fresh large temporaries per call cost page faults (ms) here
+        bufs = _PUSH_BUFFERS[n] = tuple(np.empty((PUSH_ANGLE_CHUNK, n)) for _ in range(4))
+        if len(_PUSH_BUFFERS) > 8:
+            _PUSH_BUFFERS.pop(next(iter(_PUSH_BUFFERS)))
+    p0, p1 = np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
     for i in range(0, len(qs), PUSH_ANGLE_CHUNK):      # a few angles at a time: the (angles, nodes) arrays stay
-        qc = qs[i:i + PUSH_ANGLE_CHUNK]                 # in the cache (one angle: NumPy's per-call overhead)
-        vx = ax + np.sin(qc)[:, None]
-        vy = ay + np.cos(qc)[:, None]
-        n2 = vx * vx
-        n2 += vy * vy
-        g = np.zeros_like(n2)
+        qc = qs[i:i + PUSH_ANGLE_CHUNK]                 # in the cache
+        k = len(qc)
+        vx, vy, n2, g = (b[:k] for b in bufs)
+        np.add(ax, np.sin(qc)[:, None], out=vx)
+        np.add(ay, np.cos(qc)[:, None], out=vy)
+        np.multiply(vx, vx, out=n2)
+        np.multiply(vy, vy, out=g)
+        n2 += g
         np.sqrt(n2, out=n2)
+        g.fill(0.0)
         np.divide(w[None, :], n2, out=g, where=n2 > 0)
         vx *= g
         vy *= g
-        W[i:i + len(qc), 0] = vx.sum(axis=1)
-        W[i:i + len(qc), 1] = vy.sum(axis=1)
-        W[i:i + len(qc), 2] = vy @ p[:, 0] - vx @ p[:, 1]
+        W[i:i + k, 0] = vx.sum(axis=1)
+        W[i:i + k, 1] = vy.sum(axis=1)
+        W[i:i + k, 2] = np.einsum("kn,n->k", vy, p0) - np.einsum("kn,n->k", vx, p1)
     scale = part.size
     facets = _contact_facets(edge, 0.0, mu_fence)
     Fn = facets * np.array([1.0, 1.0, scale])
