@@ -78,7 +78,8 @@ class _Part:
         theta = qs - math.pi / 2 - e.normal
         rel = self.hull - self.c
         com_x = r * np.cos(qs) - e.distance * np.sin(qs)
-        return com_x[:, None] + (rel[:, 0][None, :] * np.cos(theta)[:, None] - rel[:, 1][None, :] * np.sin(theta)[:, None])
+        ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        return com_x[:, None] + (rel[:, 0][None, :] * ct - rel[:, 1][None, :] * st)
 
     def hull_world(self, edge: int, r: float, q: float) -> np.ndarray:
         e = self.edges[edge]
