@@ -861,20 +861,24 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
     raise PrimitiveInfeasible("catch: the rolling part does not reach its predicted edge")
 
 
-def _flat_slide_speed(ctx: FeedContext, q: float, fence_rate: float, r: float) -> float:
+def _flat_slide_speed(ctx: FeedContext, q: float, fence_rate: float, r: float, d: float = 0.0) -> float:
     """Speed (m/s, >= 0, away from the pivot) of a part flat on its edge at radius r sliding down a fence at
-    q < 0 that turns toward it at ``fence_rate``: v sin|q| - mu (v cos q + qdot r) (translation, the fence force
-    on its friction-cone edge); the stationary fence's ``slide_speed`` for qdot = 0."""
+    q < 0 that turns toward it at ``fence_rate``: v sin|q| + qdot d - mu (v cos q + qdot r), d the edge's
+    distance from the centre of mass (the fence force on its friction-cone edge, so the centre of mass moves
+    relative to the belt along that edge; the part turns with the fence, which moves its centre of mass by
+    qdot d toward the pivot relative to its foot: docs "Convergent turn", "Slide"); the stationary fence's
+    ``slide_speed`` for qdot = 0."""
     if q >= 0:
         return 0.0
-    return max(ctx.v * math.sin(-q) - ctx.mu * (ctx.v * math.cos(q) + fence_rate * r), 0.0)
+    return max(ctx.v * math.sin(-q) + fence_rate * d - ctx.mu * (ctx.v * math.cos(q) + fence_rate * r), 0.0)
 
 
 def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: np.ndarray, qs: np.ndarray,
                    ws: np.ndarray) -> tuple[float, bool, np.ndarray]:
     """The caught part in time after its landing (``info``) while the fence follows (ts, qs, ws): rolling about
     its contact vertex by the quasi-static point push (the fence turning toward it at ws adds ws s to the
-    contact's normal speed), then, once flat on its edge, sliding at v sin|q| - mu (v cos q + qdot s) >= 0.
+    contact's normal speed), then, once flat on its edge, sliding at v sin|q| + qdot d - mu (v cos q + qdot s)
+    >= 0 (``_flat_slide_speed``).
     Returns (the foot radius at the end, or where the rest of the roll takes it on the fence at rest at its
     last angle; whether it lay flat before the end; the radius-like abscissa at every time)."""
     h = ctx.hull - ctx.part.center_of_mass
@@ -891,6 +895,7 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
     tl, ql, wl = ts.tolist(), qs.tolist(), ws.tolist()
     hl = h.tolist()
     v, mu, c2 = ctx.v, ctx.mu, ctx.limit_length ** 2
+    d_flat = ed.distance
     half_pi = 0.5 * math.pi
     for i in range(n):
         trace[i] = r_flat if flat else s
@@ -902,7 +907,7 @@ def roll_and_slide(ctx: FeedContext, info: "CatchInfo", new_normal: float, ts: n
             if q >= 0:
                 r_flat += 0.0 * dt
             else:
-                r_flat += max(v * math.sin(-q) - mu * (v * math.cos(q) + wf * r_flat), 0.0) * dt
+                r_flat += max(v * math.sin(-q) + wf * d_flat - mu * (v * math.cos(q) + wf * r_flat), 0.0) * dt
             continue
         rho = -half_pi - phi
         cr, sr = math.cos(rho), math.sin(rho)
@@ -1015,10 +1020,10 @@ def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caugh
 
     ``caught``: the catch just before, whose part may still be rolling: it is followed in time from its
     landing through the ``hold`` s after it and through this push (``roll_and_slide``). Without it the part
-    is taken as flat on ``state``'s edge, sliding away from the pivot at v sin|q| - mu (v cos q + qdot s) while
-    that is positive (the fence point under it moving at qdot s along the normal, the fence force on its
-    friction-cone edge). The orientation is not pushed: the part keeps rolling onto the edge the catch
-    predicted (the caller's convergence margin). Outcome: same edge, the slid radius, at ``q_to``."""
+    is taken as flat on ``state``'s edge, sliding away from the pivot at v sin|q| + qdot d - mu (v cos q + qdot s)
+    while that is positive (the fence point under it moving at qdot s along the normal, the part turning with
+    the fence, the fence force on its friction-cone edge; ``_flat_slide_speed``). The orientation is not
+    pushed: the part keeps rolling onto the edge the catch predicted (the caller's convergence margin). Outcome: same edge, the slid radius, at ``q_to``."""
     q_a = state.fence_angle
     if not q_to > q_a:
         raise PrimitiveInfeasible(f"{label}: the fence must turn counter-clockwise, {q_a:.4f} -> {q_to:.4f}")
@@ -1040,7 +1045,7 @@ def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caugh
         r = trace[0] = state.radius
         for i in range(len(ts) - 1):
             q, om = 0.5 * (qs[i] + qs[i + 1]), 0.5 * (ws[i] + ws[i + 1])
-            r += _flat_slide_speed(ctx, q, om, r) * (ts[i + 1] - ts[i])
+            r += _flat_slide_speed(ctx, q, om, r, ctx.edges[e].distance) * (ts[i + 1] - ts[i])
             trace[i + 1] = r
         radius = r
     m0, m1 = ctx.margins_of(e)
