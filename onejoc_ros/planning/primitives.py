@@ -1023,7 +1023,8 @@ def converging_push(ctx: FeedContext, state: RestState, q_to: float = 0.0, caugh
     is taken as flat on ``state``'s edge, sliding away from the pivot at v sin|q| + qdot d - mu (v cos q + qdot s)
     while that is positive (the fence point under it moving at qdot s along the normal, the part turning with
     the fence, the fence force on its friction-cone edge; ``_flat_slide_speed``). The orientation is not
-    pushed: the part keeps rolling onto the edge the catch predicted (the caller's convergence margin). Outcome: same edge, the slid radius, at ``q_to``."""
+    pushed: the part keeps rolling onto the edge the catch predicted (the caller's convergence margin).
+    Outcome: same edge, the slid radius, at ``q_to``."""
     q_a = state.fence_angle
     if not q_to > q_a:
         raise PrimitiveInfeasible(f"{label}: the fence must turn counter-clockwise, {q_a:.4f} -> {q_to:.4f}")
