@@ -11,7 +11,7 @@ feeder lane of config/sim_sensor_based.yaml) each to a random goal edge at the d
   streams the plan's trajectory, then holds at 0 until the part rests; it must end on the goal edge within
   3 deg and at the goal radius within 5 mm.
 
-    ./run python bench/bench_sensor_based_coverage.py [--seed 7 --parts 60 --starts 3 --plant 15]
+    ./run python bench/bench_sensor_based_coverage.py [--seed 7 --parts 60 --starts 3 --plant 15] [--com-offset F]
 Results: bench/results/sensor_based_coverage.json.
 """
 from __future__ import annotations
@@ -95,8 +95,12 @@ def main() -> int:
     ap.add_argument("--starts", type=int, default=3)
     ap.add_argument("--plant", type=int, default=15, help="plans run in the plant (the first ones)")
     ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument("--com-offset", type=float, default=None,
+                    help="the cell's tolerance.com_offset instead of the config cell's (e.g. 0 and 0.1 to compare)")
     args = ap.parse_args()
     cell = default_cell()
+    if args.com_offset is not None:
+        cell = replace(cell, tolerance=replace(cell.tolerance, com_offset=args.com_offset))
     rng = np.random.default_rng(args.seed + 1)
     rows, plant_rows = [], []
     for desc in random_parts(args.seed, args.parts):
@@ -150,6 +154,7 @@ def _write(args, rows, plant_rows) -> dict:
         "median_warm_cpu_s_3_8_edges": statistics.median(warm) if warm else None,
         "plant_runs": len(plant_rows), "plant_ok": sum(r["ok"] for r in plant_rows),
         "seed": args.seed, "parts": args.parts, "starts_per_part": args.starts, "lane_m": LANE,
+        "com_offset": args.com_offset,
     }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

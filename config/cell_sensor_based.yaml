@@ -29,6 +29,7 @@
       tolerance:
         com_offset: 0.0        # 0: the catches for the described centre of mass. 0.1 makes them hold for every
                                # centre of mass within 10 % of the part's size (docs/sensor_based.md, "Centre-of-mass
-                               # margin"; 197/200 perturbed feeds against 192/200), but is not the default yet: with it
-                               # the triangle's open-loop plan 0 -> 1 from 0.14 m ends 5.2 mm off its goal radius in
-                               # the plant (test_plant_runs; the tolerance is 5 mm)
+                               # margin"; 197/200 perturbed triangle feeds against 192/200), but is not the default:
+                               # open loop on 24 seeded random lane starts its plans miss 3 of 20 in the plant against
+                               # 0 of 21 without it (docs/sensor_based.md section 10; test_plant_runs passes with it
+                               # since the converging push's slide has the part's turn with the fence)

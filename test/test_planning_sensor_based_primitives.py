@@ -315,8 +315,9 @@ def test_convergent_turn_flips_a_part_with_two_parallel_stable_edges(bar):
 
 def test_converging_push_slides_only_beyond_the_friction_angle(bar):
     """Within the friction angle the part does not slide (slide 0). From -60 deg at the push speed it slides at
-    v sin|q| - mu (v cos q + qdot s) while that is positive: at most the slide on a stationary fence over the same
-    angles, (v / w) [cos q - mu sin q] between atan mu and 60 deg = 28.4 mm plus the ramps' share."""
+    v sin|q| + qdot d - mu (v cos q + qdot s) while that is positive: at most the slide on a stationary fence over
+    the same angles (d < mu s), (v / w) [cos q - mu sin q] between atan mu and 60 deg = 28.4 mm plus the ramps'
+    share."""
     e = 0
     flat = P.converging_push(bar, P.RestState(e, 0.15, -0.25))
     assert flat.after.radius == 0.15 and flat.parameters["slide"] == 0.0
