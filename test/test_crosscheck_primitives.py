@@ -21,9 +21,9 @@ JOG_OUT_TOL = 3e-3              # m
 JOG_IN_TOL = 1.5e-3             # m: the landing model (quasi-static point push, slipping vertex): measured 0.3-0.4 mm
 CATCH_TOL = 3e-3                # m: after a turn's catch (measured within 1.6 mm; rolling without slip was off by
                                 # up to 25 mm, docs/crosscheck.md "Primitives")
-CONVERGENT_TOL = 10e-3          # m: after a convergent turn (measured within 2.0-2.9 mm since the converging push's slide
-                                # has the part's turn with the fence, 2.7-4.4 mm before: the part rolls and slides on the
-                                # steep fence, then is pushed back while still rolling)
+CONVERGENT_TOL = 10e-3          # m: after a convergent turn (measured within 2.0-2.9 mm since the converging push's
+                                # slide has the part's turn with the fence, 2.7-4.4 mm before: the part rolls and slides
+                                # on the steep fence, then is pushed back while still rolling)
 SETTLE_WAIT = 3.0               # s the fence holds still after a turn for the part to finish rolling
 
 _CTX: dict[str, prim.FeedContext] = {}
