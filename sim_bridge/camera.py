@@ -329,6 +329,25 @@ class CameraModel:
         img[v0:v1, u0:u1] = blurred[v0 - sv0:v1 - sv0, u0 - su0:u1 - su0]
         return img
 
+    def _noise_window(self) -> np.ndarray:
+        """This frame's noise: its random draws (the only ones a frame takes)."""
+        c = self.config
+        if self._noise_bank is None:
+            # a bank of noise larger than the image; each frame takes a random window (fast, seeded). Drawn
+            # at the first frame, the rng's first use, as it was when drawn at construction: the same
+            # images, and a camera that never renders (the sensorless cell) costs nothing
+            bank = self._rng.normal(0.0, c.noise_sigma, (4, c.height + self._margin, c.width + self._margin))
+            self._noise_bank = np.round(bank).astype(np.int16)
+        i = int(self._rng.integers(self._noise_bank.shape[0]))
+        oy, ox = (int(v) for v in self._rng.integers(self._margin, size=2))
+        return self._noise_bank[i, oy:oy + c.height, ox:ox + c.width]
+
+    def skip_frame(self) -> None:
+        """A frame taken but not drawn: its random draws only (the noise window; the blur draws none), so that
+        the frames rendered after it are exactly those of a camera that rendered this one."""
+        if self._noisy:
+            self._noise_window()
+
     def render(self, parts: Iterable[np.ndarray], fence: Sequence[np.ndarray] = (),
                belt_x: tuple[float, float] | None = None) -> np.ndarray:
         """Draw the image (uint8, height x width): belt, optional fence polygons, part polygons (belt frame)."""
@@ -342,15 +361,7 @@ class CameraModel:
             self._background_key = key
         img = self._draw_parts(self._background.copy(), [np.asarray(p, dtype=float) for p in parts])
         if self._noisy:
-            if self._noise_bank is None:
-                # a bank of noise larger than the image; each frame takes a random window (fast, seeded). Drawn
-                # at the first frame, the rng's first use, as it was when drawn at construction: the same
-                # images, and a camera that never renders (the sensorless cell) costs nothing
-                bank = self._rng.normal(0.0, c.noise_sigma, (4, c.height + self._margin, c.width + self._margin))
-                self._noise_bank = np.round(bank).astype(np.int16)
-            i = int(self._rng.integers(self._noise_bank.shape[0]))
-            oy, ox = (int(v) for v in self._rng.integers(self._margin, size=2))
-            noise = self._noise_bank[i, oy:oy + c.height, ox:ox + c.width]
+            noise = self._noise_window()
             # clip(img + noise, 0, 255) in int16, as uint8: the same numbers with one temporary less
             buf = np.add(img, noise, dtype=np.int16)
             np.clip(buf, 0, 255, out=buf)
