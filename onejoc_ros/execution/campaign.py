@@ -17,8 +17,11 @@ ROS chain does, in process:
   follows ``direct_delay`` behind their stamps (:class:`sim_bridge.fence.SetpointTimeline`, as the bridge's
   ``fence_follow: direct``); the measured fence comes back as joint states;
 - the camera: the plant renders a 15 Hz frame only when the core can use a pose from it
-  (:meth:`FeedCore.wants_poses`: while it waits for a settled pose, and over the end of a catch's hold), and
-  the real vision pipeline (:class:`~onejoc_ros.vision.PoseEstimator`) reads it;
+  (:meth:`FeedCore.wants_poses`: while it waits for a settled pose, not before the part drifting onto the
+  parked fence can have come near it, and over the end of a catch's hold), and the real vision pipeline
+  (:class:`~onejoc_ros.vision.PoseEstimator`) reads it; a frame the core waits for but does not want
+  (:meth:`FeedCore.watching`) takes the camera's random draws without rendering (``Setup.frame_skip`` False:
+  it is rendered and the core ignores its pose), so the frames rendered and every outcome stay the same;
 - the light barrier's arrival stamps (sensorless);
 - the planners, called in process (``planning.sensor_based.plan_with_context`` with one FeedContext per part,
   ``planning.sensorless.plan_sensorless`` once per part). Planning takes wall time but no simulated time.
@@ -115,6 +118,7 @@ class Setup:
     unknown_every: int = 0                    # with a recipe: every k-th feed is a seeded random part not in it
     cell_name: str = ""                       # '' : the mode's own stack; combined: the combined cell's
     vision_lost: float = 0.0                  # share of the feeds whose camera is silent (seeded per feed)
+    frame_skip: bool = True                   # skip (draws only) the frames the core does not want (wants_poses)
 
     def __post_init__(self) -> None:
         combined = self.mode == "combined" or self.cell_name == "combined"
@@ -307,7 +311,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
     logs: list[str] = []
     trace = {"t": [], "x": [], "y": [], "theta": [], "fence_t": [], "q": []}
     next_trace = world.time
-    frames = plans = 0
+    frames = plans = skipped = 0
     plan_wall = vision_wall = plan_cpu = vision_cpu = 0.0
     result = None
     end = math.inf               # like onejoc-feed: 0.3 s after the result (the chain still holds the fence)
@@ -321,9 +325,17 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
             core.on_arrival(stamp)
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
-            wanted = vision is not None and not camera_lost and core.wants_poses(t) and _in_view(world)
+            render = vision is not None and not camera_lost and core.watching(t) and _in_view(world)
             # --perturb dropped_frames: the frame is lost on its way to the vision
-            if wanted and not (perturbation.dropped_frames and drop_rng.random() < perturbation.dropped_frames):
+            if render and perturbation.dropped_frames and drop_rng.random() < perturbation.dropped_frames:
+                render = False
+            if render and setup.frame_skip and not core.wants_poses(t):
+                # the core needs no pose from it (the part still drifts toward the parked fence): the camera's
+                # random draws only, so that the frames rendered are those of a campaign that renders it
+                world.camera.skip_frame()
+                skipped += 1
+                render = False
+            if render:
                 w0, c0 = time.perf_counter(), time.process_time()
                 image = world.render_image()
                 name = setup.part.name
@@ -398,6 +410,7 @@ def run_feed(setup: Setup, index: int) -> dict[str, Any]:
                     result.code.value if result.outcome != "succeeded" else "judged_off_goal")
     rec.wall_time = time.perf_counter() - wall0
     return {"record": rec, "sim_time": world.time, "cpu_time": time.process_time() - cpu0, "frames": frames,
+            "frames_skipped": skipped, "poses_unused": core.poses_unused,
             "plans": plans, "plan_wall": plan_wall, "plan_cpu": plan_cpu,
             "vision_wall": vision_wall, "vision_cpu": vision_cpu, "goal": core.feed_goal, "logs": logs[-40:], "pid": os.getpid(),
             "type": type_name, "identified": result.part_types, "camera_lost": camera_lost,
@@ -675,7 +688,8 @@ class Campaign:
             "cpu_time_workers": cpu, "cpu_real_time_factor": sim / cpu if cpu > 0 else math.nan,
             "plan_wall_time": plan_wall, "vision_wall_time": vision_wall,
             "plan_cpu_time": plan_cpu, "vision_cpu_time": vision_cpu,   # CPU s of the planners, of the camera + vision
-            "frames": int(sum(r["frames"] for r in results)), "plans": int(sum(r["plans"] for r in results)),
+            "frames": int(sum(r["frames"] for r in results)),
+            "frames_skipped": int(sum(r.get("frames_skipped", 0) for r in results)), "plans": int(sum(r["plans"] for r in results)),
         }
         if setup.recipe is not None:
             per: dict[str, dict[str, Any]] = {}

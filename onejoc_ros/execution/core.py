@@ -47,7 +47,7 @@ from typing import Callable, Iterator
 
 from onejoc_ros.cell import Cell
 from onejoc_ros.execution.geometry import (Brake, Pose2D, Section, angle_distance, equivalent_start,
-                                           fence_contact, plan_sections, resting_edge, settled_pose)
+                                           fence_contact, lowest_height, plan_sections, resting_edge, settled_pose)
 from onejoc_ros.execution.pipeline import (FenceBox, Incoming, first_conflict, next_arrival, part_extent,
                                            pass_clear_time)
 from onejoc_ros.mechanics import Part, stable_edges
@@ -151,6 +151,12 @@ class CoreConfig:
     check_slack: float = 0.5                 # s per checked section of a sensor-based plan (its pose waits;
                                              # measured 0.17 s per section: docs/pipeline.md)
     fence_thickness: float = 0.004           # m, the fence bar behind the working face (pipelined clearance)
+    belt_speed_allowance: float = 1.25       # sensor-based, a part drifting onto the parked fence: the belt
+                                             # is taken at most this times the cell's speed (the perturbation
+                                             # campaigns' +-10 %, with margin) to bound when it can touch the
+                                             # fence; poses before that are not needed (0: use every pose)
+    camera_period: float = 1.0 / 15.0        # s between camera frames (the stack's 15 Hz): that bound keeps
+                                             # one frame more before the earliest touch
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -160,6 +166,12 @@ class CoreConfig:
         if not (math.isfinite(self.arrival_interval) and self.arrival_interval >= 0):
             raise ValueError(f"arrival_interval must be a finite number of seconds >= 0 (0: not pipelined), got "
                              f"{self.arrival_interval}")
+        if not (self.belt_speed_allowance == 0 or (math.isfinite(self.belt_speed_allowance)
+                                                    and self.belt_speed_allowance >= 1)):
+            raise ValueError(f"belt_speed_allowance must be 0 (every pose is used) or a finite factor >= 1, got "
+                             f"{self.belt_speed_allowance}")
+        if not (math.isfinite(self.camera_period) and self.camera_period >= 0):
+            raise ValueError(f"camera_period must be a finite number of seconds >= 0, got {self.camera_period}")
         if not (math.isfinite(self.check_slack) and self.check_slack >= 0):
             raise ValueError(f"check_slack must be a finite number of seconds >= 0, got {self.check_slack}")
         if self.pipelined and (self.vision_fallback or self.plan_fallback):
@@ -347,6 +359,11 @@ class FeedCore:
         self._part_done_at = 0.0
         self._idle_since: float | None = None
         self._want_poses_from = math.inf
+        # a part drifting onto the fence parked at _approach_angle (None: not waiting for one): its poses stamped
+        # before _approach_until cannot matter (earliest_touch); poses_unused counts those ignored
+        self._approach_angle: float | None = None
+        self._approach_until = -math.inf
+        self.poses_unused = 0
         self._gen: Iterator[None] | None = None
         self.running_mode = config.mode
         self._goal: FeedGoal | None = None
@@ -470,6 +487,11 @@ class FeedCore:
             self._pose_count += 1
             return
         if pose.confidence >= self.config.min_confidence:
+            if self._approach_angle is not None and self._type_of(pose) == self.part_type:
+                if pose.stamp < self._approach_until:     # the part cannot be near the fence yet
+                    self.poses_unused += 1
+                    return
+                self._approach_until = max(self._approach_until, self._no_pose_before(pose))
             self._poses.append(pose)
             self._pose_count += 1
 
@@ -496,8 +518,30 @@ class FeedCore:
 
     def wants_poses(self, stamp: float) -> bool:
         """Whether a pose of an image taken at ``stamp`` can matter (an adapter may skip the camera otherwise):
-        while the core waits for a pose and over the end of a catch's hold."""
+        while the core waits for a pose (but not while a part drifting onto the parked fence cannot have come near
+        it yet: :meth:`earliest_touch`) and over the end of a catch's hold."""
+        return stamp >= self._want_poses_from and stamp >= self._approach_until
+
+    def watching(self, stamp: float) -> bool:
+        """Whether the core waits for poses at ``stamp`` at all: :meth:`wants_poses`, also over a part's approach
+        to the fence. An adapter that skips the frames :meth:`wants_poses` does not want, and whose camera draws
+        random numbers per frame, keeps those draws in step with this (the frames it renders stay the same)."""
         return stamp >= self._want_poses_from
+
+    def earliest_touch(self, pose: Pose2D, fence_angle: float) -> float:
+        """The earliest time the part of ``pose`` (the current type) drifting on the belt can touch the fence
+        parked at ``fence_angle``: the distance of its lowest hull vertex above the fence line (along the line's
+        normal; the belt's drift along it is at most the belt's speed) over the belt speed times
+        ``belt_speed_allowance``; ``pose.stamp`` when it is at the line or beyond; -inf with the allowance 0."""
+        v = self.cell.belt.speed * self.config.belt_speed_allowance
+        if not v > 0:
+            return -math.inf
+        return pose.stamp + max(0.0, lowest_height(self.part, pose, fence_angle)) / v
+
+    def _no_pose_before(self, pose: Pose2D) -> float:
+        """Poses of a part approaching the parked fence stamped before this cannot matter: one camera period
+        before the earliest touch from ``pose``."""
+        return self.earliest_touch(pose, self._approach_angle) - self.config.camera_period
 
     # -- the command stream --------------------------------------------------------------------------------------
     def setpoint(self, t: float) -> tuple[float, float] | None:
@@ -656,16 +700,23 @@ class FeedCore:
 
     def _wait_settled_pose(self, since: float, deadline: float, what: str, code: Reason,
                            resting_at: float | None = None, give_up: float = math.inf,
-                           give_up_unseen: float = math.inf, lost_after: float = math.inf):
+                           give_up_unseen: float = math.inf, lost_after: float = math.inf,
+                           approach: bool = False):
         """The mean of the last ``settle_frames`` poses stamped after ``since`` once they agree (and, with
         ``resting_at`` = the fence angle, once the part rests on one of its stable edges on the fence: a part
         that turns slowly off an unstable balance at the start of a catch can look still for a few frames).
         None: at ``give_up``, at ``give_up_unseen`` when no pose came since ``since``, or when no pose at all has
-        come for ``lost_after`` s."""
+        come for ``lost_after`` s. ``approach`` (with ``resting_at``): the part drifts on the belt onto the fence
+        parked there; from each pose taken, the poses stamped before its :meth:`earliest_touch` less one camera
+        period are ignored (they show a part still drifting, which cannot settle: docs/stack.md)."""
         cfg = self.config
         n = cfg.settle_frames
         next_report = self.now + 10.0
         self._want_poses_from = min(self._want_poses_from, since)
+        if approach and resting_at is not None and cfg.belt_speed_allowance > 0:
+            self._approach_angle = resting_at
+            last = [p for p in self._poses if p.stamp >= since and self._type_of(p) == self.part_type][-1:]
+            self._approach_until = self._no_pose_before(last[0]) if last else -math.inf
         seen = -1
         poses: list[Pose2D] = []
         settled = None
@@ -696,6 +747,7 @@ class FeedCore:
                 yield
         finally:
             self._want_poses_from = math.inf
+            self._approach_angle, self._approach_until = None, -math.inf
 
     def _seen_since(self, since: float) -> bool:
         return bool(self._poses) and self._poses[-1].stamp >= since
@@ -969,7 +1021,7 @@ class FeedCore:
             return None
         self.phase = "waiting for a settled part pose"
         pose = yield from self._wait_settled_pose(since, deadline, "waiting for a settled part pose",
-                                                  Reason.TIMEOUT_PART, resting_at=cfg.home_angle)
+                                                  Reason.TIMEOUT_PART, resting_at=cfg.home_angle, approach=True)
         self._log(f"part {index}: a {self.part_type}" + (f" (recipe {self.recipe.name})"
                                                           if len(self.recipe.parts) > 1 else ""))
         self._log(f"part {index}: settled at ({pose.x:.4f}, {pose.y:.4f}, {math.degrees(pose.theta):.1f} deg)")

@@ -2,6 +2,7 @@
 
 - :class:`Pose2D`: a sensed part pose (belt frame) with its stamp, confidence and symmetry;
 - :func:`fence_contact`: (contact direction, contact radius) of a part resting on the fence;
+- :func:`lowest_height`: how far a part lies above the fence line (when a drifting part can touch it);
 - :func:`equivalent_start`: the reading of a symmetric part's pose fewest turns from the goal edge;
 - :class:`Section` / :func:`plan_sections`: the checkpoints a sensor-based plan is run in;
 - :class:`Brake`: the safe stop at the acceleration limit;
@@ -52,6 +53,19 @@ def fence_contact(part: Part, pose: Pose2D, fence_angle: float) -> tuple[float, 
     phi = float(wrap_to_2pi(fence_angle - math.pi / 2 - pose.theta))
     radius = com[0] * math.cos(fence_angle) + com[1] * math.sin(fence_angle)
     return phi, radius
+
+
+def lowest_height(part: Part, pose: Pose2D, fence_angle: float) -> float:
+    """How far the part at ``pose`` lies above the line of the fence at ``fence_angle`` (through the pivot, the
+    belt frame's origin): the least height of its hull vertices along the line's upstream normal (-sin q, cos q);
+    negative when a vertex is beyond the line. A part drifting with the belt (-y at speed v) comes nearer the
+    line at v cos q <= v."""
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    h = part.hull
+    nx, ny = -math.sin(fence_angle), math.cos(fence_angle)
+    xs = pose.x + c * h[:, 0] - s * h[:, 1]
+    ys = pose.y + s * h[:, 0] + c * h[:, 1]
+    return float(np.min(xs * nx + ys * ny))
 
 
 def equivalent_start(part: Part, pose: Pose2D, goal_normal: float, fence_angle: float = 0.0) -> Pose2D:

@@ -57,6 +57,12 @@ PARAMETERS: tuple[tuple[str, float | int | bool, str, tuple[float, float] | None
     ("command_stall_timeout", 0.2, "no command sampled for this long while the fence should move (the process "
      "stalled): the fence driver's watchdog has held the fence, the goal ends command_stalled, s (the driver's "
      "watchdog_timeout)", (0.01, 60.0)),
+    ("belt_speed_allowance", 1.25, "sensor-based, a part drifting onto the fence parked at home: the belt is taken "
+     "at most this times the cell's belt speed to bound when the part can touch the fence (from its last pose: its "
+     "lowest point's height above the fence line over that speed); poses stamped more than camera_period before "
+     "that are ignored (they cannot matter; an adapter may skip those frames). 0: every pose is used", (0.0, 100.0)),
+    ("camera_period", 1.0 / 15.0, "s between camera frames (the 15 Hz camera): the bound above keeps the frame "
+     "before the earliest touch", (0.0, 10.0)),
     ("planner_silence_timeout", PLANNER_SILENCE, "wall s without an answer to a plan goal being sent, or without "
      "feedback from the planner working on it (it sends some every feedback_period, 0.2 s): the planner is presumed "
      "gone (killed, restarted) and the request is sent again, within plan_timeout of its first sending; each resend "

@@ -152,7 +152,11 @@ def run_pipelined(setup: Setup, interval: float, parts: int, log_lines: int = 60
                     touched[ps.id] = ("touched_incoming" if st == "incoming" else "touched_passing") + f" at {t:.2f} s"
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
-            if vision is not None and core.wants_poses(t) and _in_view(world):
+            render = vision is not None and core.watching(t) and _in_view(world)
+            if render and setup.frame_skip and not core.wants_poses(t):
+                world.camera.skip_frame()        # a part still drifting onto the fence: its random draws only
+                render = False
+            if render:
                 w0 = time.perf_counter()
                 found = vision.estimate(world.render_image())
                 vision_wall += time.perf_counter() - w0
