@@ -689,7 +689,8 @@ class Campaign:
             "plan_wall_time": plan_wall, "vision_wall_time": vision_wall,
             "plan_cpu_time": plan_cpu, "vision_cpu_time": vision_cpu,   # CPU s of the planners, of the camera + vision
             "frames": int(sum(r["frames"] for r in results)),
-            "frames_skipped": int(sum(r.get("frames_skipped", 0) for r in results)), "plans": int(sum(r["plans"] for r in results)),
+            "frames_skipped": int(sum(r.get("frames_skipped", 0) for r in results)),
+            "plans": int(sum(r["plans"] for r in results)),
         }
         if setup.recipe is not None:
             per: dict[str, dict[str, Any]] = {}
