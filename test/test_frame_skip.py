@@ -16,7 +16,7 @@ import numpy as np
 
 from onejoc_ros.execution import perturb
 from onejoc_ros.execution.campaign import CLOCK_PERIOD, Setup, run_feed
-from onejoc_ros.execution.core import CoreConfig, FeedCore
+from onejoc_ros.execution.core import CoreConfig, FeedCore, FeedGoal
 from onejoc_ros.execution.geometry import Pose2D, lowest_height
 from onejoc_ros.mechanics import part_from_dict
 from onejoc_ros.mechanics.random_parts import random_part
@@ -118,3 +118,48 @@ def test_belt_speed_allowance_is_checked():
         assert "camera_period" in str(exc)
     else:
         raise AssertionError("camera_period -0.1 accepted")
+
+
+def test_the_core_ignores_exactly_the_poses_it_does_not_want():
+    """Any adapter: poses every 50 ms (as executor_node gets them) of a part drifting at the belt speed onto the
+    fence at home, then resting there. The core ignores only poses stamped a camera period or more before the
+    touch, exactly those ``wants_poses`` says it does not want (``watching`` all along), and plans from the same
+    settled pose as a core that uses every pose."""
+    from test_execution_core import Rig
+    from executor_support import CELL, PART, make_plan, push, resting_pose
+
+    rest = resting_pose(0, 0.12)
+    t_touch = 3.0
+    v = CELL.belt.speed
+
+    def drifting(t):
+        return Pose2D(rest.x, rest.y + v * max(0.0, t_touch - t), rest.theta, part_name=PART.name)
+
+    starts = []
+    for allowance in (1.25, 0.0):
+        r = Rig(FeedCore(CELL, PART, CoreConfig(settle_frames=3, belt_speed_allowance=allowance)))
+        r.plans.append(make_plan([push(0.6, 0, 0.12)]))
+        r.pose_fn = drifting
+        core, seen = r.core, []
+        on_pose = core.on_pose
+
+        def record(pose, on_pose=on_pose, core=core, seen=seen):
+            wanted, watched, before = core.wants_poses(pose.stamp), core.watching(pose.stamp), core.poses_unused
+            on_pose(pose)
+            seen.append((pose.stamp, wanted, watched, core.poses_unused > before))
+
+        core.on_pose = record
+        result = r.run(FeedGoal(part_count=1, timeout=60.0))
+        assert result.success, result.reason
+        starts.append(r.requests[0].start)
+        ignored = [s for s, _, _, unused in seen if unused]
+        if allowance == 0:
+            assert not ignored
+            continue
+        assert len(ignored) > 10 and max(ignored) < t_touch - core.config.camera_period
+        # ignored exactly when watched but not wanted: an adapter that skips those frames (keeping its camera's
+        # draws, as it does for every watched frame) hands the core the very poses it takes
+        assert all(unused == (watched and not wanted) for _, wanted, watched, unused in seen)
+        assert all(watched for s, _, watched, _ in seen if min(ignored) <= s <= max(ignored))
+    a, b = starts
+    assert (a.x, a.y, a.theta) == (b.x, b.y, b.theta)
