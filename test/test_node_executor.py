@@ -137,8 +137,12 @@ def rig(make_node, ros_context, processes):
     made = []
 
     def build(**params):
+        # command_stall_timeout 1 s (0.2 s in the stack): the harness runs the clock in wall time, so a starved
+        # node process on a loaded machine reads as a stalled command stream; no test here is about stalls
+        # (test_execution_core.py and test_stack_faults.py are)
         params = {"use_sim_time": True, "cell_file": "cell_sensor_based.yaml",
-                  "part_file": "parts/right_triangle.yaml", "settle_frames": 3, **params}
+                  "part_file": "parts/right_triangle.yaml", "settle_frames": 3, "command_stall_timeout": 1.0,
+                  **params}
         args = [str(EXECUTABLE), "--ros-args"]
         for k, v in params.items():
             args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
