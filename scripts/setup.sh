@@ -133,10 +133,7 @@ EOF
     REQ_HASH="$(hash_of "$ROOT/requirements.txt" "$ROOT/constraints.txt")"
   else
     step wheels "installing the pinned wheels of requirements.txt (constraints.txt)"
-    # --no-compile: Python byte-compiles a module when it is first imported, so only what is used gets
-    # compiled (most of scipy, matplotlib and the ROS wheels never is): 0.66 of the step's CPU with the
-    # suite's imports after it (3 alternated pairs)
-    run "${PIP[@]}" install --no-compile -r "$ROOT/requirements.txt" -c "$ROOT/constraints.txt"
+    run "${PIP[@]}" install -r "$ROOT/requirements.txt" -c "$ROOT/constraints.txt"
   fi
   STEP="wheels-check"
   run "$PY" -c 'import rclpy, rosidl_adapter, catkin_pkg, numpy, domain_coordinator' \
