@@ -280,6 +280,18 @@ def _fence_nodes(part: Part, edge: Edge, pts: np.ndarray) -> np.ndarray:
     return p
 
 
+
+def _cone_margins(W: np.ndarray, part, edge, mu_fence: float) -> np.ndarray:
+    """The smallest normalised margin of the support wrenches ``W`` (rows (f_u, f_n, m)) against the fence
+    contact's friction-cone facets, moments scaled by the part's size (positive: inside the cone)."""
+    scale = part.size
+    facets = _contact_facets(edge, 0.0, mu_fence)
+    Fn = facets * np.array([1.0, 1.0, scale])
+    Fn = Fn / np.linalg.norm(Fn, axis=1)[:, None]
+    Wn = W * np.array([1.0, 1.0, 1.0 / scale])
+    vals = (Wn @ Fn.T) / np.maximum(np.linalg.norm(Wn, axis=-1), 1e-300)[:, None]
+    return vals.min(axis=-1)
+
 def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu_fence: float, fence_angle,
                  quadrature: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """``push_check(...).margin`` for the known ("uniform") support pressure, vectorised: ``contact_radius``
@@ -301,13 +313,7 @@ def push_margins(part: Part, edge: Edge, contact_radius, omega_over_v: float, mu
     vx *= inv
     vy *= inv
     W = np.stack([vx @ w, vy @ w, (p[:, 0] * vy - p[:, 1] * vx) @ w], axis=-1)
-    scale = part.size
-    facets = _contact_facets(edge, 0.0, mu_fence)
-    Fn = facets * np.array([1.0, 1.0, scale])
-    Fn = Fn / np.linalg.norm(Fn, axis=1)[:, None]
-    Wn = W * np.array([1.0, 1.0, 1.0 / scale])
-    vals = (Wn @ Fn.T) / np.maximum(np.linalg.norm(Wn, axis=-1), 1e-300)[:, None]
-    return vals.min(axis=-1).reshape(r_arr.shape)
+    return _cone_margins(W, part, edge, mu_fence).reshape(r_arr.shape)
 
 
 PUSH_ANGLE_CHUNK = 4        # fence angles per pass of push_margins_along
@@ -355,13 +361,7 @@ def push_margins_along(part, edge, r, omega_over_v, mu_fence, qs):
         W[i:i + k, 0] = vx.sum(axis=1)
         W[i:i + k, 1] = vy.sum(axis=1)
         W[i:i + k, 2] = np.einsum("kn,n->k", vy, p0) - np.einsum("kn,n->k", vx, p1)
-    scale = part.size
-    facets = _contact_facets(edge, 0.0, mu_fence)
-    Fn = facets * np.array([1.0, 1.0, scale])
-    Fn = Fn / np.linalg.norm(Fn, axis=1)[:, None]
-    Wn = W * np.array([1.0, 1.0, 1.0 / scale])
-    vals = (Wn @ Fn.T) / np.maximum(np.linalg.norm(Wn, axis=-1), 1e-300)[:, None]
-    return vals.min(axis=-1)
+    return _cone_margins(W, part, edge, mu_fence)
 
 
 def coarse_quadrature(part: Part, subtriangles: int = 200) -> tuple[np.ndarray, np.ndarray]:
