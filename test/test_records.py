@@ -110,14 +110,14 @@ from onejoc_ros.execution import campaign
 sys.path.insert(0, {test_dir!r})
 from test_records import fake_feed_result
 
-def run_feed(setup, index):   # 4000 x 0.1 s on 2 workers: never done before the test's SIGINT, even starved
+def run_feed(setup, index):
     time.sleep(0.1)
     return fake_feed_result(index)
 
 campaign.run_feed = run_feed
 campaign._prepare = lambda setup: {{}}
 campaign.plan_in_process = lambda setup, request: None
-sys.exit(campaign.main(["--mode", "sensorless", "--parts", "4000", "--jobs", "2", "--out", {out!r}, "--no-plots"]))
+sys.exit(campaign.main(["--mode", "sensorless", "--parts", "400", "--jobs", "2", "--out", {out!r}, "--no-plots"]))
 """
 
 
@@ -144,9 +144,9 @@ def test_sigint_to_a_campaign_process_with_workers_keeps_every_feed_that_came_ba
             proc.kill()
             proc.wait()
     assert proc.returncode == 130, err
-    assert "interrupted after part" in err and "of 4000" in err and "Traceback" not in err
+    assert "interrupted after part" in err and "of 400" in err and "Traceback" not in err
     start, parts, last = read_records(tmp_path / RECORDS)
-    assert 3 <= len(parts) < 4000 and last["kind"] == "stopped" and last["done"] == len(parts)
+    assert 3 <= len(parts) < 400 and last["kind"] == "stopped" and last["done"] == len(parts)
     assert all(SCHEMA <= set(p) for p in parts)
     assert len({p["index"] for p in parts}) == len(parts)
     s = json.loads((tmp_path / "summary.json").read_text())["summary"]
