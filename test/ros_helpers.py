@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,33 @@ def make_executor(context: Any, nodes: Iterable[Any] = (), threads: int = 0) -> 
     for node in nodes:
         executor.add_node(node)
     return executor
+
+
+class BackgroundSpinner:
+    """Spin `executor` in a daemon thread, one bounded wait at a time, until `stop()`.
+
+    `stop()` ends the loop and joins the thread *before* it shuts the executor down. The other order (``spin()``
+    in the thread, ``executor.shutdown()`` from the test) races: the spinning thread can still run a task whose
+    handler triggers the executor's guard condition after shutdown destroyed it (InvalidHandle out of the
+    thread, seen in CI), and the never-retrieved exception is printed to stderr when it is collected, inside
+    whatever test runs next.
+    """
+
+    def __init__(self, executor: Any, period: float = 0.05) -> None:
+        self.executor = executor
+        self._period = period
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.executor.context.ok():
+            self.executor.spin_once(timeout_sec=self._period)
+
+    def stop(self, timeout: float = DEFAULT_TIMEOUT) -> None:
+        self._stop.set()
+        self._thread.join(timeout=timeout)
+        self.executor.shutdown()
 
 
 def spin_until(executor: Any, condition: Callable[[], bool], timeout: float = DEFAULT_TIMEOUT,

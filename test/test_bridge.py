@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import threading
 import time
 
 import numpy as np
@@ -23,7 +22,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from onejoc_ros.nodes.conversions import fence_command_msg, time_to_seconds
-from ros_helpers import REPO_ROOT, make_executor, wait_for
+from ros_helpers import REPO_ROOT, BackgroundSpinner, make_executor, wait_for
 
 EXE = REPO_ROOT / "install" / "lib" / "onejoc_ros" / "sim_bridge"
 TIMEOUT = 60.0
@@ -80,17 +79,13 @@ def bridge(processes, make_node, ros_context):
             args += ["-p", f"{k}:={v}"]
         proc = processes.start(args, name="sim_bridge")
         probe = Probe(make_node("bridge_probe"))
-        executor = make_executor(ros_context, [probe.node])
-        thread = threading.Thread(target=executor.spin, daemon=True)
-        thread.start()
-        started.append((executor, thread))
+        started.append(BackgroundSpinner(make_executor(ros_context, [probe.node])))
         wait_for(lambda: len(probe.data["clock"]) > 5, TIMEOUT, "the bridge's clock")
         return proc, probe
 
     yield start
-    for executor, thread in started:
-        executor.shutdown()
-        thread.join(timeout=5)
+    for spinner in started:
+        spinner.stop()
 
 
 def test_clock_follows_the_real_time_factor_and_stamps_everything(bridge):

@@ -19,7 +19,7 @@ from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from geometry_msgs.msg import Point
 from onejoc_interfaces.action import ExecuteFeed, PlanFeed
 from onejoc_interfaces.msg import PartDescription, PartPose, Plan, Primitive
-from ros_helpers import (REPO_ROOT, TEST_DIR, make_executor, ros_env, spin_until,
+from ros_helpers import (REPO_ROOT, TEST_DIR, BackgroundSpinner, make_executor, ros_env, spin_until,
                          spin_until_future_done, wait_for)
 
 TIMEOUT = 15.0  # s, every wait below
@@ -112,9 +112,7 @@ def test_execute_feed_goal_can_be_canceled(make_node):
                  cancel_callback=lambda handle: CancelResponse.ACCEPT,
                  callback_group=ReentrantCallbackGroup())
     client = ActionClient(client_node, ExecuteFeed, "execute_feed")
-    executor = make_executor(server_node.context, [server_node, client_node], threads=3)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinner = BackgroundSpinner(make_executor(server_node.context, [server_node, client_node], threads=3))
     try:
         wait_for(lambda: client.server_is_ready(), TIMEOUT, "the execute_feed server")
         feedback = []
@@ -135,8 +133,7 @@ def test_execute_feed_goal_can_be_canceled(make_node):
         assert 1 <= result.result.parts_fed < 400
         assert all(b.primitive_index > a.primitive_index for a, b in zip(feedback, feedback[1:]))
     finally:
-        executor.shutdown()
-        spinner.join(timeout=TIMEOUT)
+        spinner.stop()
 
 
 def test_publish_subscribe_two_nodes(make_node):

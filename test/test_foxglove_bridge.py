@@ -5,15 +5,14 @@ from __future__ import annotations
 import json
 import math
 import struct
-import threading
 import time
 
 import pytest
+from ros_helpers import BackgroundSpinner, make_executor
 
 
 def test_bridge_advertises_and_forwards_cdr(ros_context, make_node):
     from onejoc_interfaces.msg import PartPose
-    from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.qos import qos_profile_sensor_data
     from websockets.sync.client import connect
@@ -24,11 +23,7 @@ def test_bridge_advertises_and_forwards_cdr(ros_context, make_node):
     bridge = FoxgloveBridgeNode(context=ros_context, parameter_overrides=[Parameter("port", value=0)])
     src = make_node("fox_source")
     pub = src.create_publisher(PartPose, "part/pose", qos_profile_sensor_data)
-    ex = MultiThreadedExecutor(num_threads=2, context=ros_context)
-    ex.add_node(bridge)
-    ex.add_node(src)
-    th = threading.Thread(target=ex.spin, daemon=True)
-    th.start()
+    spinner = BackgroundSpinner(make_executor(ros_context, [bridge, src], threads=2))
     try:
         with connect(f"ws://127.0.0.1:{bridge.port}", subprotocols=["foxglove.sdk.v1"],
                      open_timeout=20) as ws:
@@ -65,8 +60,7 @@ def test_bridge_advertises_and_forwards_cdr(ros_context, make_node):
                     got = store.deserialize_cdr(raw[13:], "onejoc_interfaces/msg/PartPose")
             assert (got.x, got.y, got.theta, got.part_name) == (0.125, -0.03, pytest.approx(math.pi / 5), "tri")
     finally:
-        ex.shutdown()
-        th.join(timeout=5)
+        spinner.stop()
         bridge.destroy_node()
 
 

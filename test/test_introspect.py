@@ -2,10 +2,10 @@
 action send_goal --feedback; YAML <-> message conversion."""
 from __future__ import annotations
 
-import threading
 
 import pytest
 import yaml
+from ros_helpers import BackgroundSpinner, make_executor
 
 from onejoc_ros.introspect import cli
 from onejoc_ros.introspect.convert import ConversionError, msg_to_data, set_fields
@@ -14,7 +14,6 @@ from onejoc_ros.introspect.convert import ConversionError, msg_to_data, set_fiel
 @pytest.fixture
 def target(ros_context, make_node):
     from rclpy.action import ActionServer
-    from rclpy.executors import MultiThreadedExecutor
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
     from onejoc_interfaces.action import ExecuteFeed
@@ -39,14 +38,10 @@ def target(ros_context, make_node):
         handle.succeed()
         return ExecuteFeed.Result(success=True, outcome="succeeded", parts_fed=handle.request.part_count)
     server = ActionServer(node, ExecuteFeed, "cli_feed", execute_callback=execute)
-    ex = MultiThreadedExecutor(num_threads=2, context=ros_context)
-    ex.add_node(node)
-    th = threading.Thread(target=ex.spin, daemon=True)
-    th.start()
+    spinner = BackgroundSpinner(make_executor(ros_context, [node], threads=2))
     yield node
-    ex.shutdown()
+    spinner.stop()
     server.destroy()
-    th.join(timeout=5)
 
 
 def run(capsys, *argv):

@@ -36,7 +36,7 @@ from onejoc_ros.nodes.qos import ARRIVAL_QOS
 from onejoc_ros.planning.plan import FenceMotion, Plan, Primitive, plan_trajectory, timed
 from onejoc_ros.stack.description import resolve_config_path
 from onejoc_ros.stack.feed import spin_locked
-from ros_helpers import REPO_ROOT, make_executor, wait_for
+from ros_helpers import REPO_ROOT, BackgroundSpinner, make_executor, wait_for
 
 WALL_TIMEOUT = 120.0   # s, a bound on each wait (a feed here takes 10-15 s; a loaded machine slows it several times)
 from executor_support import CELL, EDGES, PART, make_plan, push, resting_pose, turn  # noqa: E402,F401
@@ -149,9 +149,7 @@ def rig(make_node, ros_context, processes):
         proc = processes.start(args, name="executor_node")
         harness = Harness(make_node("executor_harness"))
         client = make_node("executor_client")
-        executor = make_executor(ros_context, [harness.node], threads=4)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
+        spinner = BackgroundSpinner(make_executor(ros_context, [harness.node], threads=4))
         # the client alone, single-threaded, one wait at a time under client.spin_lock: the tests' action calls
         # take it (rclpy's ActionClient drops an answer that comes before it has registered the request)
         client_executor = make_executor(ros_context, [client])
@@ -160,17 +158,16 @@ def rig(make_node, ros_context, processes):
                                           kwargs={"stop": stop}, daemon=True)
         client_spinner.start()
         harness.start()
-        made.append((harness, executor, spinner, client_executor, client_spinner, stop))
+        made.append((harness, spinner, client_executor, client_spinner, stop))
         return proc, harness, client
 
     yield build
-    for harness, executor, spinner, client_executor, client_spinner, stop in made:
+    for harness, spinner, client_executor, client_spinner, stop in made:
         harness.stop()
         stop.set()
         client_spinner.join(timeout=5)
         client_executor.shutdown()
-        executor.shutdown()
-        spinner.join(timeout=5)
+        spinner.stop()
 
 
 def run_goal(client_node, goal, cancel_after=None, harness=None):

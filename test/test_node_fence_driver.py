@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 from onejoc_ros.fence.backend import FenceCommError
 from onejoc_ros.nodes.fence_driver_node import FenceDriverNode
 from onejoc_ros.nodes.qos import STATUS_QOS
-from ros_helpers import REPO_ROOT, make_executor, wait_for
+from ros_helpers import REPO_ROOT, BackgroundSpinner, make_executor, wait_for
 from sim_bridge.dynamixel_emulator import HW_OVERLOAD, DynamixelEmulator
 
 TICK = 2 * math.pi / 4096
@@ -45,9 +45,7 @@ class Harness:
         self.client.create_subscription(DiagnosticStatus, "fence/status", self._on_status, STATUS_QOS)
         self.estop_cli = self.client.create_client(Trigger, "fence/estop")
         self.reset_cli = self.client.create_client(Trigger, "fence/reset")
-        self.executor = make_executor(ros_context, [self.driver, self.client], threads=4)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = BackgroundSpinner(make_executor(ros_context, [self.driver, self.client], threads=4))
 
     def _on_joint(self, msg):
         self.joints.append((time.monotonic(), msg.position[0], msg.velocity[0]))
@@ -119,8 +117,7 @@ class Harness:
         return future.result()
 
     def close(self):
-        self.executor.shutdown()
-        self.thread.join(timeout=5.0)
+        self.spinner.stop()
         self.driver.destroy_node()
 
 
@@ -236,7 +233,7 @@ def test_sim_backend_forwards_limited_setpoints(harness, make_node):
     # scripted plant echoes goals late under load, so the following-error check (tested elsewhere) is off here
     h = harness({"backend": "sim", "rate": 100.0, "watchdog_timeout": 0.6, "diagnostics_period": 0.1,
                  "sim_state_timeout": 2.0, "following_error_limit": 0.0, "cell_file": "", **CELL})
-    h.executor.add_node(plant)
+    h.spinner.executor.add_node(plant)
     # the driver connects when the plant's first state arrives
     wait_for(lambda: (state_pub.publish(JointState(name=["fence"], position=[0.1], velocity=[0.0])),
                       bool(goals))[1], TIMEOUT, "first goal on sim/fence/goal")
