@@ -42,28 +42,30 @@ def make_executor(context: Any, nodes: Iterable[Any] = (), threads: int = 0) -> 
 
 
 class BackgroundSpinner:
-    """Spin `executor` in a daemon thread, one bounded wait at a time, until `stop()`.
+    """Spin `executor` in a daemon thread until `stop()`, which joins the thread *before* it shuts the executor down.
 
-    `stop()` ends the loop and joins the thread *before* it shuts the executor down. The other order (``spin()``
-    in the thread, ``executor.shutdown()`` from the test) races: the spinning thread can still run a task whose
-    handler triggers the executor's guard condition after shutdown destroyed it (InvalidHandle out of the
-    thread, seen in CI), and the never-retrieved exception is printed to stderr when it is collected, inside
-    whatever test runs next.
+    The other order (``spin()`` in a thread, ``executor.shutdown()`` from the test) races: Jazzy's
+    ``Executor.shutdown`` does not wait for the running callbacks (its wait is behind a test of the flag it has
+    just set), so the spinning thread can still run a task whose handler triggers the guard condition shutdown
+    has destroyed (InvalidHandle out of the thread, seen in CI), and the never-retrieved exception is printed to
+    stderr when it is collected, inside whatever test runs next. Each wait is unbounded, as in ``spin()``: a
+    bounded one builds an rcl timer per wait set, which is slow enough to drop 200 Hz /clock messages on a busy
+    machine; ``stop()`` ends the wait with ``wake()``.
     """
 
-    def __init__(self, executor: Any, period: float = 0.05) -> None:
+    def __init__(self, executor: Any) -> None:
         self.executor = executor
-        self._period = period
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self.executor.context.ok():
-            self.executor.spin_once(timeout_sec=self._period)
+            self.executor.spin_once()
 
     def stop(self, timeout: float = DEFAULT_TIMEOUT) -> None:
         self._stop.set()
+        self.executor.wake()
         self._thread.join(timeout=timeout)
         self.executor.shutdown()
 
