@@ -1,8 +1,8 @@
 """End to end: the whole simulated stack (plant, driver, vision, planner, executor as processes) feeds parts,
 judged by the plant's ground truth (never seen by the stack), in both modes (sensor-based: the right triangle;
-the rectangle is part 1 of the mixed stream in test_e2e_recipe.py; sensorless: the L bracket; the default part's
-sensorless job is in test_e2e_servo.py), and
-the combined cell's mode and vision fallback (judged like sensor-based). Sensor-based: every part ends on the
+the rectangle is part 1 of the mixed stream in test_e2e_recipe.py; sensorless: the rectangle, a one-stage plan
+with every kind of primitive), and the combined cell's vision fallback, which runs the combined plan (judged
+like sensor-based). Sensor-based: every part ends on the
 plan's goal edge (within feed.EDGE_TOL, 3 deg) at the goal contact radius (within feed.RADIUS_TOL, 5 mm),
 resting on the fence (feed.CONTACT_TOL, 2 mm). Sensorless: every part ends on one of the plan's final
 orientations (up to the push function's period) against the stop of the final tilt
@@ -23,20 +23,43 @@ pytestmark = pytest.mark.xdist_group("stack")
 
 CASES = [
     # the ROS wiring is the same for every part: these cases are the default part (one part; that later parts
-    # get the first part's goal is test_node_executor's) and a sensorless part other than the default (the
-    # default part's sensorless main job runs end to end through the emulated servo in test_e2e_servo.py). The
+    # get the first part's goal is test_node_executor's) and the rectangle's sensorless plan (one stage: tilt,
+    # push, catch and the final tilt, 36 s; the default part's three stages take 70 s, the L bracket's 74 s, and
+    # the stack's feeds set the suite's length, README "Tests").
+    # Multi-stage sensorless plans are fed by the same core, planners and plant in one process in
+    # test_campaign_parts.py and test_crosscheck_sensorless.py. The
     # rectangle's seed 3 (a steep catch that the stack's once jerky fence made slide 30 mm too far, docs/stack.md;
     # the rectangle is symmetric, so its goal edge is judged up to that symmetry, feed.edge_period) was a case
     # here; it is now part 1 of test_e2e_recipe.py's mixed stream (seed 3's first spawn: the same start pose,
     # plan and goal, judged the same way). Every config part in both modes is fed by the same core, planners and
     # plant in one process in test_campaign_parts.py (seconds a part, not a minute).
     ("sensor_based", "parts/right_triangle.yaml", 1, 1),
-    ("sensorless", "parts/l_bracket.yaml", 1, 3),
-    # the combined cell (docs/combined.md): the sensorless stages, the hand-over at the +u stop, a jog to the goal
-    # radius, no camera; judged like sensor-based (goal edge at the goal radius). Its vision fallback (a
-    # sensor-based goal whose camera is silent) is test_a_sensor_based_feed_falls_back_when_vision_is_lost below
-    ("combined", "parts/rectangle.yaml", 1, 1),
+    ("sensorless", "parts/rectangle.yaml", 1, 3),
+    # the combined cell (docs/combined.md: the sensorless stages, the hand-over at the +u stop, a jog to the goal
+    # radius, no camera) runs end to end in test_a_sensor_based_feed_falls_back_when_vision_is_lost below: the
+    # executor asks planner_node for the combined plan and runs it. A goal in mode combined reaches the same
+    # request and run (test_combined.py: the core's two paths, and both in process against the plant;
+    # test_feed_job_stacks below: onejoc-feed --mode combined starts the combined stack).
 ]
+
+
+@pytest.mark.parametrize("mode, stack_file, cell", [("sensor_based", "stack_sim.yaml", "cell_sensor_based.yaml"),
+                                                    ("sensorless", "stack_sim_sensorless.yaml", "cell_sensorless.yaml"),
+                                                    ("combined", "stack_sim_combined.yaml", "cell_combined.yaml")])
+def test_feed_job_stacks(tmp_path, mode, stack_file, cell):
+    """Cheap (no ROS run): onejoc-feed --mode M starts M's stack, whose executor runs M in M's cell, and the job
+    judges against that cell; the part given reaches every node that loads one."""
+    from onejoc_ros.stack.description import CONFIG_DIR, load_stack
+
+    job = FeedJob(mode=mode, parts=1, part_file="parts/rectangle.yaml", out=tmp_path, echo=False)
+    stack = job.stack()
+    shipped = {n.executable: n.parameters for n in load_stack(CONFIG_DIR / stack_file).nodes}
+    nodes = {n.executable: n.parameters for n in stack.nodes}
+    assert set(nodes) == set(shipped)
+    assert nodes["executor_node"]["mode"] == mode and nodes["executor_node"]["cell_file"] == cell
+    assert nodes["sim_bridge"]["cell_file"] == cell and job.cell.name == cell[len("cell_"):-len(".yaml")]
+    for name in ("sim_bridge", "planner_node", "executor_node"):
+        assert nodes[name]["part_file"].endswith("parts/rectangle.yaml")
 
 
 @pytest.mark.parametrize("mode, part, count, seed", CASES, ids=[f"{m}-{p.split('/')[-1][:-5]}" for m, p, _, _ in CASES])

@@ -37,13 +37,16 @@ def test_servo_dynamixel_picks_the_mode_s_stack_with_the_emulated_servo(tmp_path
         FeedJob(mode=mode, out=tmp_path, servo="dynamixel", stack_file="stack_sim.yaml")
 
 
-CASES = [("sensor_based", 1, "operating_mode=3"), ("sensorless", 1, "operating_mode=4")]
+# sensorless: the rectangle, whose one-stage plan (36 s: tilt, push, catch and the final tilt)
+# runs at x1 in half the default part's 70 s; the serial link is what is tested here
+CASES = [("sensor_based", "parts/right_triangle.yaml", 1, "operating_mode=3"),
+         ("sensorless", "parts/rectangle.yaml", 1, "operating_mode=4")]
 
 
-@pytest.mark.parametrize("mode, seed, servo_mode", CASES, ids=[c[0] for c in CASES])
-def test_the_main_job_feeds_a_part_through_the_emulated_servo(tmp_path, mode, seed, servo_mode):
-    job = FeedJob(mode=mode, parts=1, seed=seed, out=tmp_path, servo="dynamixel", timeout=150.0, echo=False,
-                  startup_timeout=90.0)
+@pytest.mark.parametrize("mode, part, seed, servo_mode", CASES, ids=[c[0] for c in CASES])
+def test_the_main_job_feeds_a_part_through_the_emulated_servo(tmp_path, mode, part, seed, servo_mode):
+    job = FeedJob(mode=mode, parts=1, seed=seed, part_file=part, out=tmp_path, servo="dynamixel", timeout=150.0,
+                  echo=False, startup_timeout=90.0)
     summary = job.run()
     assert job.rtf == 1.0                                   # the stack's own factor: serial I/O in wall time
     data = json.loads((tmp_path / "summary.json").read_text())
