@@ -48,13 +48,18 @@ class BackgroundSpinner:
     ``Executor.shutdown`` does not wait for the running callbacks (its wait is behind a test of the flag it has
     just set), so the spinning thread can still run a task whose handler triggers the guard condition shutdown
     has destroyed (InvalidHandle out of the thread, seen in CI), and the never-retrieved exception is printed to
-    stderr when it is collected, inside whatever test runs next. Each wait is unbounded, as in ``spin()``: a
-    bounded one builds an rcl timer per wait set, which is slow enough to drop 200 Hz /clock messages on a busy
-    machine; ``stop()`` ends the wait with ``wake()``.
+    stderr when it is collected, inside whatever test runs next. Each wait is unbounded, as in ``spin()`` (a
+    bounded one builds an rcl timer per wait set); ``stop()`` ends it with a guard condition of its own on the
+    executor's first node (``Executor.wake()`` does not: the executor waits on until there is work).
     """
 
     def __init__(self, executor: Any) -> None:
+        nodes = executor.get_nodes()
+        if not nodes:
+            raise ValueError("BackgroundSpinner: add the nodes to the executor first")
         self.executor = executor
+        self._node = nodes[0]
+        self._wakeup = self._node.create_guard_condition(lambda: None)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -65,8 +70,12 @@ class BackgroundSpinner:
 
     def stop(self, timeout: float = DEFAULT_TIMEOUT) -> None:
         self._stop.set()
-        self.executor.wake()
+        if self.executor.context.ok():
+            self._wakeup.trigger()
         self._thread.join(timeout=timeout)
+        if self._thread.is_alive():
+            raise RosTestTimeout(f"the background spinner did not stop within {timeout:.1f} s")
+        self._node.destroy_guard_condition(self._wakeup)
         self.executor.shutdown()
 
 
