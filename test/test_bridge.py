@@ -154,10 +154,14 @@ def test_spawned_part_drifts_with_the_belt_breaks_the_barrier_and_lands_on_the_f
     ys = np.array([m.y for m in early])
     assert np.allclose(np.polyfit(ts, ys, 1)[0], -0.05, atol=1e-4)
     assert all(abs(m.x - spawn["x"]) < 1e-4 and abs(m.theta - spawn["theta"]) < 1e-4 for m in early)
-    # later it rests on the fence (y ~ 0 for the lowest point): ground truth stops moving
-    wait_for(lambda: probe.data["truth"] and time_to_seconds(probe.data["truth"][-1].header.stamp) > arrival + 9,
-             TIMEOUT, "the part to settle")
-    last = probe.data["truth"][-20:]
+    # later it rests on the fence (y ~ 0 for the lowest point): ground truth stops moving. Judged on 20 messages
+    # stamped 9 s or more after the arrival, not on the newest 20 received: a probe starved on a loaded machine
+    # loses messages (at x8 its 50-message queue holds 125 ms of wall time), and the newest 20 received then
+    # reached back over the gap to the landing (seen in CI)
+    def settled() -> list:
+        return [m for m in probe.data["truth"] if time_to_seconds(m.header.stamp) >= arrival + 9]
+    wait_for(lambda: len(settled()) >= 20, TIMEOUT, "the part to settle")
+    last = settled()
     assert max(m.y for m in last) - min(m.y for m in last) < 1e-4
     reply = probe.call(probe.reset, Trigger.Request(), "sim/reset")
     assert reply.success and "removed 1 part" in reply.message
