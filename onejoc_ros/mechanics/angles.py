@@ -24,7 +24,7 @@ def wrap_to_pi(a: np.ndarray) -> np.ndarray: ...
 
 def wrap_to_pi(a):
     """Angle(s) in (-pi, pi]."""
-    if np.ndim(a) == 0 and not isinstance(a, np.ndarray):
+    if isinstance(a, (int, float)) or (np.ndim(a) == 0 and not isinstance(a, np.ndarray)):   # a number: no np.ndim
         w = math.remainder(float(a), TWO_PI)  # in [-pi, pi]
         return math.pi if w <= -math.pi else w
     arr = np.asarray(a, dtype=float)
@@ -41,7 +41,7 @@ def wrap_to_2pi(a: np.ndarray) -> np.ndarray: ...
 
 def wrap_to_2pi(a):
     """Angle(s) in [0, 2*pi). (A value that rounds to 2*pi is returned as 0.)"""
-    if np.ndim(a) == 0 and not isinstance(a, np.ndarray):
+    if isinstance(a, (int, float)) or (np.ndim(a) == 0 and not isinstance(a, np.ndarray)):   # a number: no np.ndim
         w = float(a) % TWO_PI
         return 0.0 if w >= TWO_PI else w
     arr = np.asarray(a, dtype=float)

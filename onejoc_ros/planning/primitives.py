@@ -429,7 +429,7 @@ class FeedContext:
     def shifts(self, q: float) -> tuple[float, ...]:
         """The catch shifts sigma = clamp(q, -atan mu, atan mu) for the nominal fence friction and both ends of
         its range (``friction.fence_range``; only the nominal one when the range is 0)."""
-        return tuple(min(max(q, -a), a) for a in self.friction_angles)
+        return tuple([min(max(q, -a), a) for a in self.friction_angles])
 
     def balance_margin(self, edge: int, q: float) -> float:
         """How far (m) the balance point lies inside the edge when the part rests on a fence at angle q.
@@ -757,7 +757,7 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     if math.isnan(min_gap) or min_gap == -math.inf:
         finite = np.isfinite(moving)
         min_gap = float(moving[finite].min()) if finite.any() else math.inf
-    final_gap = float(np.min(allg[:, -1]))
+    final_gap = float(allg[:, -1].min())
     margins[f"{label}: fence clear of the drifting part"] = min_gap
     margins[f"{label}: clearance when the fence stops"] = final_gap - ctx.clearance
     hull_stop = list(zip(x3[0].tolist(), (y3[0] - dy[-1]).tolist()))     # the modelled hull when the fence stops
@@ -1038,10 +1038,12 @@ def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: 
 
 def _chain(type_: str, params: dict[str, float], before: RestState, parts: list[Prediction],
            extra: Mapping[str, float] | None = None) -> Prediction:
-    margins: dict[str, float] = {}
-    for p in parts:
+    # the least of each margin over the parts (min(v, inf) is v: the first part's margins as they are)
+    margins = dict(parts[0].margins)
+    for p in parts[1:]:
         for k, v in p.margins.items():
-            margins[k] = min(v, margins.get(k, math.inf))
+            old = margins.get(k)
+            margins[k] = v if old is None else min(v, old)
     return Prediction(type_, params, before, parts[-1].after, sum(p.duration for p in parts),
                       tuple(m for p in parts for m in p.motions), margins,
                       tuple(c for p in parts for c in p.catches), dict(extra or {}))
