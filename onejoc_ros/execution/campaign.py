@@ -191,11 +191,14 @@ def _prepare(setup: Setup) -> dict[str, Any]:
                                               cam.width, cam.height, x, y, h, yaw)
         _CACHE["vision"] = PoseEstimator(load_outline(setup.part_path), camera)
         from onejoc_ros.planning.combined import sensor_based_cell
+        from onejoc_ros.planning.sensor_based import prepare_context
 
         try:
             _CACHE["context"] = FeedContext(setup.part, sensor_based_cell(setup.cell))
         except ValueError as exc:         # no sensor-based plan for this part in this cell: every feed says so
             _CACHE["context"] = exc
+        else:                             # the part's and cell's tables, goals and the planner's imports: once
+            prepare_context(_CACHE["context"])
         if setup.recipe is not None:
             from onejoc_ros.vision import outline_from_part
             from onejoc_ros.vision.identify import RecipeVision

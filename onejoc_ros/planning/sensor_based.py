@@ -1319,6 +1319,22 @@ def feed_context(part: Part, cell: Cell) -> FeedContext:
     return ctx
 
 
+def prepare_context(ctx: FeedContext) -> None:
+    """Compute now what the first plans of the context's part and cell compute on first use: the minimum
+    stable-push radius tables of every edge, the blocking edges, the goal chosen from every start edge without
+    a goal and its default radius. Each is a fixed function of part and cell, cached on the context or per part
+    and cell, so the plans are the same with or without this; a worker calls it before its feeds
+    (``onejoc-campaign``), so that its feeds' CPU time is their own and forked workers share the tables. A
+    part or cell the planner refuses leaves the rest to the plans (which then refuse it as before)."""
+    try:
+        for e in range(ctx.k):
+            ctx.rmin_table(e)
+        for e in range(ctx.k):
+            default_goal_radius(ctx, select_goal(ctx, e, None)[0])
+    except (ValueError, ArithmeticError):
+        return
+
+
 def plan_feed(part: Part, cell: Cell, start: Sequence[float], goal_edge: int | None = None,
               goal_radius: float | None = None, start_fence_angle: float = 0.0,
               progress: Callable[..., None] | None = None, check: bool = True) -> Plan:
@@ -1558,4 +1574,4 @@ __all__ = ["Candidate", "GEOMETRIC_REFUSALS", "POSE_ANGLE_TOL", "POSE_HEIGHT_TOL
            "default_goal_edge", "immobile_reason", "default_goal_radius", "detail_jogs", "edge_sequences", "jog_feasible_range",
            "jog_surely_infeasible",
            "max_jog_angle", "optimise_sequence", "plan_feed", "step_options", "step_prediction",
-           "plan_with_context", "select_goal", "start_state"]
+           "plan_with_context", "prepare_context", "select_goal", "start_state"]
