@@ -423,3 +423,42 @@ def test_drift_free_pretests_are_sound():
                 except P.PrimitiveInfeasible:
                     pass
     assert said_jog > 20 and said_step > 20
+
+
+def test_prepare_context_changes_no_plan():
+    """prepare_context only computes ahead what plans compute on first use (the push-radius tables, the blocking
+    edges, the default goals and radii): on seeded random parts in the default cell (its fence-friction range,
+    as the campaign's), the plans from seeded random starts with a prepared context are those of a cold one,
+    every per-part cache cleared before each."""
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+
+    def cold() -> None:
+        for cache in (P._RMIN_TABLES, S._GOAL_RADIUS, S._BLOCKING, S._CONTEXTS):
+            cache.clear()
+
+    rng = np.random.default_rng(31)
+    cell = default_cell()
+    for desc in random_parts(31, 2, kinds=("convex", "trapezoid")):
+        part = part_from_dict(desc)
+        ctx = P.FeedContext(part, cell)
+        starts = []
+        for _ in range(3):
+            e = int(rng.integers(ctx.k))
+            lo, hi = S._radius_bounds(ctx, e)
+            starts.append(ctx.pose(e, float(lo + rng.uniform(0.3, 0.9) * (hi - lo)), 0.0))
+        plans = {}
+        for prepared in (False, True):
+            cold()
+            ctx = P.FeedContext(part, cell)
+            if prepared:
+                S.prepare_context(ctx)
+                assert set(ctx._rmin_table) == set(range(ctx.k)) and S._GOAL_RADIUS   # it did prepare
+            out = []
+            for start in starts:
+                try:
+                    out.append(repr(S.plan_with_context(ctx, start)))
+                except S.PlanningError as exc:
+                    out.append(f"refused: {exc}")
+            plans[prepared] = out
+        assert plans[True] == plans[False]

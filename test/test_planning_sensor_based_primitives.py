@@ -399,7 +399,8 @@ def test_drift_gap_shortcuts_are_exercised_and_exact():
 
 def test_plain_float_drop_and_belt_margins_are_numpys():
     """The drop's angles (_drop_angles) are Segment.sample's, the one-angle belt range (_world_x_range) is
-    world_x's, and the landing with its sticking case inline is the per-step _slip_rate_w loop's: bit for bit."""
+    world_x's, and the landing (one _slip_rate_u per step, the fence's velocity taken once) is the per-step
+    _slip_rate_w loop's: bit for bit."""
     from onejoc_ros.planning.trajectory import Segment
     rng = np.random.default_rng(29)
     for ctx in _random_contexts(29, 4):

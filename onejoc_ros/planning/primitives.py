@@ -177,6 +177,9 @@ class FeedContext:
             u = (hull - e.foot) @ t
             h = e.distance - (hull - c) @ n
             self.fence_coords.append(np.stack([u, np.maximum(h, 0.0)], axis=1))
+        # the same per edge as its two columns (u, h), contiguous: the models take them apart on every call
+        self.fence_columns: list[tuple[np.ndarray, np.ndarray]] = [
+            (np.ascontiguousarray(uh[:, 0]), np.ascontiguousarray(uh[:, 1])) for uh in self.fence_coords]
         key = (part.hull.tobytes(), part.center_of_mass.tobytes(), cell.belt.speed, cell.fence.push_speed,
                cell.fence.length, cell.fence.angle_min, cell.fence.angle_max, cell.friction.fence)
         # the whole cell and the margins decide everything else cached per part and cell (blocking edges)
@@ -213,10 +216,9 @@ class FeedContext:
     def world_x(self, edge: int, radius: float, q) -> np.ndarray:
         """``world_hull(edge, radius, q)[..., 0]`` (the belt-frame x of the hull vertices), computed the same way
         without y and the stack (the belt margins need only x)."""
-        uh = self.fence_coords[edge]
+        u, h = self.fence_columns[edge]
         qa = np.asarray(q, dtype=float)
-        x = (radius + uh[:, 0]) * np.cos(qa)[..., None] - uh[:, 1] * np.sin(qa)[..., None]
-        return x[0] if x.ndim == 2 and np.ndim(q) == 0 else x
+        return (radius + u) * np.cos(qa)[..., None] - h * np.sin(qa)[..., None]     # (m,) for a float q
 
     def hull_rel(self) -> list:
         """``(hull - centre of mass).tolist()``, computed once (the catch and landing models index it per call)."""
@@ -615,7 +617,7 @@ def _drift_gap_xy(ctx: FeedContext, x: np.ndarray, y: np.ndarray, q: np.ndarray)
     lift-off hull: the drift moves y only)."""
     cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
     s = x * cq + y * sq
-    h = -x * sq + y * cq
+    h = y * cq - x * sq              # -x sq + y cq, the same number: one negation less
     s_lo, s_hi = float(s.min()), float(s.max())
     L = ctx.L
     if s_lo >= 0 and s_hi <= L:
@@ -745,10 +747,10 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     qs = np.array(_drop_angles(seg, ts_l))
     dy = ctx.v * (ts - tau)               # the belt's drift since lift-off (along -y)
     # world_hull at the three lift-off angles, x and y kept apart (the drift moves y only: x - 0 is x)
-    uh = ctx.fence_coords[e]
+    u, hv = ctx.fence_columns[e]
     q3 = np.array([q_lift, q1, q1 - delta])
     c3, s3 = np.cos(q3)[:, None], np.sin(q3)[:, None]
-    sv, hv = r + uh[:, 0], uh[:, 1]
+    sv = r + u
     x3 = sv * c3 - hv * s3
     y3 = sv * s3 + hv * c3
     allg = _drift_gap_xy(ctx, x3[:, None, :], y3[:, None, :] - dy[None, :, None], qs)
@@ -855,7 +857,12 @@ def _slip_rate_w(v: float, mu: float, c2: float, wx: float, wy: float, q: float,
                  ) -> tuple[float, float]:
     """``_landing_slip_rate`` on plain floats: w = (wx, wy) = (-r_y, r_x), c2 = c^2 (the time loops call it
     without building arrays)."""
-    ux, uy = v * math.sin(q), v * math.cos(q) + fence_speed
+    return _slip_rate_u(mu, c2, wx, wy, v * math.sin(q), v * math.cos(q) + fence_speed)
+
+
+def _slip_rate_u(mu: float, c2: float, wx: float, wy: float, ux: float, uy: float) -> tuple[float, float]:
+    """``_slip_rate_w`` with the fence's velocity relative to the belt, (ux, uy), given (the landing's is fixed
+    for its whole roll)."""
     # A^-1 = I - w w^T / (c^2 + |w|^2) (Sherman-Morrison); scalar arithmetic: this runs for every landing step
     wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
     fx, fy = ux - wu * wx, uy - wu * wy
@@ -923,13 +930,7 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
             rho = -half_pi - 0.5 * (phi_a + phi_b)
             cr, sr = math.cos(rho), math.sin(rho)
             wx, wy = -(sr * hx + cr * hy), cr * hx - sr * hy
-            # _slip_rate_w's sticking case inline (ux, uy are fixed at this q), the sliding one by the call
-            wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
-            fx, fy = ux - wu * wx, uy - wu * wy
-            if fy > 0 and abs(fx) <= mu * fy:
-                slip, omega = 0.0, (wx * fx + wy * fy) / c2
-            else:
-                slip, omega = _slip_rate_w(v, mu, c2, wx, wy, q, 0.0)
+            slip, omega = _slip_rate_u(mu, c2, wx, wy, ux, uy)      # (ux, uy) fixed at this q
             dphi = phi_b - phi_a
             # d phi / dt = -omega; a model turning the other way than the catch rule says: no slip (roll)
             if -omega * dphi > 1e-12:
