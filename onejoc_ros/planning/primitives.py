@@ -227,6 +227,16 @@ class FeedContext:
             rel = self._hull_rel = (self.hull - self.part.center_of_mass).tolist()
         return rel
 
+    def hull_edge_lists(self) -> tuple[list, list, list, list]:
+        """The radius structure's per hull edge normals, distances, s0 and s1 as lists of floats, computed once
+        (the catch's intermediate-edge test reads them per call)."""
+        lists = self.__dict__.get("_hull_edge_lists")
+        if lists is None:
+            rs = self.rs
+            lists = self._hull_edge_lists = (rs.normals.tolist(), rs.distances.tolist(), rs.s0.tolist(),
+                                             rs.s1.tolist())
+        return lists
+
     def fence_coords_list(self, edge: int) -> list:
         """``fence_coords[edge].tolist()``, cached (the scalar belt margins loop over it in plain floats)."""
         lists = self.__dict__.setdefault("_fence_coord_lists", {})
@@ -448,7 +458,8 @@ class FeedContext:
         worst = math.inf
         for sigma in self.shifts(q):
             u = -e.distance * math.tan(sigma)
-            worst = min(worst, u + m0 - self.com_offset / math.cos(sigma), m1 - u - self.com_offset / math.cos(sigma))
+            com = self.com_offset / math.cos(sigma)
+            worst = min(worst, u + m0 - com, m1 - u - com)
         return worst
 
     def slide_speed(self, q: float) -> float:
@@ -546,9 +557,12 @@ def _drop_angles(seg: Segment, ts: list) -> list:
     ha = 0.5 * a
     flat0 = ha * ta ** 2
     d = abs(q1 - q0)
+    t0 = seg.t0
+    # the clip to [0, T] acts only where some t - t0 leaves it (t - t0 is monotone in t: the extremes decide)
+    clip = not (min(ts) - t0 >= 0.0 and max(ts) - t0 <= T)
     out = []
     for t in ts:
-        tau = min(max(t - seg.t0, 0.0), T)
+        tau = min(max(t - t0, 0.0), T) if clip else t - t0
         if tau < ta:
             dist = ha * (tau * tau)
         elif tau <= T - ta:
@@ -1017,23 +1031,26 @@ def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: 
                           ) -> dict[str, float]:
     """Hull edges whose normals lie strictly between phi_c and the final normal land on the fence on the way;
     none of them may be able to hold the part at fence angle q (docs "Frictional catch")."""
-    rs = ctx.rs
+    normals, distances, s0, s1 = ctx.hull_edge_lists()
     lo, hi = sorted((phi_c, new_normal))
     worst = math.inf
+    shifts = None
     for i in range(ctx.m):
-        a = rs.normals[i]
+        a = normals[i]
         a = a + TWO_PI * math.ceil((lo - a) / TWO_PI)
         if not (lo < a < hi) or abs(a - new_normal) < 1e-9:
             continue
-        for sigma in ctx.shifts(q):      # every fence friction of the cell's range (its ends bound it)
-            u = -rs.distances[i] * math.tan(sigma)
+        if shifts is None:      # every fence friction of the cell's range (its ends bound it): tan, rho / cos
+            shifts = [(math.tan(sigma), ctx.com_offset / math.cos(sigma)) for sigma in ctx.shifts(q)]
+        for tan_s, com in shifts:
+            u = -distances[i] * tan_s
             # the balance point must lie outside [s0, s1] on the side the rotation continues to
             if new_normal > phi_c:
-                out = u - rs.s1[i]      # tips over endpoint 1 (contact direction keeps increasing)
+                out = u - s1[i]      # tips over endpoint 1 (contact direction keeps increasing)
             else:
-                out = rs.s0[i] - u
+                out = s0[i] - u
             # a centre of mass within rho moves u by at most rho / cos(sigma) (docs "Centre-of-mass margin")
-            worst = min(worst, out - ctx.com_offset / math.cos(sigma) - BALANCE_MARGIN)
+            worst = min(worst, out - com - BALANCE_MARGIN)
     return {f"{label}: no intermediate edge holds the part": worst} if math.isfinite(worst) else {}
 
 
