@@ -482,9 +482,26 @@ def _linspace(a: float, b: float, n: int) -> list[float]:
     return ys
 
 
+_INDICES: dict[int, np.ndarray] = {}     # 0.0, 1.0, ..., n - 1 as floats, per n
+
+
+def _linspace_array(a: float, b: float, n: int) -> np.ndarray:
+    """``np.array(_linspace(a, b, n))`` by array arithmetic: float(i) * step + a (or float(i) / div * delta + a)
+    for all i at once, the end set to b: each element the same product and sum, so the same numbers."""
+    idx = _INDICES.get(n)
+    if idx is None:
+        idx = _INDICES[n] = np.arange(n, dtype=float)
+    div = n - 1
+    delta = b - a
+    step = delta / div
+    ys = idx / div * delta + a if step == 0 else idx * step + a
+    ys[-1] = b
+    return ys
+
+
 def _sweep(q_a: float, q_b: float, step: float = PUSH_SAMPLE_STEP) -> np.ndarray:
     n = max(2, int(math.ceil(abs(q_b - q_a) / step)) + 1)
-    return np.array(_linspace(float(q_a), float(q_b), n))
+    return _linspace_array(float(q_a), float(q_b), n)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -521,8 +538,7 @@ def stable_push(ctx: FeedContext, state: RestState, q_to: float, label: str = "p
     if q_to < q_a - 1e-12:
         raise PrimitiveInfeasible(f"a stable push turns the fence counter-clockwise; {q_a:.4f} -> {q_to:.4f}")
     e, r, w = state.edge, state.radius, ctx.w_push
-    margins: dict[str, float] = {}
-    margins.update(_angle_margins(ctx, q_to, f"{label} angle"))
+    margins = _angle_margins(ctx, q_to, f"{label} angle")
     needed = ctx.push_radius_needed(e, q_a, q_to) if q_to > q_a else 0.0
     margins[f"{label}: radius >= minimum stable-push radius"] = r - needed if math.isfinite(needed) else -1.0
     m0, m1 = ctx.margins_of(e)
