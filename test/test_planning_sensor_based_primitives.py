@@ -398,9 +398,9 @@ def test_drift_gap_shortcuts_are_exercised_and_exact():
 
 
 def test_plain_float_drop_and_belt_margins_are_numpys():
-    """The drop's angles (_drop_angles) are Segment.sample's, the one-angle belt range (_world_x_range) is
-    world_x's, and the landing (one _slip_rate_u per step, the fence's velocity taken once) is the per-step
-    _slip_rate_w loop's: bit for bit."""
+    """The drop's angles (_drop_angles) are Segment.sample's, _linspace_array is _linspace, the one-angle belt
+    range (_world_x_range) is world_x's, and the landing (one _slip_rate_u per step, the fence's velocity taken
+    once) is the per-step _slip_rate_w loop's: bit for bit."""
     from onejoc_ros.planning.trajectory import Segment
     rng = np.random.default_rng(29)
     for ctx in _random_contexts(29, 4):
@@ -411,6 +411,7 @@ def test_plain_float_drop_and_belt_margins_are_numpys():
             seg = P._drop_segment(ctx, q1, q2)
             ts = P._linspace(float(rng.uniform(0, 0.3 * seg.t1)), seg.t1 * float(rng.uniform(0.9, 1.1)), 28)
             assert P._drop_angles(seg, ts) == seg.sample(np.array(ts))[0].tolist()
+            assert P._linspace_array(ts[0], ts[-1], 28).tolist() == ts        # a push's sweep
             e, r, q = int(rng.integers(ctx.k)), float(rng.uniform(0.0, 0.3)), float(rng.uniform(-1.5, 1.5))
             xs = ctx.world_x(e, r, q)
             assert P._world_x_range(ctx, e, r, q) == (float(xs.min()), float(xs.max()))

@@ -124,6 +124,17 @@ class Prediction:
         return [f"{k} ({v:.4g})" for k, v in self.margins.items() if v < -tol]
 
 
+def _interpolate(qs: list[float], vals: list[float], q: float) -> float:
+    """A push-radius table (grid ``qs``, values ``vals``) at fence angle q, linear between the nodes (the ends
+    extended); inf where either node of the interval is."""
+    i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
+    a, b = vals[i], vals[i + 1]
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    f = (q - qs[i]) / (qs[i + 1] - qs[i])
+    return float(a + f * (b - a))
+
+
 class FeedContext:
     """Part, cell and cached mechanics for the sensor-based models."""
 
@@ -185,6 +196,7 @@ class FeedContext:
         # the whole cell and the margins decide everything else cached per part and cell (blocking edges)
         self.cache_key = (key, repr(cell), catch_margin)
         self._rmin_table: dict[int, tuple[np.ndarray, np.ndarray]] = _RMIN_TABLES.setdefault(key, {})
+        self._rmin_lists: dict[int, tuple[list[float], list[float]]] = {}    # the same as lists (_table_lists)
         if len(_RMIN_TABLES) > 64:   # bounded: drop the oldest part/cell
             _RMIN_TABLES.pop(next(iter(_RMIN_TABLES)))
         self.m = m
@@ -358,37 +370,24 @@ class FeedContext:
         qs, vals = self._table(edge)
         return np.stack([qs, vals])
 
-    def _grid(self, edge: int) -> list[float]:
-        """The table's fence-angle grid as a list (bisect on it: no numpy call per lookup)."""
-        grid = self.__dict__.setdefault("_grid_lists", {}).get(edge)
-        if grid is None:
-            grid = self._grid_lists[edge] = [float(v) for v in self._table(edge)[0]]
-        return grid
-
-    def _values(self, edge: int) -> list[float]:
-        """The table's minimum radii as a list of floats (``_node`` without the array lookups)."""
-        vals = self.__dict__.setdefault("_value_lists", {}).get(edge)
-        if vals is None:
-            vals = self._value_lists[edge] = [float(v) for v in self._table(edge)[1]]
-        return vals
+    def _table_lists(self, edge: int) -> tuple[list[float], list[float]]:
+        """The table's fence-angle grid and minimum radii as lists of floats (bisect on the grid, no numpy call
+        per lookup), one dict lookup per call (every push asks for them)."""
+        lists = self._rmin_lists.get(edge)
+        if lists is None:
+            qs, vals = self._table(edge)
+            lists = self._rmin_lists[edge] = ([float(v) for v in qs], [float(v) for v in vals])
+        return lists
 
     def r_min(self, edge: int, q: float = 0.0) -> float:
         """Minimum stable-push radius at fence angle q, linear between the grid nodes."""
-        qs = self._grid(edge)
-        i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
-        vals = self._values(edge)
-        a, b = vals[i], vals[i + 1]
-        if not (math.isfinite(a) and math.isfinite(b)):
-            return math.inf
-        f = (q - qs[i]) / (qs[i + 1] - qs[i])
-        return float(a + f * (b - a))
+        return _interpolate(*self._table_lists(edge), q)
 
     def push_radius_needed(self, edge: int, q_a: float, q_b: float) -> float:
         """Largest minimum radius over the sweep q_a -> q_b (grid nodes inside and both ends)."""
-        qs = self._grid(edge)
+        qs, vals = self._table_lists(edge)
         lo, hi = min(q_a, q_b), max(q_a, q_b)
-        need = max(self.r_min(edge, lo), self.r_min(edge, hi))
-        vals = self._values(edge)
+        need = max(_interpolate(qs, vals, lo), _interpolate(qs, vals, hi))
         for i in range(bisect.bisect_right(qs, lo), bisect.bisect_left(qs, hi)):   # lo < qs[i] < hi
             need = max(need, vals[i])
         return float(need)
