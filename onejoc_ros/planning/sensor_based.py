@@ -1324,14 +1324,15 @@ def prepare_context(ctx: FeedContext) -> None:
     stable-push radius tables of every edge, the blocking edges, the goal chosen from every start edge without
     a goal and its default radius. Each is a fixed function of part and cell, cached on the context or per part
     and cell, so the plans are the same with or without this; a worker calls it before its feeds
-    (``onejoc-campaign``), so that its feeds' CPU time is their own and forked workers share the tables. A
-    part or cell the planner refuses leaves the rest to the plans (which then refuse it as before)."""
+    (``onejoc-campaign``), so that its feeds' CPU time is their own and forked workers share the tables. Only
+    a warm-up: what it cannot compute (a part or cell the planner refuses) is left to the plans, which then
+    refuse as they would have."""
     try:
         for e in range(ctx.k):
             ctx.rmin_table(e)
         for e in range(ctx.k):
             default_goal_radius(ctx, select_goal(ctx, e, None)[0])
-    except (ValueError, ArithmeticError):
+    except Exception:       # noqa: BLE001 - never an error of its own: a plan meets the same one, or none
         return
 
 
