@@ -124,6 +124,17 @@ class Prediction:
         return [f"{k} ({v:.4g})" for k, v in self.margins.items() if v < -tol]
 
 
+def _interpolate(qs: list[float], vals: list[float], q: float) -> float:
+    """A push-radius table (grid ``qs``, values ``vals``) at fence angle q, linear between the nodes (the ends
+    extended); inf where either node of the interval is."""
+    i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
+    a, b = vals[i], vals[i + 1]
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    f = (q - qs[i]) / (qs[i + 1] - qs[i])
+    return float(a + f * (b - a))
+
+
 class FeedContext:
     """Part, cell and cached mechanics for the sensor-based models."""
 
@@ -177,11 +188,15 @@ class FeedContext:
             u = (hull - e.foot) @ t
             h = e.distance - (hull - c) @ n
             self.fence_coords.append(np.stack([u, np.maximum(h, 0.0)], axis=1))
+        # the same per edge as its two columns (u, h), contiguous: the models take them apart on every call
+        self.fence_columns: list[tuple[np.ndarray, np.ndarray]] = [
+            (np.ascontiguousarray(uh[:, 0]), np.ascontiguousarray(uh[:, 1])) for uh in self.fence_coords]
         key = (part.hull.tobytes(), part.center_of_mass.tobytes(), cell.belt.speed, cell.fence.push_speed,
                cell.fence.length, cell.fence.angle_min, cell.fence.angle_max, cell.friction.fence)
         # the whole cell and the margins decide everything else cached per part and cell (blocking edges)
         self.cache_key = (key, repr(cell), catch_margin)
         self._rmin_table: dict[int, tuple[np.ndarray, np.ndarray]] = _RMIN_TABLES.setdefault(key, {})
+        self._rmin_lists: dict[int, tuple[list[float], list[float]]] = {}    # the same as lists (_table_lists)
         if len(_RMIN_TABLES) > 64:   # bounded: drop the oldest part/cell
             _RMIN_TABLES.pop(next(iter(_RMIN_TABLES)))
         self.m = m
@@ -213,10 +228,9 @@ class FeedContext:
     def world_x(self, edge: int, radius: float, q) -> np.ndarray:
         """``world_hull(edge, radius, q)[..., 0]`` (the belt-frame x of the hull vertices), computed the same way
         without y and the stack (the belt margins need only x)."""
-        uh = self.fence_coords[edge]
+        u, h = self.fence_columns[edge]
         qa = np.asarray(q, dtype=float)
-        x = (radius + uh[:, 0]) * np.cos(qa)[..., None] - uh[:, 1] * np.sin(qa)[..., None]
-        return x[0] if x.ndim == 2 and np.ndim(q) == 0 else x
+        return (radius + u) * np.cos(qa)[..., None] - h * np.sin(qa)[..., None]     # (m,) for a float q
 
     def hull_rel(self) -> list:
         """``(hull - centre of mass).tolist()``, computed once (the catch and landing models index it per call)."""
@@ -224,6 +238,16 @@ class FeedContext:
         if rel is None:
             rel = self._hull_rel = (self.hull - self.part.center_of_mass).tolist()
         return rel
+
+    def hull_edge_lists(self) -> tuple[list, list, list, list]:
+        """The radius structure's per hull edge normals, distances, s0 and s1 as lists of floats, computed once
+        (the catch's intermediate-edge test reads them per call)."""
+        lists = self.__dict__.get("_hull_edge_lists")
+        if lists is None:
+            rs = self.rs
+            lists = self._hull_edge_lists = (rs.normals.tolist(), rs.distances.tolist(), rs.s0.tolist(),
+                                             rs.s1.tolist())
+        return lists
 
     def fence_coords_list(self, edge: int) -> list:
         """``fence_coords[edge].tolist()``, cached (the scalar belt margins loop over it in plain floats)."""
@@ -346,37 +370,24 @@ class FeedContext:
         qs, vals = self._table(edge)
         return np.stack([qs, vals])
 
-    def _grid(self, edge: int) -> list[float]:
-        """The table's fence-angle grid as a list (bisect on it: no numpy call per lookup)."""
-        grid = self.__dict__.setdefault("_grid_lists", {}).get(edge)
-        if grid is None:
-            grid = self._grid_lists[edge] = [float(v) for v in self._table(edge)[0]]
-        return grid
-
-    def _values(self, edge: int) -> list[float]:
-        """The table's minimum radii as a list of floats (``_node`` without the array lookups)."""
-        vals = self.__dict__.setdefault("_value_lists", {}).get(edge)
-        if vals is None:
-            vals = self._value_lists[edge] = [float(v) for v in self._table(edge)[1]]
-        return vals
+    def _table_lists(self, edge: int) -> tuple[list[float], list[float]]:
+        """The table's fence-angle grid and minimum radii as lists of floats (bisect on the grid, no numpy call
+        per lookup), one dict lookup per call (every push asks for them)."""
+        lists = self._rmin_lists.get(edge)
+        if lists is None:
+            qs, vals = self._table(edge)
+            lists = self._rmin_lists[edge] = ([float(v) for v in qs], [float(v) for v in vals])
+        return lists
 
     def r_min(self, edge: int, q: float = 0.0) -> float:
         """Minimum stable-push radius at fence angle q, linear between the grid nodes."""
-        qs = self._grid(edge)
-        i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
-        vals = self._values(edge)
-        a, b = vals[i], vals[i + 1]
-        if not (math.isfinite(a) and math.isfinite(b)):
-            return math.inf
-        f = (q - qs[i]) / (qs[i + 1] - qs[i])
-        return float(a + f * (b - a))
+        return _interpolate(*self._table_lists(edge), q)
 
     def push_radius_needed(self, edge: int, q_a: float, q_b: float) -> float:
         """Largest minimum radius over the sweep q_a -> q_b (grid nodes inside and both ends)."""
-        qs = self._grid(edge)
+        qs, vals = self._table_lists(edge)
         lo, hi = min(q_a, q_b), max(q_a, q_b)
-        need = max(self.r_min(edge, lo), self.r_min(edge, hi))
-        vals = self._values(edge)
+        need = max(_interpolate(qs, vals, lo), _interpolate(qs, vals, hi))
         for i in range(bisect.bisect_right(qs, lo), bisect.bisect_left(qs, hi)):   # lo < qs[i] < hi
             need = max(need, vals[i])
         return float(need)
@@ -429,7 +440,7 @@ class FeedContext:
     def shifts(self, q: float) -> tuple[float, ...]:
         """The catch shifts sigma = clamp(q, -atan mu, atan mu) for the nominal fence friction and both ends of
         its range (``friction.fence_range``; only the nominal one when the range is 0)."""
-        return tuple(min(max(q, -a), a) for a in self.friction_angles)
+        return tuple([min(max(q, -a), a) for a in self.friction_angles])
 
     def balance_margin(self, edge: int, q: float) -> float:
         """How far (m) the balance point lies inside the edge when the part rests on a fence at angle q.
@@ -446,7 +457,8 @@ class FeedContext:
         worst = math.inf
         for sigma in self.shifts(q):
             u = -e.distance * math.tan(sigma)
-            worst = min(worst, u + m0 - self.com_offset / math.cos(sigma), m1 - u - self.com_offset / math.cos(sigma))
+            com = self.com_offset / math.cos(sigma)
+            worst = min(worst, u + m0 - com, m1 - u - com)
         return worst
 
     def slide_speed(self, q: float) -> float:
@@ -469,9 +481,26 @@ def _linspace(a: float, b: float, n: int) -> list[float]:
     return ys
 
 
+_INDICES: dict[int, np.ndarray] = {}     # 0.0, 1.0, ..., n - 1 as floats, per n
+
+
+def _linspace_array(a: float, b: float, n: int) -> np.ndarray:
+    """``np.array(_linspace(a, b, n))`` by array arithmetic: float(i) * step + a (or float(i) / div * delta + a)
+    for all i at once, the end set to b: each element the same product and sum, so the same numbers."""
+    idx = _INDICES.get(n)
+    if idx is None:
+        idx = _INDICES[n] = np.arange(n, dtype=float)
+    div = n - 1
+    delta = b - a
+    step = delta / div
+    ys = idx / div * delta + a if step == 0 else idx * step + a
+    ys[-1] = b
+    return ys
+
+
 def _sweep(q_a: float, q_b: float, step: float = PUSH_SAMPLE_STEP) -> np.ndarray:
     n = max(2, int(math.ceil(abs(q_b - q_a) / step)) + 1)
-    return np.array(_linspace(float(q_a), float(q_b), n))
+    return _linspace_array(float(q_a), float(q_b), n)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -508,8 +537,7 @@ def stable_push(ctx: FeedContext, state: RestState, q_to: float, label: str = "p
     if q_to < q_a - 1e-12:
         raise PrimitiveInfeasible(f"a stable push turns the fence counter-clockwise; {q_a:.4f} -> {q_to:.4f}")
     e, r, w = state.edge, state.radius, ctx.w_push
-    margins: dict[str, float] = {}
-    margins.update(_angle_margins(ctx, q_to, f"{label} angle"))
+    margins = _angle_margins(ctx, q_to, f"{label} angle")
     needed = ctx.push_radius_needed(e, q_a, q_to) if q_to > q_a else 0.0
     margins[f"{label}: radius >= minimum stable-push radius"] = r - needed if math.isfinite(needed) else -1.0
     m0, m1 = ctx.margins_of(e)
@@ -544,9 +572,12 @@ def _drop_angles(seg: Segment, ts: list) -> list:
     ha = 0.5 * a
     flat0 = ha * ta ** 2
     d = abs(q1 - q0)
+    t0 = seg.t0
+    # the clip to [0, T] acts only where some t - t0 leaves it (t - t0 is monotone in t: the extremes decide)
+    clip = not (min(ts) - t0 >= 0.0 and max(ts) - t0 <= T)
     out = []
     for t in ts:
-        tau = min(max(t - seg.t0, 0.0), T)
+        tau = min(max(t - t0, 0.0), T) if clip else t - t0
         if tau < ta:
             dist = ha * (tau * tau)
         elif tau <= T - ta:
@@ -615,7 +646,7 @@ def _drift_gap_xy(ctx: FeedContext, x: np.ndarray, y: np.ndarray, q: np.ndarray)
     lift-off hull: the drift moves y only)."""
     cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
     s = x * cq + y * sq
-    h = -x * sq + y * cq
+    h = y * cq - x * sq              # -x sq + y cq, the same number: one negation less
     s_lo, s_hi = float(s.min()), float(s.max())
     L = ctx.L
     if s_lo >= 0 and s_hi <= L:
@@ -745,10 +776,10 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     qs = np.array(_drop_angles(seg, ts_l))
     dy = ctx.v * (ts - tau)               # the belt's drift since lift-off (along -y)
     # world_hull at the three lift-off angles, x and y kept apart (the drift moves y only: x - 0 is x)
-    uh = ctx.fence_coords[e]
+    u, hv = ctx.fence_columns[e]
     q3 = np.array([q_lift, q1, q1 - delta])
     c3, s3 = np.cos(q3)[:, None], np.sin(q3)[:, None]
-    sv, hv = r + uh[:, 0], uh[:, 1]
+    sv = r + u
     x3 = sv * c3 - hv * s3
     y3 = sv * s3 + hv * c3
     allg = _drift_gap_xy(ctx, x3[:, None, :], y3[:, None, :] - dy[None, :, None], qs)
@@ -757,7 +788,7 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     if math.isnan(min_gap) or min_gap == -math.inf:
         finite = np.isfinite(moving)
         min_gap = float(moving[finite].min()) if finite.any() else math.inf
-    final_gap = float(np.min(allg[:, -1]))
+    final_gap = float(allg[:, -1].min())
     margins[f"{label}: fence clear of the drifting part"] = min_gap
     margins[f"{label}: clearance when the fence stops"] = final_gap - ctx.clearance
     hull_stop = list(zip(x3[0].tolist(), (y3[0] - dy[-1]).tolist()))     # the modelled hull when the fence stops
@@ -855,7 +886,12 @@ def _slip_rate_w(v: float, mu: float, c2: float, wx: float, wy: float, q: float,
                  ) -> tuple[float, float]:
     """``_landing_slip_rate`` on plain floats: w = (wx, wy) = (-r_y, r_x), c2 = c^2 (the time loops call it
     without building arrays)."""
-    ux, uy = v * math.sin(q), v * math.cos(q) + fence_speed
+    return _slip_rate_u(mu, c2, wx, wy, v * math.sin(q), v * math.cos(q) + fence_speed)
+
+
+def _slip_rate_u(mu: float, c2: float, wx: float, wy: float, ux: float, uy: float) -> tuple[float, float]:
+    """``_slip_rate_w`` with the fence's velocity relative to the belt, (ux, uy), given (the landing's is fixed
+    for its whole roll)."""
     # A^-1 = I - w w^T / (c^2 + |w|^2) (Sherman-Morrison); scalar arithmetic: this runs for every landing step
     wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
     fx, fy = ux - wu * wx, uy - wu * wy
@@ -923,13 +959,7 @@ def _landing_radius(ctx: FeedContext, j: int, s_v: float, phi_c: float, new_edge
             rho = -half_pi - 0.5 * (phi_a + phi_b)
             cr, sr = math.cos(rho), math.sin(rho)
             wx, wy = -(sr * hx + cr * hy), cr * hx - sr * hy
-            # _slip_rate_w's sticking case inline (ux, uy are fixed at this q), the sliding one by the call
-            wu = (wx * ux + wy * uy) / (c2 + wx * wx + wy * wy)
-            fx, fy = ux - wu * wx, uy - wu * wy
-            if fy > 0 and abs(fx) <= mu * fy:
-                slip, omega = 0.0, (wx * fx + wy * fy) / c2
-            else:
-                slip, omega = _slip_rate_w(v, mu, c2, wx, wy, q, 0.0)
+            slip, omega = _slip_rate_u(mu, c2, wx, wy, ux, uy)      # (ux, uy) fixed at this q
             dphi = phi_b - phi_a
             # d phi / dt = -omega; a model turning the other way than the catch rule says: no slip (roll)
             if -omega * dphi > 1e-12:
@@ -1016,32 +1046,37 @@ def _intermediate_margins(ctx: FeedContext, phi_c: float, new_normal: float, q: 
                           ) -> dict[str, float]:
     """Hull edges whose normals lie strictly between phi_c and the final normal land on the fence on the way;
     none of them may be able to hold the part at fence angle q (docs "Frictional catch")."""
-    rs = ctx.rs
+    normals, distances, s0, s1 = ctx.hull_edge_lists()
     lo, hi = sorted((phi_c, new_normal))
     worst = math.inf
+    shifts = None
     for i in range(ctx.m):
-        a = rs.normals[i]
+        a = normals[i]
         a = a + TWO_PI * math.ceil((lo - a) / TWO_PI)
         if not (lo < a < hi) or abs(a - new_normal) < 1e-9:
             continue
-        for sigma in ctx.shifts(q):      # every fence friction of the cell's range (its ends bound it)
-            u = -rs.distances[i] * math.tan(sigma)
+        if shifts is None:      # every fence friction of the cell's range (its ends bound it): tan, rho / cos
+            shifts = [(math.tan(sigma), ctx.com_offset / math.cos(sigma)) for sigma in ctx.shifts(q)]
+        for tan_s, com in shifts:
+            u = -distances[i] * tan_s
             # the balance point must lie outside [s0, s1] on the side the rotation continues to
             if new_normal > phi_c:
-                out = u - rs.s1[i]      # tips over endpoint 1 (contact direction keeps increasing)
+                out = u - s1[i]      # tips over endpoint 1 (contact direction keeps increasing)
             else:
-                out = rs.s0[i] - u
+                out = s0[i] - u
             # a centre of mass within rho moves u by at most rho / cos(sigma) (docs "Centre-of-mass margin")
-            worst = min(worst, out - ctx.com_offset / math.cos(sigma) - BALANCE_MARGIN)
+            worst = min(worst, out - com - BALANCE_MARGIN)
     return {f"{label}: no intermediate edge holds the part": worst} if math.isfinite(worst) else {}
 
 
 def _chain(type_: str, params: dict[str, float], before: RestState, parts: list[Prediction],
            extra: Mapping[str, float] | None = None) -> Prediction:
-    margins: dict[str, float] = {}
-    for p in parts:
+    # the least of each margin over the parts (min(v, inf) is v: the first part's margins as they are)
+    margins = dict(parts[0].margins)
+    for p in parts[1:]:
         for k, v in p.margins.items():
-            margins[k] = min(v, margins.get(k, math.inf))
+            old = margins.get(k)
+            margins[k] = v if old is None else min(v, old)
     return Prediction(type_, params, before, parts[-1].after, sum(p.duration for p in parts),
                       tuple(m for p in parts for m in p.motions), margins,
                       tuple(c for p in parts for c in p.catches), dict(extra or {}))
