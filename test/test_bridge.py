@@ -165,14 +165,14 @@ def test_spawned_part_drifts_with_the_belt_breaks_the_barrier_and_lands_on_the_f
     assert max(m.y for m in last) - min(m.y for m in last) < 1e-4
     reply = probe.call(probe.reset, Trigger.Request(), "sim/reset")
     assert reply.success and "removed 1 part" in reply.message
-    # no more ground truth once the belt is empty: the clock runs on and the newest truth stamp stays put. (Not a
-    # count of messages since the reply: under load, messages published before the reset still arrive after it.)
-    def newest_truth() -> float:
-        return max(time_to_seconds(m.header.stamp) for m in probe.data["truth"])
-    wait_for(lambda: probe.sim_time() > newest_truth() + 0.5, TIMEOUT, "the clock to run on past the ground truth")
-    stopped_at = newest_truth()
-    wait_for(lambda: probe.sim_time() > stopped_at + 1.5, TIMEOUT, "another second of sim time")
-    assert newest_truth() == stopped_at
+    # no more ground truth once the belt is empty: over the next 2 s of simulated time nothing is stamped later
+    # than just after the reset. (Not a count of messages since the reply, nor the newest stamp staying put once
+    # the clock has run past it: under load, truth published before the reset still arrives after the reply, and
+    # after clock messages stamped later than itself, seen in CI.)
+    t_reset = probe.sim_time()         # the bridge's reset was at about this time: its clock at the reply
+    wait_for(lambda: probe.sim_time() > t_reset + 2.0, TIMEOUT, "2 s of sim time after the reset")
+    newest = max(time_to_seconds(m.header.stamp) for m in probe.data["truth"])
+    assert newest < t_reset + 0.5, f"ground truth stamped {newest - t_reset:.2f} s after the reset"
 
 
 def test_fence_follows_the_sim_goal_channel(bridge):
