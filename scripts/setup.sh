@@ -105,6 +105,20 @@ if [[ ! -x "$VENV/bin/python" ]] || ! grep -Eq '^version(_info)? *= *3\.11\.' "$
 fi
 PY="$VENV/bin/python"
 PIP=("$PY" -m pip --disable-pip-version-check --no-input)
+# The wheels go in with uv (PyPI's `uv`, pinned in constraints.txt, installed into the venv by pip): it fetches
+# and unpacks the ~240 pinned wheels in parallel, 10-11 s against 61 s for pip on this machine (README, "Set-up").
+# Copies, not hard links, so the venv never shares files with uv's cache. Where no uv wheel installs (a
+# platform it has none for), pip does it all, as before.
+INSTALL=("${PIP[@]}" install)
+uv_for_wheels() {
+  local pin
+  pin="$(grep -E '^uv==' "$ROOT/constraints.txt" || true)"
+  if [[ -n $pin ]] && "${PIP[@]}" install -q "$pin" >>"$STEP_LOG" 2>&1 && [[ -x "$VENV/bin/uv" ]]; then
+    INSTALL=("$VENV/bin/uv" pip install --python "$PY" --link-mode copy)
+  else
+    echo "setup.sh: step 'wheels': uv did not install ($pin); installing with pip" >&2
+  fi
+}
 
 # ---------------------------------------------------------------------------------------------------
 STEP="wheels-stamp"
@@ -112,7 +126,8 @@ REQ_HASH="$(hash_of "$ROOT/requirements.txt" "$ROOT/constraints.txt")"
 if ! stamp_ok wheels "$REQ_HASH"; then
   if [[ $RELOCK == 1 ]]; then
     step wheels "installing requirements.txt unconstrained (relock)"
-    run "${PIP[@]}" install -r "$ROOT/requirements.txt"
+    uv_for_wheels
+    run "${INSTALL[@]}" -r "$ROOT/requirements.txt" uv
     step relock "rewriting constraints.txt"
     {
       echo "# Full lock of the environment made by scripts/setup.sh (generated: scripts/setup.sh --relock)."
@@ -133,7 +148,8 @@ EOF
     REQ_HASH="$(hash_of "$ROOT/requirements.txt" "$ROOT/constraints.txt")"
   else
     step wheels "installing the pinned wheels of requirements.txt (constraints.txt)"
-    run "${PIP[@]}" install -r "$ROOT/requirements.txt" -c "$ROOT/constraints.txt"
+    uv_for_wheels
+    run "${INSTALL[@]}" -r "$ROOT/requirements.txt" -c "$ROOT/constraints.txt"
   fi
   STEP="wheels-check"
   run "$PY" -c 'import rclpy, rosidl_adapter, catkin_pkg, numpy, domain_coordinator' \
