@@ -308,11 +308,37 @@ def test_a_part_that_never_settles_after_a_primitive_times_out():
     assert result.outcome == TIMED_OUT and result.code is Reason.TIMEOUT_SETTLE
 
 
-def test_the_per_part_time_can_run_out_while_a_plan_runs():
-    r = _slow_push_rig(speed=0.1)
+def test_a_plan_that_cannot_end_within_the_part_s_time_is_not_started():
+    r = _slow_push_rig(speed=0.1)                       # 14 s of motion
     result = r.run(FeedGoal(part_count=1, timeout=3.0))
-    assert result.outcome == TIMED_OUT and result.code is Reason.TIMEOUT_RUNNING
-    assert r.commands[-1][2] > 0.05                     # it was moving: braked at the acceleration limit to rest
+    assert result.outcome == TIMED_OUT and result.code is Reason.NO_TIME, result.reason
+    assert "it takes 14.0 s" in result.reason and "per-part timeout" in result.reason
+    assert [(a.kind, a.code) for a in result.attempts] == [("plan", "no_time")]
+    assert max(abs(c[1]) for c in r.commands) < 1e-9    # the fence never moved
+    # sensorless: the plan is known before the part; refused at its arrival, before the fence moves
+    r = rig(mode="sensorless")
+    r.arrivals.append(0.5)
+    result = r.run(FeedGoal(mode="sensorless", part_count=1, timeout=1.0))
+    assert result.code is Reason.NO_TIME and "no time for the sensorless plan" in result.reason, result.reason
+    assert max((abs(c[1]) for c in r.commands), default=0.0) < 1e-9
+
+
+def test_the_per_part_time_can_run_out_while_a_plan_runs():
+    """A plan that fits when it starts, with less slack than the hold after its catch takes (the part must be seen
+    at rest): the part's time runs out in the push after it, which brakes at the acceleration limit."""
+    plan = make_plan([turn(0, 0, 0.1), push(1.2, 0, 0.1, speed=0.3)])
+    motions = plan_trajectory(plan, CELL).duration
+    probe = rig()
+    probe.plans.append(plan)
+    probe.pose_fn = lambda t: resting_pose(0, 0.1)
+    assert probe.run(FeedGoal(part_count=1, timeout=60.0)).success
+    started = next(t for t, q, w in probe.commands if abs(w) > 0)
+    r = rig()
+    r.plans.append(plan)
+    r.pose_fn = lambda t: resting_pose(0, 0.1)
+    result = r.run(FeedGoal(part_count=1, timeout=started + motions + 0.02))
+    assert result.outcome == TIMED_OUT and result.code is Reason.TIMEOUT_RUNNING, result.reason
+    assert r.commands[-1][2] != 0.0                     # it was moving: braked at the acceleration limit to rest
     assert r.core.setpoint(r.t + 0.05)[1] == 0.0
 
 

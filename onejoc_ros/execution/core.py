@@ -79,7 +79,7 @@ class Reason(str, Enum):
     OFF_PLAN = "off_plan"                        # still off the plan after max_replans replans
     OFF_GOAL = "off_goal"                        # the plan ended off the goal, still after recovery_attempts
     LEFT_FENCE = "left_fence"                    # the part left the fence (beyond its end, or no longer seen)
-    NO_TIME = "no_time"                          # a replan or recovery would not finish within the part's time
+    NO_TIME = "no_time"                          # a plan (first, replan, recovery) would not end within the part's time
     FENCE_NOT_FOLLOWING = "fence_not_following"  # the measured fence left the commanded band (fault, e-stop, jam)
     TIMEOUT_PART = "timeout_part"                # no part came (no settled pose resting on an edge, no arrival)
     TIMEOUT_SETTLE = "timeout_settle"            # the part did not settle after a primitive / for a replan
@@ -838,6 +838,16 @@ class FeedCore:
         return self._sensorless_plans[key]
 
     # -- running a plan ------------------------------------------------------------------------------------------
+    def _check_plan_fits(self, plan: Plan, start: float, deadline: float, what: str) -> None:
+        """NO_TIME for a plan whose motions alone, started at ``start``, end after the part's deadline: it is not
+        started (nothing moves for a plan that cannot finish), and the reason says by how much the part's time
+        (the goal's ``timeout``) is short."""
+        needed = self._plan_duration(plan)
+        if start + needed > deadline:
+            raise FeedFailure(TIMED_OUT, f"{what}: it takes {needed:.1f} s, {max(0.0, deadline - start):.1f} s "
+                              "of the part's time are left (a longer per-part timeout would let it run)",
+                              Reason.NO_TIME)
+
     def _plan_duration(self, plan: Plan) -> float:
         return trajectory_from_motions(plan.motions, 0.0, self.cell.fence.max_speed,
                                        self.cell.fence.max_acceleration).duration
@@ -1053,8 +1063,14 @@ class FeedCore:
                 self._end_attempt(attempt, "passed", why)
                 yield from self._let_pass(index, deadline, why, PASS_NEXT_PART)
                 return None
-            self._current_plan = self._with_feed_goal(plan)
             attempt.primitives = tuple(p.type for p in plan.primitives)
+            try:
+                self._check_plan_fits(plan, self.now, deadline, f"part {index}: no time for "
+                                      + (f"{attempt.kind} {replans}" if replans else "its plan"))
+            except FeedFailure as failure:
+                self._end_attempt(attempt, failure.code.value, failure.reason)
+                raise
+            self._current_plan = self._with_feed_goal(plan)
             attempt.t_start = self.now
             feedback.primitive_count = len(plan.primitives)
             feedback.replans = replans
@@ -1179,11 +1195,6 @@ class FeedCore:
             plan = replace(plan, notes=plan.notes + (
                 f"a step toward the goal: the goal radius {radius:.4f} m was not reachable from "
                 f"({pose.x:.4f}, {pose.y:.4f}, {pose.theta:.3f}): {failure.reason}",))
-        needed = self._plan_duration(plan)
-        if self.now + needed > deadline:
-            raise FeedFailure(TIMED_OUT, f"part {index}: no time for {kind} {replans}: its plan takes "
-                              f"{needed:.1f} s, {max(0.0, deadline - self.now):.1f} s of the part's time are left",
-                              Reason.NO_TIME)
         return plan, part, pose
 
     def fence_span(self) -> tuple[float, float]:
@@ -1395,12 +1406,19 @@ class FeedCore:
         start = max(self._open_loop_start(arrival), self.now)
         self._log(f"part {index}: " + ("at rest on the fence" if start_now else f"arrival at {arrival:.3f} s")
                   + f"; {kind} plan starts at {start:.3f} s")
-        self.phase = "waiting for the part to reach the fence"
-        yield from self._sleep_until(start, deadline, "waiting for the part to reach the fence", Reason.TIMEOUT_PART)
         # no pose sensor: the plan runs open loop and nothing can see whether it ended off the goal (no recovery)
         fallback = self.running_mode == "sensor_based"
         attempt = Attempt(index, "fallback" if fallback else "plan", (math.nan, math.nan, math.nan),
                           tuple(p.type for p in plan.primitives), t_start=self.now)
+        try:
+            self._check_plan_fits(plan, start, deadline, f"part {index}: no time for the {kind} plan")
+        except FeedFailure as failure:
+            self.attempts.append(attempt)
+            self._end_attempt(attempt, failure.code.value, failure.reason)
+            raise
+        self.phase = "waiting for the part to reach the fence"
+        yield from self._sleep_until(start, deadline, "waiting for the part to reach the fence", Reason.TIMEOUT_PART)
+        attempt.t_start = self.now
         self.attempts.append(attempt)
         try:
             if plan.motions:
