@@ -14,7 +14,8 @@ house, trapezoid, sliver, regular rounded to 1 um, collinear vertices, many-side
   part, a seeded choice), planned or refused, planning time (first plan of the part: cold; all: median); every
   plan run open loop in the plant from its start: it agrees when it ends on the goal edge (modulo the part's
   period) within 3 deg and at the planned contact radius within 5 mm;
-- refused: the ``design`` verdict (planning/design.py) with a small grid and an evaluation budget
+- refused: the ``design`` verdict (planning/design.py; ``--refused-from RESULTS.json`` runs only the parts an
+  earlier run of the seed refused) with a small grid and an evaluation budget
   (``--design-budget`` planner calls and ``--design-seconds`` CPU s at most; stops at the first change that works):
   ``fixable`` / ``infeasible`` / ``unknown`` (the budget ran out first).
 
@@ -320,6 +321,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="planner calls of the design verdict per refused part (0: no verdict)")
     ap.add_argument("--design-seconds", type=float, default=90.0,
                     help="CPU seconds of the design verdict per refused part")
+    ap.add_argument("--refused-from", metavar="RESULTS.json", default=None,
+                    help="only the parts a results file of this seed records as refused in --modes (sensorless: the "
+                         "part; sensor-based: a part with a refused case), e.g. to give each its design verdict")
     ap.add_argument("--summarise", metavar="RECORDS.json", default=None,
                     help="only rebuild the summary and table from a results or .partial.json file (no runs)")
     args = ap.parse_args(argv)
@@ -337,6 +341,18 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"bad arguments (modes {bad or 'ok'}; --parts, --jobs, --lane-samples, --max-cases must be >= 1)")
     from onejoc_ros.mechanics.random_parts import random_parts
     jobs = [(i, d, args) for i, d in enumerate(random_parts(args.seed, args.parts))]
+    if args.refused_from:
+        try:
+            earlier = json.loads(Path(args.refused_from).read_text())
+        except (OSError, ValueError) as exc:
+            ap.error(f"cannot read {args.refused_from}: {exc}")
+        if earlier.get("summary", {}).get("seed") != args.seed:
+            ap.error(f"{args.refused_from} is of seed {earlier.get('summary', {}).get('seed')}, not --seed {args.seed}")
+        refused = {r["name"] for r in earlier["records"]
+                   if ("sensorless" in args.modes and r.get("sensorless") and not r["sensorless"]["planned"])
+                   or ("sensor_based" in args.modes
+                       and any(not c["planned"] for c in r.get("sensor_based", {}).get("cases", [])))}
+        jobs = [j for j in jobs if j[1]["name"] in refused]
     t0 = time.perf_counter()
     records: list[dict] = []
     with mp.get_context("fork").Pool(args.jobs, maxtasksperchild=20) as pool:
