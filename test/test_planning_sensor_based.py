@@ -373,21 +373,26 @@ def test_a_faster_plan_with_more_than_three_turns_is_reported(rect, monkeypatch)
     assert not any(p.type == "turn" for p in plain.primitives)
 
 
-@pytest.mark.parametrize("vertices", [
-    [[0, 0], [0.03, 0], [0.045, 0.01], [0.03, 0.02], [0, 0.02], [-0.015, 0.01]],      # short pointed bar
-    [[0, 0], [0.06, 0], [0.10, 0.02], [0.04, 0.02]],                                    # sheared parallelogram
-    [[0, 0], [0.08, 0], [0.10, 0.005], [0.08, 0.01], [0, 0.01], [-0.02, 0.005]],       # long thin bar
+@pytest.mark.parametrize("vertices, kind", [
+    ([[0, 0], [0.03, 0], [0.045, 0.01], [0.03, 0.02], [0, 0.02], [-0.015, 0.01]], "turn"),      # short pointed bar
+    ([[0, 0], [0.06, 0], [0.10, 0.02], [0.04, 0.02]], "convergent_turn"),                       # sheared parallelogram
+    ([[0, 0], [0.08, 0], [0.10, 0.005], [0.08, 0.01], [0, 0.01], [-0.02, 0.005]], "convergent_turn"),   # thin bar
 ], ids=["short_bar", "parallelogram", "thin_bar"])
-def test_other_parts_with_two_parallel_stable_edges_are_flipped(vertices):
+def test_other_parts_with_two_parallel_stable_edges_are_flipped(vertices, kind):
     """Other outlines whose only stable edges are two parallel ones: from the middle of the fence the plan to
-    the opposite edge has exactly one convergent turn and passes the checker."""
+    the opposite edge has exactly one rotation step and passes the checker: a convergent turn where both edges
+    are blocking; the short bar is not (a turn pushed to 54-68 deg and caught at -43 to -57 deg flips it: the
+    part, above-left of the pivot's normal line when the fence stops, falls straight down onto mid-fence, which
+    the model took for a miss before; in the plant, open loop, such plans end on the top edge within 0.02 deg
+    and 0.6 mm of the goal radius, docs/sensor_based.md section 3 "Landing")."""
     ctx = P.FeedContext(part_from_vertices(vertices), CELL)
-    assert ctx.k == 2 and S.blocking_edges(ctx) == [0, 1]
+    assert ctx.k == 2 and S.blocking_edges(ctx) == ([0, 1] if kind == "convergent_turn" else [])
     bottom, top = edge_with_normal(ctx, 270), edge_with_normal(ctx, 90)
     lo, hi = S._radius_bounds(ctx, bottom)
     start = ctx.pose(bottom, 0.5 * (lo + hi), 0.0)
     plan = S.plan_with_context(ctx, start, goal_edge=top)
-    assert [p.type for p in plan.primitives].count("convergent_turn") == 1
+    steps = [p.type for p in plan.primitives if p.type in ("turn", "convergent_turn")]
+    assert steps == [kind]
     assert plan.primitives[-1].edge_after == pytest.approx(math.pi / 2)
     check(plan, ctx, start, goal_edge=top, goal_radius=plan.goal_radius)
 

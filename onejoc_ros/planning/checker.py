@@ -109,6 +109,28 @@ def _gap(hull: np.ndarray, q: float, L: float) -> tuple[float, float, bool]:
     return best, best_s, vertex
 
 
+def _fall_gap(hull: np.ndarray, q: float, L: float) -> tuple[float, float, bool]:
+    """As ``_gap`` for a part falling straight down the belt onto the fence at angle q: the first contact is the
+    vertex with the least vertical gap y - x tan q over 0 <= x <= L cos q, or an end of the fence under a hull
+    edge; returns its height along the fence normal (the vertical gap times cos q), its abscissa along the normal
+    (the landing is at that minus height tan q, i.e. x / cos q) and whether it is a vertex; +inf when it misses."""
+    cq, sq = math.cos(q), math.sin(q)
+    x_tip = L * cq
+    best, at, vertex = math.inf, math.nan, True
+    for x, y in hull:
+        if 0.0 <= x <= x_tip and (y - x * sq / cq) < best:
+            best, at, vertex = float(y - x * sq / cq), float(x * cq + y * sq), True
+    n = len(hull)
+    for ex, ey in ((0.0, 0.0), (x_tip, L * sq)):
+        for i in range(n):
+            (xa, ya), (xb, yb) = hull[i], hull[(i + 1) % n]
+            if (xa - ex) * (xb - ex) < 0:
+                g = ya + (ex - xa) / (xb - xa) * (yb - ya) - ey
+                if g < best:
+                    best, at, vertex = float(g), math.nan, False
+    return best * cq, at, vertex
+
+
 def check_plan(plan: Plan, part: Part, cell: Cell, start: Sequence[float] | None = None,
                start_fence_angle: float = 0.0, goal_edge: int | None = None, goal_radius: float | None = None,
                dt: float = 0.005, stability_step: float = math.radians(3.0), angle_tol: float = math.radians(1.0),
@@ -334,6 +356,9 @@ def _check_drop(P: _Part, cell: Cell, edge: int, r: float, seg, hold, new_edge: 
                     note("drift: part above the moving fence", float(g))
         hull = hull0 - np.array([0.0, v * (seg.t1 - t_lo)])
         g, s_at, is_vertex = _gap(hull, q2, L)
+        if not math.isfinite(g) or not is_vertex:
+            # not over the fence along its normal: the part falls straight down (-y) onto it
+            g, s_at, is_vertex = _fall_gap(hull, q2, L)
         if not math.isfinite(g):
             viol.append(f"drop at {seg.t0:.2f} s: the part misses the fence")
             continue

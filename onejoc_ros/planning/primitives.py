@@ -130,6 +130,13 @@ def _interpolate(qs: list[float], vals: list[float], q: float) -> float:
     i = min(max(bisect.bisect_left(qs, q) - 1, 0), len(qs) - 2)   # np.searchsorted(qs, q) - 1, clipped
     a, b = vals[i], vals[i + 1]
     if not (math.isfinite(a) and math.isfinite(b)):
+        # exactly at a node the table is the node's own bisection, whatever its neighbour: a push from q = 0
+        # on an edge with no stable push at -10 deg needs R(0), not inf (docs "Completeness": the L shape's
+        # edge 0, R(0) = 214.8 mm, R(-10 deg) = inf, was refused as immobile at any radius)
+        if abs(q - qs[i + 1]) <= 1e-12 and math.isfinite(b):
+            return float(b)
+        if abs(q - qs[i]) <= 1e-12 and math.isfinite(a):
+            return float(a)
         return math.inf
     f = (q - qs[i]) / (qs[i + 1] - qs[i])
     return float(a + f * (b - a))
@@ -696,6 +703,38 @@ def _fence_gap_one(ctx: FeedContext, hull: list, q: float) -> tuple[float, int, 
     return best, jj, best_s
 
 
+def _vertical_landing(ctx: FeedContext, hull: list, q: float) -> tuple[float, int, float]:
+    """Where a part (hull: a list of [x, y]) falling straight down the belt (-y) first touches the fence at
+    angle q: (its height above the fence line along the normal at that vertex, the vertex or -1 when an end of
+    the fence touches a hull edge first, the vertex's fence abscissa along the normal, x cos q + y sin q, so that
+    the landing abscissa is that minus height tan q = x / cos q, as in release_and_catch); height +inf when it
+    misses the fence. The vertical gap of vertex (x, y) is y - x tan q for 0 <= x <= L cos q; an end of the
+    fence under a hull edge gives that edge's height above it."""
+    cq, sq = math.cos(q), math.sin(q)
+    L = ctx.L
+    tq, x_tip = sq / cq, L * cq
+    best, jj = math.inf, 0
+    for i, (x, y) in enumerate(hull):
+        if 0.0 <= x <= x_tip:
+            g = y - x * tq
+            if g < best:
+                best, jj = g, i
+    m = len(hull)
+    for ex, ey in ((0.0, 0.0), (x_tip, L * sq)):
+        for i in range(m):
+            (xa, ya), (xb, yb) = hull[i], hull[(i + 1) % m]
+            if (xa - ex) * (xb - ex) < 0:
+                g = ya + (ex - xa) / (xb - xa) * (yb - ya) - ey
+                if g < best:
+                    best, jj = g, -1
+    if not math.isfinite(best):
+        return math.inf, 0, 0.0
+    if jj < 0:
+        return best * cq, -1, 0.0
+    x, y = hull[jj]
+    return best * cq, jj, x * cq + y * sq
+
+
 def _catch_rule(ctx: FeedContext, state: RestState, q2: float, label: str
                 ) -> tuple[Segment, float, float, float, float, float, tuple[int, float, float, float]]:
     """The part of release_and_catch that needs no drift geometry: the drop segment, the lift-off time (before
@@ -793,6 +832,17 @@ def release_and_catch(ctx: FeedContext, state: RestState, q2: float, expected_ed
     margins[f"{label}: clearance when the fence stops"] = final_gap - ctx.clearance
     hull_stop = list(zip(x3[0].tolist(), (y3[0] - dy[-1]).tolist()))     # the modelled hull when the fence stops
     gap_stop, jv, s_stop = _fence_gap_one(ctx, hull_stop, q2)
+    if not math.isfinite(gap_stop) or jv < 0:
+        # not over the fence along its normal (or lowest over one of its ends) when it stops: the part falls
+        # straight down the belt, so the first contact is the lowest vertex above the fence along -y
+        # (docs "Completeness": a part pushed far up and caught steep is above-left of the pivot's normal line
+        # and lands mid-fence, trapezoid_11_4)
+        gv, jv2, sv = _vertical_landing(ctx, hull_stop, q2)
+        if math.isfinite(gv) and jv2 >= 0:
+            gap_stop, jv, s_stop = gv, jv2, sv
+            fall = min(_vertical_landing(ctx, list(zip(x3[k].tolist(), (y3[k] - dy[-1]).tolist())), q2)[0]
+                       for k in range(3))
+            margins[f"{label}: clearance when the fence stops"] = min(final_gap, fall) - ctx.clearance
     if not math.isfinite(gap_stop):
         raise PrimitiveInfeasible(f"{label}: the drifting part misses the fence at {math.degrees(q2):.1f} deg")
     jv = int(jv)

@@ -64,6 +64,8 @@ REFUSAL_CATEGORIES: dict[str, str] = {
                       "at that radius does not fit on the belt",
     "near_pivot": "the part rests in the dead zone near the pivot: no drop releases it and no jog or turn moves it",
     "near_fence_end": "the part rests so near the fence's end that no catch lands it on the fence",
+    "immobile": "no jog, turn or drop moves the part from its start: every push from it needs a larger stable-push "
+                "radius (or none is stable) and every drop fails the margins named",
     "rotation_out_of_reach": "the rotation to the goal edge needs a catch beyond the cell's fence angle range",
     "push_radius": "every turn that reaches the next edge needs a stable push at a radius the fence does not have",
     "catch_off_fence": "every catch steep enough to reach the next edge lands, or slides while it settles, "
@@ -73,7 +75,7 @@ REFUSAL_CATEGORIES: dict[str, str] = {
     # not geometric: the search found nothing (a planner gap)
     "search_exhausted": "the search found no feasible parameters (no geometric reason identified)",
 }
-GEOMETRIC_REFUSALS = frozenset({"cell_too_small", "near_pivot", "near_fence_end", "rotation_out_of_reach",
+GEOMETRIC_REFUSALS = frozenset({"cell_too_small", "near_pivot", "near_fence_end", "immobile", "rotation_out_of_reach",
                                 "push_radius", "catch_off_fence", "catch_balance"})
 
 
@@ -700,6 +702,9 @@ def step_surely_infeasible(ctx: FeedContext, state: RestState, st: Step, g: Sequ
     tp, tm = float(g[0]), float(g[1])
     if st.kind == "turn" and tm <= 0 and ctx.balance_margin(st.edges[-1], tm) - BALANCE_MARGIN < 0:
         return True
+    if tp == 0.0 and state.fence_angle == 0.0:
+        # a drop: the push up is the empty move (the part stays as it is), so the catch starts from ``state``
+        return catch_surely_infeasible(ctx, state, tm, st.edges[-1])
     if not tp > 0:
         return False                       # the model's own checks decide
     try:
@@ -740,9 +745,14 @@ def _run(ctx: FeedContext, state: RestState, steps: Sequence[Step], jog_before: 
 
 
 DENSE_SEED_ROTATIONS = (0.01, 0.05, 0.15, 0.3, 0.5, 0.75)
-DENSE_MINUS_BEYOND = (4.0, 8.0, 12.0, 16.0, 22.0, 28.0, 36.0, 45.0, 55.0, 65.0)        # deg beyond atan mu
+DENSE_NEAR_NEED = (0.5,)                                                               # deg past the need
+# deg beyond atan mu, every 3 deg: a steep catch's window can be 2-3 deg wide (sliver_7_14 1 -> 0 at the nominal
+# friction: theta_minus -57 to -59.5 deg, theta_plus 55-57.5 deg, r 0.212-0.230 m; the 10 values before missed it)
+DENSE_MINUS_BEYOND = tuple(float(d) for d in range(3, 73, 3))
 DENSE_CONVERGENT_ROTATIONS = (0.5, 1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0, 14.0)          # deg past the need
-DENSE_JOG_TARGETS = (0.05, 0.15, 0.25, 0.35, 0.5, 0.65, 0.8, 0.92)
+DENSE_JOG_TARGETS = (0.05, 0.15, 0.25, 0.35, 0.5, 0.65, 0.8, 0.92)   # and PUSH_LIMIT_JOG_MARGINS (in _beam)
+PUSH_LIMIT_JOG_MARGINS = (1e-3, 4e-3)   # m above the push up's minimum radius: the dense search's jog targets
+DROP_EXTRAS = (0.5, 1.5, 3.0, 6.0, 10.0, 16.0)   # deg past the need: drops (theta_plus 0) of the dense search
 
 
 def _step_grid(ctx: FeedContext, state: RestState, st: Step, dense: bool = False) -> list[np.ndarray]:
@@ -754,11 +764,19 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step, dense: bool = False
     need = _needed_rotation(ctx, a, b)
     lo, hi = ctx.catch_basin(b)
     width = max(hi - lo - 2 * ctx.catch_margin, 0.0)
+    mu_hi = max(ctx.friction_angles)
+    if dense:
+        # drops (theta_plus 0: no push up, the fence drops from 0 straight to theta_minus): the only way off an
+        # edge that no push leaves at the part's radius (the push up needs R_a(0+) > r), docs "Completeness"
+        for extra in DROP_EXTRAS:
+            tm = -(need + math.radians(extra) + mu_hi)
+            if tm >= ctx.q_min and (st.kind == "turn" or tm < -mu):
+                out.append(np.array([0.0, tm]))
     if st.kind == "convergent_turn":
         # its rotations (nearly 180 deg between parallel edges) are only just reachable: seeds just past the
         # needed one, on a finer grid of steep catches (the pointed bar's window is a few degrees wide)
         for extra in (DENSE_CONVERGENT_ROTATIONS if dense else CONVERGENT_SEED_ROTATIONS):
-            for d in CONVERGENT_SEED_STEEPNESS:
+            for d in (DENSE_MINUS_BEYOND if dense else CONVERGENT_SEED_STEEPNESS):
                 tm = -mu - math.radians(d)
                 tp = need + math.radians(extra) - math.radians(d)
                 if tm >= ctx.q_min and 0 < tp <= ctx.q_max:
@@ -771,9 +789,10 @@ def _step_grid(ctx: FeedContext, state: RestState, st: Step, dense: bool = False
         minus = [0.0, -0.25 * mu, -0.5 * mu, -0.75 * mu, -mu] + [-mu - math.radians(d) for d in DENSE_MINUS_BEYOND]
     # the rotation a catch steeper than the friction angle adds is least at the highest fence friction of the
     # cell's range (docs "Fence friction margin"): seeds whose least rotation is ``rot``
-    mu_hi = max(ctx.friction_angles)
-    for extra in (DENSE_SEED_ROTATIONS if dense else SEED_ROTATIONS):
-        rot = need + extra * width
+    rots = [need + extra * width for extra in (DENSE_SEED_ROTATIONS if dense else SEED_ROTATIONS)]
+    if dense:
+        rots += [need + math.radians(extra) for extra in DENSE_NEAR_NEED]
+    for rot in rots:
         for tm in minus:
             if tm < ctx.q_min:
                 continue
@@ -824,18 +843,34 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
                     jt = jogs.time(s0.edge, s0.radius, rt)
                     if math.isfinite(jt) and jogs.can_start(s0.edge, s0.radius, rt):
                         starts.append((RestState(s0.edge, rt, 0.0), rt, jt))
-            for s1, rt, jt in starts:
-                for g in _step_grid(ctx, s1, st, dense):
-                    if step_surely_infeasible(ctx, s1, st, g):
+            tries = [(s1, rt, jt, g) for s1, rt, jt in starts for g in _step_grid(ctx, s1, st, dense)]
+            if dense and allow_jogs:
+                # a jog to just above the push up's own minimum radius, per grid point: a steep turn's window
+                # in radius can be narrower than the jog targets' spacing (sliver_7_14 1 -> 0: r 0.212-0.224 m,
+                # just above R(theta_plus) = 0.211-0.215 m; the catch lands off the fence from farther out)
+                lo_r, hi_r = _radius_bounds(ctx, s0.edge)
+                for g in _step_grid(ctx, s0, st, dense):
+                    if not g[0] > 0:
                         continue
-                    try:
-                        p = step_prediction(ctx, s1, st, g)
-                    except PrimitiveInfeasible:
-                        continue
-                    if not p.feasible:
-                        continue
-                    xx = np.concatenate([x0, [rt] if rt is not None else [], g])
-                    nxt.append((t0 + jt + p.duration, xx, jb0 + (rt is not None,), preds0 + [p], p.after))
+                    need_r = ctx.push_radius_needed(s0.edge, 0.0, float(g[0]))
+                    for extra in PUSH_LIMIT_JOG_MARGINS:
+                        rt = need_r + extra
+                        if not lo_r <= rt <= hi_r:
+                            continue
+                        jt = jogs.time(s0.edge, s0.radius, rt)
+                        if math.isfinite(jt) and jogs.can_start(s0.edge, s0.radius, rt):
+                            tries.append((RestState(s0.edge, rt, 0.0), rt, jt, g))
+            for s1, rt, jt, g in tries:
+                if step_surely_infeasible(ctx, s1, st, g):
+                    continue
+                try:
+                    p = step_prediction(ctx, s1, st, g)
+                except PrimitiveInfeasible:
+                    continue
+                if not p.feasible:
+                    continue
+                xx = np.concatenate([x0, [rt] if rt is not None else [], g])
+                nxt.append((t0 + jt + p.duration, xx, jb0 + (rt is not None,), preds0 + [p], p.after))
         if goal_radius is not None and st is steps[-1]:
             nxt = [(b[0] + jogs.time(b[4].edge, b[4].radius, goal_radius),) + tuple(b[1:]) for b in nxt]
         if not nxt:
@@ -868,10 +903,14 @@ def _beam(ctx: FeedContext, state: RestState, steps: Sequence[Step], goal_radius
 def _bounds(ctx: FeedContext, state: RestState, cand: Candidate) -> list[tuple[float, float]]:
     b: list[tuple[float, float]] = []
     edge = state.edge
+    i = 0
     for st, jb in zip(cand.steps, cand.jog_before):
         if jb:
             b.append(_radius_bounds(ctx, edge))
-        b.append((1e-3, ctx.q_max))
+            i += 1
+        # a drop (theta_plus 0, the dense search's seeds) stays one: its part may be below every push radius
+        b.append((0.0, 0.0) if cand.params[i] == 0.0 else (1e-3, ctx.q_max))
+        i += _n_params(st)
         # a convergent turn catches beyond the friction angle (its model refuses anything flatter)
         b.append((ctx.q_min, 0.0) if st.kind == "turn" else (ctx.q_min, -ctx.friction_angle - 1e-4))
         edge = st.edges[-1]
@@ -1055,41 +1094,128 @@ def immobile_reason(ctx: FeedContext, state: RestState) -> str | None:
                     return None
             except PrimitiveInfeasible:
                 continue
+        if _drop_feasible(ctx, state, b):
+            return None
+    return _immobile(ctx, state)[2]
+
+
+IMMOBILE_JOG_ANGLES = (5.0, 10.0, 20.0, 30.0, 40.0)     # deg, the jogs whose failing margins a refusal names
+# the margins that fail for a part near the pivot (the dead zone: no release, no clearance when the fence
+# stops) and near the fence's end (the part lands, or its edge comes to rest, beyond the tip)
+_PIVOT_MARGINS = ("fence drops away faster than the belt near the pivot", "clearance when the fence stops",
+                  "fence clear of the drifting part", "edge clear of the pivot", "the resting edge reaches the pivot")
+_END_MARGINS = ("first contact on the fence", "edge on the fence (length)", "part on the fence", "misses the fence",
+                "land on the end of the fence")
+
+
+def _failing(ctx: FeedContext, model: Callable[[], Prediction]) -> set[str]:
+    """The names (label prefix dropped) of the margins a model fails, or of the reason it raises."""
+    try:
+        p = model()
+    except PrimitiveInfeasible as exc:
+        return {str(exc).split(": ", 1)[-1]}
+    return {k.split(": ", 1)[-1] for k, v in p.margins.items() if v < 0}
+
+
+def _immobile(ctx: FeedContext, state: RestState) -> tuple[str, dict[str, float], str]:
+    """(category, quantities, message) of a part that no jog, turn or drop moves (immobile_reason found none).
+
+    The category names the constraint that binds for every primitive tried (inward and outward jogs at
+    IMMOBILE_JOG_ANGLES, the drops onto the reachable edges): ``near_pivot`` when each fails a margin of the
+    dead zone near the pivot (the fence does not drop away from the belt and stop ``clearance`` clear of it),
+    ``near_fence_end`` when each lands or rests beyond the fence's end, else ``immobile``: pushes need a larger
+    stable-push radius than the part has (min_stable_push_radius, R_e(0) from the table) and the drops fail the
+    margins named (each with the number of the drops it excludes)."""
+    e, r = state.edge, state.radius
+    m0, m1 = ctx.margins_of(e)
+    near_gap, far_gap = r - m0, ctx.L - (r + m1)
+    r_push = ctx.r_min(e, 0.0)
+    jin = [_failing(ctx, lambda d=d: _jog(ctx, state, math.radians(d), True)) for d in IMMOBILE_JOG_ANGLES]
+    jout = [_failing(ctx, lambda d=d: _jog(ctx, state, math.radians(d), False)) for d in IMMOBILE_JOG_ANGLES]
+    drops = []
+    for j in range(1, ctx.k):
+        b = (e - j) % ctx.k
+        for st, g in _drops(ctx, state, b):
+            drops.append(_failing(ctx, lambda st=st, g=g: step_prediction(ctx, state, st, g)))
+    tried = jin + jout + drops
+
+    def all_fail(group: list[set[str]], names: Sequence[str]) -> bool:
+        return bool(group) and all(any(n in f for n in names) for f in group)
+    q = {"radius": r, "near_end_to_pivot": near_gap, "far_end_to_fence_end": far_gap, "fence_length": ctx.L,
+         "max_speed": ctx.w_max, "max_acceleration": ctx.acc, "belt_speed": ctx.v, "clearance": ctx.clearance,
+         "min_stable_push_radius": r_push, "foot_margin_near": m0, "foot_margin_far": m1}
+    head = f"on edge {e} at radius {r:.4f} m"
+    if all_fail(tried, _PIVOT_MARGINS) and near_gap <= far_gap:
+        return ("near_pivot", q,
+                f"part too close to the pivot to be moved: {head} its near end is {1000 * near_gap:.1f} mm from the "
+                f"pivot, where the fence (at most {ctx.w_max:g} rad/s, {ctx.acc:g} rad/s^2) cannot drop away from "
+                f"the belt ({ctx.v:g} m/s) and stop {1000 * ctx.clearance:g} mm clear of it: every jog at 5-40 deg "
+                f"and every drop fails that ({_top(tried)})")
+    if all_fail(tried, _END_MARGINS) and far_gap <= near_gap:
+        return ("near_fence_end", q,
+                f"part too close to the fence's end to be moved: {head} its far end is {1000 * far_gap:.1f} mm "
+                f"from the fence's end ({ctx.L:g} m), where no catch lands the edge {1000 * FENCE_END_MARGIN:g} mm "
+                f"inside the fence: every jog at 5-40 deg and every drop fails that ({_top(tried)})")
+    # the binding constraints, group by group: the pushes (inward jogs, turns) and the drops (outward jogs, drops
+    # onto the other edges)
+    parts = []
+    if not r >= r_push:
+        need = f"{r_push:.4f} m" if math.isfinite(r_push) else "more than the fence (no stable push at 0)"
+        parts.append(f"every push up from 0 (inward jogs, turns) needs a stable-push radius of {need} at 0 deg, "
+                     f"the part is at {r:.4f} m")
+    else:
+        parts.append(f"the inward jogs fail: {_top(jin)}")
+    bal = max(ctx.balance_margin(e, -math.radians(d)) for d in IMMOBILE_JOG_ANGLES) - BALANCE_MARGIN
+    q["outward_jog_best_balance_margin"] = bal
+    if bal < 0:
+        parts.append(f"every outward jog at 5-40 deg leaves it unbalanced on edge {e} on the inclined fence (its foot "
+                     f"{1000 * m0:.1f} mm from the near end and {1000 * m1:.1f} mm from the far end; best balance "
+                     f"point {1000 * (bal + BALANCE_MARGIN):.2f} mm inside the edge, "
+                     f"{1000 * BALANCE_MARGIN:g} mm needed)")
+    else:
+        parts.append(f"the outward jogs fail: {_top(jout)}")
+    q["drops_tried"] = float(len(drops))
+    if drops:
+        parts.append(f"the {len(drops)} drops onto the other edges fail: {_top(drops)}")
+    return ("immobile", q, f"part cannot be moved from its start: {head} " + "; ".join(parts))
+
+
+def _top(group: list[set[str]], n: int = 3) -> str:
+    """The margins failed most often in ``group`` (a set of failing margin names per primitive), with counts."""
     counts: dict[str, int] = {}
-    for inward in (True, False):
-        for deg in (5.0, 10.0, 20.0, 30.0, 40.0):
-            try:
-                p = _jog(ctx, state, math.radians(deg), inward)
-            except PrimitiveInfeasible as exc:
-                counts[str(exc).split(": ", 1)[-1]] = counts.get(str(exc).split(": ", 1)[-1], 0) + 1
-                continue
-            for k, v in p.margins.items():
-                if v < 0:
-                    name = k.split(": ", 1)[-1]
-                    counts[name] = counts.get(name, 0) + 1
-    why = ", ".join(k for k, _ in sorted(counts.items(), key=lambda kv: -kv[1])[:3])
-    m0, m1 = ctx.margins_of(state.edge)
-    near_gap, far_gap = state.radius - m0, ctx.L - (state.radius + m1)
-    if far_gap < near_gap:
-        # name the end that blocks: near the fence's tip the catches would land the edge past it
-        return (f"part too close to the fence's end to be moved: on edge {state.edge} at radius "
-                f"{state.radius:.4f} m its far end is {1000 * far_gap:.1f} mm from the fence's end "
-                f"({ctx.L:g} m), where no catch lands the edge {1000 * FENCE_END_MARGIN:g} mm inside the fence; "
-                f"no jog at 5-40 deg and no turn is feasible ({why})")
-    return (f"part too close to the pivot to be moved: on edge {state.edge} at radius {state.radius:.4f} m its "
-            f"near end is {1000 * near_gap:.1f} mm from the pivot, where the fence (at most "
-            f"{ctx.w_max:g} rad/s, {ctx.acc:g} rad/s^2) cannot drop away from the belt ({ctx.v:g} m/s) and stop "
-            f"{1000 * ctx.clearance:g} mm clear of it; no jog at 5-40 deg and no turn is feasible ({why})")
+    for f in group:
+        for name in f:
+            counts[name] = counts.get(name, 0) + 1
+    top = sorted(counts.items(), key=lambda kv: -kv[1])[:n]
+    return ", ".join(f"{k} ({c} of {len(group)})" for k, c in top)
+
+
+def _drops(ctx: FeedContext, state: RestState, b: int) -> list[tuple[Step, np.ndarray]]:
+    """The dense search's drops (theta_plus 0) from ``state`` to edge b: a turn's and a convergent turn's."""
+    out = []
+    for st in step_options(ctx, state.edge, b, dense=True):
+        out += [(st, g) for g in _step_grid(ctx, state, st, dense=True) if g[0] == 0.0]
+    return out
+
+
+def _drop_feasible(ctx: FeedContext, state: RestState, b: int) -> bool:
+    """Whether a drop of the dense search (no push up) takes the part at ``state`` onto edge b."""
+    for st, g in _drops(ctx, state, b):
+        if step_surely_infeasible(ctx, state, st, g):
+            continue
+        try:
+            if step_prediction(ctx, state, st, g).feasible:
+                return True
+        except PrimitiveInfeasible:
+            continue
+    return False
 
 
 def immobile_refusal(ctx: FeedContext, state: RestState) -> Refusal:
-    """The refusal (category and numbers) of a part that ``immobile_reason`` says cannot be moved."""
-    m0, m1 = ctx.margins_of(state.edge)
-    near_gap, far_gap = state.radius - m0, ctx.L - (state.radius + m1)
-    q = {"radius": state.radius, "near_end_to_pivot": near_gap, "far_end_to_fence_end": far_gap,
-         "fence_length": ctx.L, "max_speed": ctx.w_max, "max_acceleration": ctx.acc, "belt_speed": ctx.v,
-         "clearance": ctx.clearance}
-    return Refusal("near_fence_end" if far_gap < near_gap else "near_pivot", q)
+    """The refusal (category and numbers) of a part that ``immobile_reason`` says cannot be moved: the
+    constraint that binds for every jog and drop tried (``_immobile``)."""
+    cat, q, _ = _immobile(ctx, state)
+    return Refusal(cat, q)
 
 
 def _reach_refusal(ctx: FeedContext, a: int, goal: int) -> Refusal:
@@ -1114,9 +1240,11 @@ def _step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]
     - a convergent turn needs b's basin at least atan mu + 2 x the catch margin wide (its catch direction
       sweeps atan mu while the fence returns to 0);
     - a catch steeper than the friction angle must land on the fence and stay on it: the part falls straight
-      down the belt (x fixed; its lowest x at the release is smallest at r = R_a(theta_plus)), lands at
+      down the belt (x fixed; its lowest x at the release is smallest at the smallest radius, R_a(theta_plus),
+      and at least m0 + v cos(theta_plus) / w_max, where the drop at full speed releases the near end), lands at
       s = x / cos theta_minus and slides down the fence at v (sin abs(q) - mu cos q) for at least the settle
       hold of its roll onto b: s + slide <= L - 1 mm.
+    A drop (theta_plus 0, no push up) is one more candidate, at any radius (the least one that releases).
     Categories: "push_radius" (no theta_plus has a stable push on the fence), "catch_balance" (every catch
     that reaches b leaves it unbalanced and no convergent turn fits b's basin), "catch_off_fence"."""
     need = _needed_rotation(ctx, a, b)
@@ -1135,16 +1263,25 @@ def _step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]
     stable_any = False
     best_catch: tuple[float, float, float, float, float] | None = None   # (excess, theta_plus, s, slide, tm)
     best_balance: tuple[float, float, float] | None = None              # (margin, theta_plus, tm)
-    for tp in (float(t) for t in tps):
-        r = ctx.push_radius_needed(a, 0.0, tp)
-        if not r <= r_max:
-            continue
+    # a drop (theta_plus 0, no push up: any radius on the fence, the nearest to the pivot lands farthest in)
+    # rotates the part by abs(theta_minus) - atan mu: it needs theta_minus = -(N + atan mu) within the range
+    tm_drop = -(need + mu)
+    drops = [(0.0, ctx.margins_of(a)[0] + FENCE_END_MARGIN)] if tm_drop >= ctx.q_min else []
+    for tp, r in drops + [(float(t), None) for t in tps]:
+        if r is None:
+            r = ctx.push_radius_needed(a, 0.0, tp)
+            if not r <= r_max:
+                continue
         stable_any = True
         tm = -(need - tp + mu) if need > tp else 0.0
         if tm < ctx.q_min:
             continue
         off_fence = False
         if tm < -mu:
+            # the drop releases the part only where the fence, at the peak speed of this drop, recedes faster than
+            # the belt approaches at the near end: s_near >= v cos(theta_plus) / peak (the lift-off margin)
+            peak = min(ctx.w_max, math.sqrt(abs(tp - tm) * ctx.acc))
+            r = max(r, ctx.margins_of(a)[0] + ctx.v * math.cos(tp) / peak)
             x_part = float(np.min(ctx.world_hull(a, max(r, ctx.margins_of(a)[0]), tp)[:, 0]))
             s_land = x_part / math.cos(tm)
             phi_c = ctx.edges[a].normal - (tp - tm)
@@ -1173,7 +1310,8 @@ def _step_block(ctx: FeedContext, a: int, b: int) -> tuple[str, dict[str, float]
     if not stable_any:
         return ("push_radius", {"edge": a, "next_edge": b, "theta_plus": tp_lo, "needed_rotation": need,
                                 "min_stable_push_radius": ctx.push_radius_needed(a, 0.0, tp_lo),
-                                "max_radius_on_fence": r_max, "fence_length": ctx.L})
+                                "max_radius_on_fence": r_max, "fence_length": ctx.L,
+                                "drop_catch_angle_needed": tm_drop, "angle_min": ctx.q_min})
     if best_balance is not None:
         bal, tp, tm = best_balance
         return ("catch_balance", {"edge": a, "next_edge": b, "theta_plus": tp, "theta_minus": tm,
@@ -1232,22 +1370,29 @@ def _diagnosis_text(r: Refusal | None) -> str:
         return (f": every sequence needs a step from edge {int(q['edge'])} to edge {int(q['next_edge'])} whose "
                 f"push up to at least {math.degrees(q['theta_plus']):.1f} deg needs a minimum stable-push radius "
                 f"{need_s}, beyond the {q['max_radius_on_fence']:.4f} m the edge reaches on the "
-                f"{q['fence_length']:g} m fence")
+                f"{q['fence_length']:g} m fence"
+                + (f", and a drop without a push up would need a catch at "
+                   f"{math.degrees(q['drop_catch_angle_needed']):.1f} deg, beyond the fence's "
+                   f"{math.degrees(q['angle_min']):.1f} deg" if "drop_catch_angle_needed" in q else ""))
     if r.category == "catch_off_fence":
         return (f": every sequence needs a step from edge {int(q['edge'])} to edge {int(q['next_edge'])} "
-                f"({math.degrees(q['needed_rotation']):.1f} deg of catch rotation); the best, a push to "
-                f"{math.degrees(q['theta_plus']):.1f} deg at the minimum stable-push radius and a catch at "
-                f"{math.degrees(q['theta_minus']):.1f} deg, lands the part at {q['landing_abscissa']:.4f} m "
-                f"along the fence, and it slides at least {q['min_slide']:.4f} m further down the steep fence "
-                f"while it settles: beyond the {q['fence_length']:g} m fence")
+                f"({math.degrees(q['needed_rotation']):.1f} deg of catch rotation); the best, "
+                + (f"a drop from 0 (no push up) at the smallest radius on the fence and a catch at "
+                   if q['theta_plus'] == 0.0 else f"a push to {math.degrees(q['theta_plus']):.1f} deg at the "
+                   f"minimum stable-push radius and a catch at ")
+                + (f"{math.degrees(q['theta_minus']):.1f} deg, lands the part at {q['landing_abscissa']:.4f} m "
+                   f"along the fence, and it slides at least {q['min_slide']:.4f} m further down the steep fence "
+                   f"while it settles: beyond the {q['fence_length']:g} m fence"))
     if r.category == "catch_balance":
         return (f": every sequence needs a step from edge {int(q['edge'])} to edge {int(q['next_edge'])} "
-                f"({math.degrees(q['needed_rotation']):.1f} deg of catch rotation); the best catch, a push to "
-                f"{math.degrees(q['theta_plus']):.1f} deg and a catch at {math.degrees(q['theta_minus']):.1f} deg, "
-                f"leaves the balance point {1000 * q['balance_margin']:.2f} mm inside edge {int(q['next_edge'])} "
-                f"({1000 * q['balance_margin_needed']:g} mm needed), and its basin "
-                f"({math.degrees(q['basin_width']):.1f} deg) is narrower than a convergent turn needs "
-                f"({math.degrees(q['convergent_basin_needed']):.1f} deg)")
+                f"({math.degrees(q['needed_rotation']):.1f} deg of catch rotation); the best catch, "
+                + (f"a drop from 0 (no push up)" if q['theta_plus'] == 0.0 else
+                   f"a push to {math.degrees(q['theta_plus']):.1f} deg")
+                + (f" and a catch at {math.degrees(q['theta_minus']):.1f} deg, "
+                   f"leaves the balance point {1000 * q['balance_margin']:.2f} mm inside edge {int(q['next_edge'])} "
+                   f"({1000 * q['balance_margin_needed']:g} mm needed), and its basin "
+                   f"({math.degrees(q['basin_width']):.1f} deg) is narrower than a convergent turn needs "
+                   f"({math.degrees(q['convergent_basin_needed']):.1f} deg)"))
     if r.category == "rotation_out_of_reach":
         return (f": the step from edge {int(q.get('edge', -1))} needs {math.degrees(q['needed_rotation']):.1f} deg "
                 f"of rotation, the cell at most {math.degrees(q['max_rotation']):.1f} deg")
