@@ -211,12 +211,16 @@ def test_vertical_landing_is_the_first_vertex_below_the_falling_part():
             assert s_land == pytest.approx(hull[j][0] / math.cos(q), abs=1e-12) and 0 <= s_land <= ctx.L + 1e-12
 
 
-def _refusal_supported(ctx, ref: S.Refusal, state: P.RestState) -> None:
+def _refusal_supported(ctx, ref: S.Refusal, state: P.RestState, message: str) -> None:
     """The quantities of a geometric refusal show its stated reason."""
     q = ref.quantities
     if ref.category in ("near_pivot", "near_fence_end", "immobile"):
         # the part cannot be moved: no jog either way on max_jog_angle's grid
         assert S.max_jog_angle(ctx, state, True) == 0.0 and S.max_jog_angle(ctx, state, False) == 0.0
+        if "every push up" in message:
+            assert q["radius"] < q["min_stable_push_radius"]
+        if "unbalanced" in message:
+            assert q["outward_jog_best_balance_margin"] < 0
         if ref.category == "near_pivot":
             assert q["near_end_to_pivot"] <= q["far_end_to_fence_end"]
         elif ref.category == "near_fence_end":
@@ -247,4 +251,22 @@ def test_random_lane_starts_are_planned_or_refused_with_a_true_geometric_reason(
         except S.PlanningError as exc:
             ref = exc.refusal
             assert ref.geometric and _numbers_ok(ref), (desc["name"], edge, x, goal, str(exc))
-            _refusal_supported(ctx, ref, S.start_state(ctx, ctx.pose(edge, x, 0.0)))
+            _refusal_supported(ctx, ref, S.start_state(ctx, ctx.pose(edge, x, 0.0)), str(exc))
+
+
+@pytest.mark.parametrize("case", [("l_shape_11_11", 4, 0.1863, 2, "immobile"), ("many_11_35", 1, 0.1986, 3, "push_radius"),
+                                  ("many_11_44", 0, 0.1904, 4, "catch_balance"), ("many_11_35", 0, 0.1786, 3, "immobile")],
+                         ids=lambda c: f"{c[0]}-{c[1]}-{c[3]}")
+def test_the_coverage_campaigns_refusals_state_what_binds(case):
+    """Refusals of the seed-11 coverage campaign (docs/sensor_based.md section 11): each geometric, with numbers
+    that show its reason; the immobile ones were `near_fence_end` with their far end 111-121 mm from the tip."""
+    name, edge, x, goal, category = case
+    part = _part(11, name)
+    ctx = S.feed_context(part, CELL)
+    with pytest.raises(S.PlanningError) as err:
+        S.plan_feed(part, CELL, ctx.pose(edge, x, 0.0), goal_edge=goal)
+    ref = err.value.refusal
+    assert ref.category == category and ref.geometric and _numbers_ok(ref), str(err.value)
+    _refusal_supported(ctx, ref, S.start_state(ctx, ctx.pose(edge, x, 0.0)), str(err.value))
+    if category == "immobile":
+        assert ref.quantities["far_end_to_fence_end"] > 0.1 and "fence's end" not in str(err.value)

@@ -1144,6 +1144,11 @@ def _immobile(ctx: FeedContext, state: RestState) -> tuple[str, dict[str, float]
     q = {"radius": r, "near_end_to_pivot": near_gap, "far_end_to_fence_end": far_gap, "fence_length": ctx.L,
          "max_speed": ctx.w_max, "max_acceleration": ctx.acc, "belt_speed": ctx.v, "clearance": ctx.clearance,
          "min_stable_push_radius": r_push, "foot_margin_near": m0, "foot_margin_far": m1}
+    lo_b, hi_b = ctx.catch_basin(e)
+    q["basin_width"] = hi_b - lo_b        # the catches that must return the part to its edge (jogs) land in it
+    nrm = lo_b + (ctx.edges[e].normal - lo_b) % TWO_PI     # the normal unwrapped into its basin
+    q["normal_to_basin_boundary"] = min(nrm - lo_b, hi_b - nrm)
+    q["catch_margin"] = ctx.catch_margin
     head = f"on edge {e} at radius {r:.4f} m"
     if all_fail(tried, _PIVOT_MARGINS) and near_gap <= far_gap:
         return ("near_pivot", q,
@@ -1164,7 +1169,9 @@ def _immobile(ctx: FeedContext, state: RestState) -> tuple[str, dict[str, float]
         parts.append(f"every push up from 0 (inward jogs, turns) needs a stable-push radius of {need} at 0 deg, "
                      f"the part is at {r:.4f} m")
     else:
-        parts.append(f"the inward jogs fail: {_top(jin)}")
+        parts.append(f"the inward jogs fail (its normal is {math.degrees(q['normal_to_basin_boundary']):.1f} deg from "
+                     f"a boundary of its {math.degrees(q['basin_width']):.1f} deg basin, the catches keep "
+                     f"{math.degrees(ctx.catch_margin):.0f} deg): {_top(jin)}")
     bal = max(ctx.balance_margin(e, -math.radians(d)) for d in IMMOBILE_JOG_ANGLES) - BALANCE_MARGIN
     q["outward_jog_best_balance_margin"] = bal
     if bal < 0:
