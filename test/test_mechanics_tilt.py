@@ -54,6 +54,58 @@ def test_corner_contact_on_overhang_example3():
     assert balance_position(p, base, -1, 1.0, math.atan(27 / 13)) == pytest.approx(3.0)
 
 
+# an L whose arm reaches over a 15 mm stop: the rectangle [0, 40] x [0, 30] mm and the arm [-10, 0] x [20, 30] mm,
+# resting on its base; c = (235, 205) / 13 = (18.08, 15.77) mm. The hull's edge from (-10, 20) to (0, 0) crosses
+# w = 15 mm at x = -7.5 mm,
+# but the stop (a block 15 mm high) enters the notch under the arm and meets the outline's side x = 0 flush
+NOTCHED_L = [[0.0, 0.0], [0.04, 0.0], [0.04, 0.03], [-0.01, 0.03], [-0.01, 0.02], [0.0, 0.02]]
+
+
+def test_stop_enters_the_notch_of_a_non_convex_part():
+    p = part_from_vertices(NOTCHED_L)
+    base = edge_with_normal(p, 1.5 * math.pi)
+    c = np.asarray(p.center_of_mass)
+    assert c == pytest.approx([0.235 / 13, 0.205 / 13], abs=1e-12) and base.distance == pytest.approx(c[1])
+    sc = stop_contact(p, base, -1, 0.015)
+    # flush with the side x = 0 over the whole stop height, c[0] from the foot of c (the hull said c[0] + 7.5 mm and
+    # a corner on its sloping edge)
+    assert not sc.corner and sc.normal == (1.0, 0.0)
+    assert sc.u == pytest.approx(-c[0]) and (sc.h_lo, sc.h_hi) == pytest.approx((0.0, 0.015))
+    assert stop_contact_radius(p, base, -1, 0.015, 0.3) == pytest.approx(-0.15 + c[0])
+    # favourable height 15 mm: u_N = -(h_c - 0.015) tan b >= -c[0]
+    assert tilt_limit(p, base, -1, 0.015) == pytest.approx(math.atan(c[0] / (c[1] - 0.015)))
+    # the +u side is the rectangle's straight side x = 40 mm: the outline and the hull agree
+    sc = stop_contact(p, base, 1, 0.015)
+    assert sc.u == pytest.approx(0.04 - c[0]) and (sc.h_lo, sc.h_hi) == pytest.approx((0.0, 0.015))
+
+
+def test_stop_touches_the_true_outline_of_random_parts():
+    """Property (seeded random parts, every kind): placed at its stop contact radius, the part's true outline
+    clipped to the stop's height (shapely, not the module's clipping) touches the stop's face and does not cross
+    it, for every stable edge and both stops."""
+    from shapely.geometry import Polygon, box
+
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    from onejoc_ros.mechanics.tilt import edge_coordinates
+    H, L = 0.015, 0.3
+    notched = 0
+    for d in random_parts(11, 45):
+        p = part_from_dict(d)
+        for e in stable_edges(p):
+            for side in (-1, 1):
+                r = stop_contact_radius(p, e, side, H, L)
+                outline = edge_coordinates(p, e, p.vertices) + np.array([r, 0.0])
+                strip = Polygon(outline).intersection(box(-1.0, -1.0, 1.0, H))
+                xs = np.asarray(strip.bounds)[[0, 2]]
+                extreme = xs[0] if side == -1 else xs[1]
+                assert extreme == pytest.approx(side * L / 2, abs=1e-9), (d["name"], e.index, side)
+                hull = edge_coordinates(p, e) + np.array([r, 0.0])
+                hx = np.asarray(Polygon(hull).intersection(box(-1.0, -1.0, 1.0, H)).bounds)[[0, 2]]
+                notched += abs((hx[0] if side == -1 else hx[1]) - extreme) > 1e-6
+    assert notched > 0      # the set has parts whose notch bridges a stop (the case the hull got wrong)
+
+
 def test_balance_position_sign_convention():
     p = part_from_vertices(RECT)
     e = edge_with_normal(p, math.pi / 2)

@@ -18,9 +18,11 @@ resultant sits at
 i.e. for the +u stop (beta = -|beta|) u_N = (h_c - h_s) tan|beta|: DESIGN.md's a <= x_c + (h_c - h_s)
 tan(beta) <= b with beta measured positive toward the stop. Balance needs a <= u_N <= b. A stop flush with
 an edge of the part touches it along a segment: the stop force can sit anywhere on [h_lo, h_hi]; the most
-favourable height is clamp(h_c, h_lo, h_hi). If the part's hull crosses the height H before reaching its
-extreme in the sliding direction, the stop's top corner touches a hull edge and its force is along that
-edge's inward normal n = (n_u, n_w); then (with t = tan|beta|, m = n_w / n_u, u_s the contact abscissa,
+favourable height is clamp(h_c, h_lo, h_hi). The stop is a block, not a line: where it touches is found on
+the part's true outline (``part.vertices``), not its hull, since the stop's top corner enters a notch of a
+non-convex part that reaches over it. If the outline crosses the height H before reaching its extreme in the
+sliding direction, the stop's top corner touches that outline edge and its force is along the edge's
+inward normal n = (n_u, n_w); then (with t = tan|beta|, m = n_w / n_u, u_s the contact abscissa,
 mirrored so that the stop is on the -u side)
 
     u_N = t (h_s - h_c - u_s m) / (1 - t m),  fence normal force ~ 1 - t m > 0.
@@ -54,12 +56,14 @@ def _side(stop_side) -> int:
     raise TiltError(f"stop_side must be -1 (the -u end) or +1 (the +u end), got {stop_side!r}")
 
 
-def edge_coordinates(part: Part, edge: Edge) -> np.ndarray:
-    """Hull vertices in edge coordinates (u along the edge from the foot, w the height above it), CCW."""
+def edge_coordinates(part: Part, edge: Edge, points: np.ndarray | None = None) -> np.ndarray:
+    """Hull vertices (or the given part-frame points, e.g. ``part.vertices``) in edge coordinates (u along the
+    edge from the foot, w the height above it), order kept (the hull and the outline are CCW)."""
     th = -math.pi / 2 - edge.normal
     c, s = math.cos(th), math.sin(th)
     rot = np.array([[c, -s], [s, c]])
-    return (part.hull - part.center_of_mass) @ rot.T + np.array([0.0, edge.distance])
+    pts = part.hull if points is None else np.asarray(points, dtype=float)
+    return (pts - part.center_of_mass) @ rot.T + np.array([0.0, edge.distance])
 
 
 @dataclass(frozen=True)
@@ -86,12 +90,16 @@ def stop_contact(part: Part, edge: Edge, stop_side, stop_height: float) -> StopC
     H = float(stop_height)
     if not (math.isfinite(H) and H > 0):
         raise TiltError(f"stop_height must be > 0, got {stop_height}")
-    pts = edge_coordinates(part, edge)
+    # the true outline, not the hull: the stop is a block, not a line, and its top corner enters a notch of a
+    # non-convex part that bridges it (a star's point or an L's arm reaching over the stop while the part rests
+    # on its hull edge); the hull would put the contact at the notch's hull edge, up to 21 mm short of the
+    # outline's point that the stop really touches (docs/mechanics.md §4, docs/sensorless.md §6c (C))
+    pts = edge_coordinates(part, edge, part.vertices)
     if side == 1:                       # mirror u so that the stop is always on the -u side
         pts = pts[::-1] * np.array([-1.0, 1.0])
     tol = 1e-9 * part.size
     pts[:, 1] = np.where(np.abs(pts[:, 1]) <= tol, 0.0, pts[:, 1])
-    # the hull clipped to the strip 0 <= w <= H: its vertices in the strip plus crossings of w = H
+    # the outline clipped to the strip 0 <= w <= H: its vertices in the strip plus crossings of w = H
     cand = [p for p in pts if p[1] <= H + tol]
     n = len(pts)
     for i in range(n):
@@ -106,7 +114,7 @@ def stop_contact(part: Part, edge: Edge, stop_side, stop_height: float) -> StopC
     corner = False
     normal = (1.0, 0.0)
     if h_hi - h_lo <= tol and abs(h_lo - H) <= tol:
-        # touching at height H: a crossing (corner on a sloping edge) unless a hull vertex sits there
+        # touching at height H: a crossing (corner on a sloping edge) unless an outline vertex sits there
         is_vertex = np.any(np.hypot(pts[:, 0] - umin, pts[:, 1] - H) <= tol)
         if not is_vertex:
             corner = True
@@ -116,7 +124,7 @@ def stop_contact(part: Part, edge: Edge, stop_side, stop_height: float) -> StopC
                     x = p + (H - p[1]) / (q[1] - p[1]) * (q - p)
                     if abs(x[0] - umin) <= tol:
                         e = q - p
-                        inward = np.array([-e[1], e[0]]) / math.hypot(*e)   # CCW hull: left normal inward
+                        inward = np.array([-e[1], e[0]]) / math.hypot(*e)   # CCW outline: left normal inward
                         normal = (float(inward[0]), float(inward[1]))
                         break
     u = umin if side == -1 else -umin
