@@ -251,3 +251,24 @@ def test_push_speed_keeps_a_margin_from_the_stable_window():
             assert SL.SPEED_MARGIN * lo * (1 - 1e-9) <= st.push_speed <= hi / SL.SPEED_MARGIN * (1 + 1e-9)
             # the slowest such speed on the grid
             assert st.push_speed * SL.SPEED_FACTOR < SL.SPEED_MARGIN * lo * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("name", ("right_triangle", "trapezoid"))
+def test_rotation_range_covers_the_braking_push(name):
+    """docs/sensorless.md §6c (D): a part still on the fence when the push starts braking is only known to lie
+    between the fence's angles from the start of braking to its release (the plant's part lags from the first
+    instant of braking), so every stage's rotation range holds the fence angle where the push starts to brake,
+    and the stage's image is the same for all of it (verify: both ends of the range)."""
+    from onejoc_ros.planning.sensorless import motion_samples
+    part = load_part(f"config/parts/{name}.yaml")
+    sp = plan_sensorless(part, CELL)
+    assert sp.stages
+    for st in sp.stages:
+        s = motion_samples(st.tilt, st.push_angle, st.push_speed, CELL)
+        q_b = float(np.interp(s.decel_start, s.t, s.q))
+        sweep = abs(st.push_angle - q_b)
+        assert sweep == pytest.approx(min(st.push_speed, math.sqrt(CELL.fence.max_acceleration * abs(
+            st.push_angle - st.tilt))) ** 2 / (2 * CELL.fence.max_acceleration), rel=1e-6)
+        assert st.rotation[0] - 1e-12 <= q_b <= st.rotation[1] + 1e-12
+        assert st.rotation[1] - st.rotation[0] >= sweep - 1e-12
+    verify(part, sp)

@@ -728,6 +728,15 @@ class _Planner:
         if c.release < 0:
             return f"the returning fence does not let go of it ({c.why or 'carried back'})"
         lo, hi = c.rotation
+        # braking (docs/sensorless.md §6c (D)): once the fence decelerates, only friction keeps the part turning
+        # with it (the fence can push, not pull), and how much of the friction's moment turns the part depends on
+        # the pressure under it (§6c (A): the models differ several-fold); the plant's part lags from the first
+        # instant of braking (many_7_26: 0.45 deg at the release, 0.13 deg beyond a basin boundary). So a part still
+        # on the fence when braking starts is only known to lie between the fence's angles from then to release
+        t_b = s.decel_start
+        if t_b < s.push_end and (c.detached_at < 0 or float(s.t[c.detached_at]) > t_b):
+            q_b = float(np.interp(t_b, s.t, s.q))
+            lo, hi = min(lo, q_b), max(hi, q_b)
         # the released part still turns with the fence's speed and moves relative to the belt; friction
         # stops both: the extra turn is bounded by omega (|w_c| / (mu g) + omega k^2 / (mu g c_bar))
         k = max(c.detached_at, 0)
