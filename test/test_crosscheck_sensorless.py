@@ -129,6 +129,23 @@ def test_random_accepted_parts_succeed_in_the_plant():
     assert not failures, "; ".join(failures)
 
 
+@pytest.mark.parametrize("index, edge", [(64, 0), (137, 4)])
+def test_notched_parts_from_the_coverage_set_end_as_predicted_in_the_plant(index, edge):
+    """docs/sensorless.md §6c (C): star_7_64 and l_shape_7_137 of the coverage set (random_parts(7, .), the
+    bench's seed) tipped at a stop whose top corner enters a notch of the part (the planner's contact was on the
+    hull); with the contact on the true outline their plans end on the predicted orientation, against the stop."""
+    from onejoc_ros.mechanics.part import part_from_dict as model_part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    d = list(random_parts(7, index + 1))[index]
+    part = model_part_from_dict(d)
+    plan = plan_sensorless(part, CELL)
+    run = run_sensorless_plan(part.name, plan, CELL, arrival_theta(part, edge, 1 if edge % 2 else -1),
+                              LANDING_X[edge % len(LANDING_X)], part=part, shape=part_from_dict(d))
+    problems = check_run(plan, part, run, edge)
+    print(f"{part.name} from edge {edge}: {len(plan.stages)} stages, {problems or 'ok'}")
+    assert not problems, "; ".join(problems)
+
+
 def test_the_judge_sees_the_old_tilt_fail():
     """Negative control: the triangle's plan with its final tilt as the quasi-static model chose it before
     (1 deg inside the tipping limit, 0.25 rad/s) must fail in the plant (measured: the part rolls over the stop),
