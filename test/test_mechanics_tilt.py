@@ -106,6 +106,28 @@ def test_stop_touches_the_true_outline_of_random_parts():
     assert notched > 0      # the set has parts whose notch bridges a stop (the case the hull got wrong)
 
 
+def test_a_vertex_just_below_the_stop_top_takes_the_smaller_limit():
+    """house_7_75 of the coverage set (random_parts(7, .)), edge 3 at the +u stop: the outline's extreme vertex
+    is 2.7 um below the stop's 15 mm top; as a wall contact it tips beyond atan(b_far / (h_v - h_c)) (79 deg), but
+    the vertex rides over the top corner (the plant tipped the part at 38 deg), and with the corner on the edge below
+    the vertex the limit is about a third of that: tilt_limit takes the smaller (docs/sensorless.md §6c (E))."""
+    from onejoc_ros.mechanics.part import part_from_dict
+    from onejoc_ros.mechanics.random_parts import random_parts
+    from onejoc_ros.mechanics.tilt import STOP_CORNER_TOL
+    p = part_from_dict(list(random_parts(7, 76))[75])
+    e = stable_edges(p)[3]
+    H = 0.015
+    sc = stop_contact(p, e, 1, H)
+    assert not sc.corner and 0 < H - sc.h_hi < STOP_CORNER_TOL and sc.h_lo == sc.h_hi
+    wall = math.atan(e.foot_margins[0] / (sc.h_hi - e.distance))
+    below = stop_contact(p, e, 1, sc.h_lo - STOP_CORNER_TOL)
+    assert below.corner
+    lim = tilt_limit(p, e, 1, H)
+    assert lim == pytest.approx(tilt_limit(p, e, 1, sc.h_lo - STOP_CORNER_TOL)) and lim < wall / 2
+    # a stop top well clear of the vertex (1 mm above it) keeps the wall contact's limit
+    assert tilt_limit(p, e, 1, sc.h_hi + 1e-3) == pytest.approx(wall)
+
+
 def test_balance_position_sign_convention():
     p = part_from_vertices(RECT)
     e = edge_with_normal(p, math.pi / 2)

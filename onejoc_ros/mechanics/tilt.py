@@ -155,13 +155,30 @@ def balance_position(part: Part, edge: Edge, stop_side, stop_height: float, tilt
     return uN * (-side)
 
 
+STOP_CORNER_TOL = 2e-4   # m: an outline vertex this close below the stop's top (or at it) may ride over the top corner
+
+
 def tilt_limit(part: Part, edge: Edge, stop_side, stop_height: float) -> float:
     """Largest |tilt| (rad, in (0, pi/2]) for which the part resting on ``edge`` against the stop on
-    ``stop_side`` stays in balance (module docstring; pi/2 means no limit below a quarter turn)."""
+    ``stop_side`` stays in balance (module docstring; pi/2 means no limit below a quarter turn).
+
+    A single outline vertex touching the stop within STOP_CORNER_TOL below its top is a knife edge: the vertex
+    rides over the top corner (contact slop, a part arriving with some speed), and then the corner bears on the
+    outline edge below the vertex, whose limit can be far smaller (house_7_75 of the coverage set, edge 3 at the
+    +u stop: vertex 2.7 um below the top, 79.4 deg as a wall contact, 26.8 deg on the edge below; the plant
+    tipped it at 38 deg, docs/sensorless.md §6c (E)). Then the limit is the smaller of the two."""
     if edge.metastable:
         raise TiltError("a metastable edge cannot rest against a stop")
     side = _side(stop_side)
     sc = stop_contact(part, edge, side, stop_height)
+    limit = _tilt_limit(part, edge, side, sc)
+    if not sc.corner and sc.h_hi - sc.h_lo <= 1e-9 * part.size and stop_height - sc.h_hi <= STOP_CORNER_TOL \
+            and sc.h_lo - STOP_CORNER_TOL > 0:
+        limit = min(limit, _tilt_limit(part, edge, side, stop_contact(part, edge, side, sc.h_lo - STOP_CORNER_TOL)))
+    return limit
+
+
+def _tilt_limit(part: Part, edge: Edge, side: int, sc: StopContact) -> float:
     hc = edge.distance
     # mirrored margins: the stop side end is at -a_near, the other at +b_far
     a_near = edge.foot_margins[0] if side == -1 else edge.foot_margins[1]
@@ -246,5 +263,5 @@ def stop_push_feasible(part: Part, edge: Edge, stop_side, stop_height: float, fe
         raise TiltError(str(exc)) from exc
 
 
-__all__ = ["StopContact", "TiltError", "balance_position", "edge_coordinates", "stop_contact",
+__all__ = ["STOP_CORNER_TOL", "StopContact", "TiltError", "balance_position", "edge_coordinates", "stop_contact",
            "stop_contact_radius", "stop_push_check", "stop_push_feasible", "tilt_limit", "tilt_limits"]
