@@ -71,12 +71,14 @@ def test_refused_sensorless_part_gets_the_smallest_fence_length_and_its_plan_pas
     cell = short_fence_cell(0.07)
     with pytest.raises(PlanningError, match="fence too short"):
         plan_sensorless(part, cell)
-    v = D.design(part, cell, "sensorless", knobs=[knob("fence_length", 0.06, 0.40)], steps=(1.0,), bisections=1)
+    # range up to 0.50 m: the bisection's midpoint (0.285 m) plans; at 0.235 m (the midpoint of 0.07..0.40) the
+    # triangle is refused since a braking push's rotation range is the fence's sweep (docs/sensorless.md §6c (D))
+    v = D.design(part, cell, "sensorless", knobs=[knob("fence_length", 0.06, 0.50)], steps=(1.0,), bisections=1)
     assert not v.feasible and v.answer == "fixable" and len(v.fixes) == 1
     fix = v.fixes[0]
     new = fix.cell.fence.length
-    assert 0.07 < new <= 0.40 and fix.changes[0].path == "fence.length"
-    assert fix.size == pytest.approx((new - 0.07) / (0.40 - 0.06))
+    assert 0.07 < new < 0.50 and fix.changes[0].path == "fence.length"
+    assert fix.size == pytest.approx((new - 0.07) / (0.50 - 0.06))
     sp = plan_sensorless(part, fix.cell)      # the change really gives a plan, the one reported
     assert [s.push_angle for s in sp.stages] == pytest.approx([s.push_angle for s in fix.evaluation.plans[0].stages])
     # the grid value on the other side (shorter) was tried first and refused; it is not a fix
