@@ -21,7 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import brentq, minimize
@@ -277,14 +277,22 @@ def _leaves(ctx: FeedContext, e: int) -> bool:
         step = Step("turn", (e, b), 0.0)
         for f in (0.2, 0.4, 0.6, 0.8, 0.95):
             st = RestState(e, lo + f * (hi - lo), 0.0)
-            for g in _step_grid(ctx, st, step):
-                if step_surely_infeasible(ctx, st, step, g):
-                    continue
-                try:
-                    if step_prediction(ctx, st, step, g).feasible:
-                        return True
-                except PrimitiveInfeasible:
-                    continue
+            if _any_feasible(ctx, st, ((step, g) for g in _step_grid(ctx, st, step))):
+                return True
+    return False
+
+
+def _any_feasible(ctx: FeedContext, state: RestState, candidates: Iterable[tuple[Step, np.ndarray]]) -> bool:
+    """Whether any (step, parameters) of ``candidates`` is feasible from ``state`` (the cheap sound pre-test
+    first, then the step's model)."""
+    for step, g in candidates:
+        if step_surely_infeasible(ctx, state, step, g):
+            continue
+        try:
+            if step_prediction(ctx, state, step, g).feasible:
+                return True
+        except PrimitiveInfeasible:
+            continue
     return False
 
 
@@ -1207,15 +1215,7 @@ def _drops(ctx: FeedContext, state: RestState, b: int) -> list[tuple[Step, np.nd
 
 def _drop_feasible(ctx: FeedContext, state: RestState, b: int) -> bool:
     """Whether a drop of the dense search (no push up) takes the part at ``state`` onto edge b."""
-    for st, g in _drops(ctx, state, b):
-        if step_surely_infeasible(ctx, state, st, g):
-            continue
-        try:
-            if step_prediction(ctx, state, st, g).feasible:
-                return True
-        except PrimitiveInfeasible:
-            continue
-    return False
+    return _any_feasible(ctx, state, _drops(ctx, state, b))
 
 
 def immobile_refusal(ctx: FeedContext, state: RestState) -> Refusal:
