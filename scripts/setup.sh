@@ -131,7 +131,7 @@ if ! stamp_ok wheels "$REQ_HASH"; then
     step relock "rewriting constraints.txt"
     {
       echo "# Full lock of the environment made by scripts/setup.sh (generated: scripts/setup.sh --relock)."
-      echo "# Every wheel pip installs, direct or transitive, at an exact version."
+      echo "# Every wheel the set-up installs (uv, then everything uv installs), direct or transitive, at an exact version."
       "$PY" - <<'EOF'
 import importlib.metadata as md
 pins = set()
